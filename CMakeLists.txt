@@ -1,0 +1,38 @@
+cmake_minimum_required(VERSION 3.10)
+project(vs_grasping)
+
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+
+find_package(catkin REQUIRED COMPONENTS
+  roscpp rospy std_msgs std_srvs geometry_msgs sensor_msgs trajectory_msgs visualization_msgs
+  actionlib actionlib_msgs message_generation)
+
+catkin_python_setup()
+
+add_message_files(FILES SimStatus.msg)
+add_service_files(FILES SpawnObject.srv ResetSim.srv GetGroundTruth.srv)
+add_action_files(FILES FollowJointTrajectory.action SetFingerPositions.action)
+generate_messages(DEPENDENCIES std_msgs geometry_msgs sensor_msgs trajectory_msgs actionlib_msgs)
+
+catkin_package(
+  INCLUDE_DIRS include
+  CATKIN_DEPENDS message_runtime std_msgs geometry_msgs sensor_msgs trajectory_msgs actionlib_msgs)
+
+include_directories(include ${catkin_INCLUDE_DIRS})
+
+# ROS-free C++ servo core (KDL + ViSP) and its gtests.
+include(cmake/servo_core.cmake OPTIONAL)
+
+# Executables that rosrun/roslaunch start (thin wrappers around vs_grasping.nodes / .bench).
+catkin_install_python(PROGRAMS
+  scripts/pybullet_bridge scripts/bench_sim scripts/demo_motion
+  DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+
+if(CATKIN_ENABLE_TESTING)
+  find_package(rostest REQUIRED)
+  add_rostest(test/sim_bridge.test)
+endif()

@@ -1,0 +1,75 @@
+# vs_grasping: two commands do everything on a fresh Debian 12 machine (as root).
+#   make demo   install what is missing, build, run the simulated robot headless
+#   make test   same set-up, then every test (pytest, gtest, rostest)
+# Both are idempotent: stamps skip the set-up steps whose inputs did not change.
+
+SHELL := /bin/bash
+ROOT := $(abspath $(dir $(lastword $(MAKEFILE_LIST))))
+VENV := $(ROOT)/.venv
+WS := $(ROOT)/.ws
+STAMPS := $(ROOT)/.build
+OUT ?= $(ROOT)/out
+JOBS ?= 2
+PY := $(VENV)/bin/python3
+APT_PACKAGES := $(shell grep -v '^\s*\#' $(ROOT)/apt-packages.txt)
+# Run a command inside the built environment (venv first on PATH, catkin workspace sourced).
+IN_ENV := source $(ROOT)/env.sh &&
+# A master port of our own, so a demo or test never talks to someone else's roscore.
+DEMO_PORT ?= 11611
+
+.PHONY: all setup deps venv build demo test pytest rostests clean distclean
+
+all: build
+
+setup: deps venv
+
+# Debian packages: apt-get only when one of them is missing.
+deps: $(STAMPS)/apt.stamp
+$(STAMPS)/apt.stamp: $(ROOT)/apt-packages.txt
+	@mkdir -p $(STAMPS)
+	@if dpkg-query -W -f='$${Status}\n' $(APT_PACKAGES) 2>/dev/null | grep -qv 'install ok installed' \
+	    || [ $$(dpkg-query -W -f='$${Status}\n' $(APT_PACKAGES) 2>/dev/null | wc -l) -lt $(words $(APT_PACKAGES)) ]; then \
+	  echo "== installing Debian packages"; \
+	  apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends $(APT_PACKAGES); \
+	else echo "== Debian packages present"; fi
+	@touch $@
+
+# Python venv from Debian's interpreter (sees Debian's ROS modules), plus pinned PyPI packages.
+venv: $(STAMPS)/venv.stamp
+$(STAMPS)/venv.stamp: $(ROOT)/requirements.txt $(STAMPS)/apt.stamp
+	@mkdir -p $(STAMPS)
+	@[ -x $(PY) ] || /usr/bin/python3 -m venv --system-site-packages $(VENV)
+	$(PY) -m pip install -q --disable-pip-version-check -r $(ROOT)/requirements.txt
+	@touch $@
+
+# Catkin workspace in an ignored folder, linking this package; Release build.
+build: setup
+	@mkdir -p $(WS)/src
+	@ln -sfn $(ROOT) $(WS)/src/vs_grasping
+	@export PATH=$(VENV)/bin:$$PATH && cd $(WS) && catkin_make -j$(JOBS) \
+	  -DCMAKE_BUILD_TYPE=Release -DCATKIN_ENABLE_TESTING=ON -DPYTHON_EXECUTABLE=$(PY) \
+	  > $(STAMPS)/catkin_make.log 2>&1 || { tail -n 60 $(STAMPS)/catkin_make.log; echo "catkin_make failed (full log: $(STAMPS)/catkin_make.log)"; exit 1; }
+	@echo "== built ($(WS))"
+
+# The main job: the simulated robot, headless, through a scripted motion; saves a head image.
+demo: build
+	@mkdir -p $(OUT)
+	$(IN_ENV) export ROS_MASTER_URI=http://localhost:$(DEMO_PORT) && \
+	  roslaunch -p $(DEMO_PORT) vs_grasping demo.launch out_dir:=$(OUT)
+
+# Every test: pytest (ROS-free cores), then gtest + rostest through catkin; one summary line.
+test: build
+	@rm -rf $(WS)/build/test_results $(STAMPS)/pytest.xml
+	@set +e; \
+	  $(IN_ENV) cd $(ROOT) && python3 -m pytest -q test --junitxml=$(STAMPS)/pytest.xml; \
+	  py_rc=$$?; \
+	  $(IN_ENV) cd $(WS) && catkin_make -j$(JOBS) run_tests > $(STAMPS)/run_tests.log 2>&1; \
+	  $(IN_ENV) python3 $(ROOT)/test/summarize_results.py $(STAMPS)/pytest.xml $(WS)/build/test_results; \
+	  sum_rc=$$?; \
+	  [ $$py_rc -eq 0 ] && [ $$sum_rc -eq 0 ]
+
+clean:
+	rm -rf $(WS)/build $(WS)/devel $(STAMPS)/catkin_make.log
+
+distclean:
+	rm -rf $(WS) $(VENV) $(STAMPS) $(OUT)

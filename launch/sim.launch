@@ -1,0 +1,38 @@
+<!--
+  The simulated robot only: pybullet_bridge (PyBullet: arm, fingers, head, RGB-D camera, /clock)
+  and robot_state_publisher (tf from /joint_states and robot_description); RViz on request.
+  The simulator always runs the TRUE robot; robot_description (what the control stack believes)
+  carries the calibration errors given here.
+  Usage: roslaunch vs_grasping sim.launch [gui:=true] [rviz:=true] [arm_mount_error:="0 -0.08 0 0 0 0"]
+-->
+<launch>
+  <arg name="gui" default="false" doc="open the PyBullet window"/>
+  <arg name="rviz" default="false" doc="start RViz with config/sim.rviz"/>
+  <arg name="arm_mount_error" default="0 0 0 0 0 0" doc="'x y z roll pitch yaw' (m, rad) added to the believed arm mount, base_link axes"/>
+  <arg name="camera_mount_error" default="0 0 0 0 0 0" doc="'x y z roll pitch yaw' (m, rad) added to the believed camera mount, head axes"/>
+  <arg name="real_time_factor" default="1.0" doc="sim time per wall time; 0 = as fast as possible"/>
+  <arg name="renderer" default="auto" doc="auto (EGL if available) | egl | tiny"/>
+  <arg name="camera_width" default="640" doc="px"/>
+  <arg name="camera_height" default="480" doc="px"/>
+  <arg name="initial_pose" default="resting" doc="named arm pose at start (config/arm_poses.yaml)"/>
+
+  <param name="/use_sim_time" value="true"/>
+  <param name="robot_description"
+         command="xacro $(find vs_grasping)/urdf/mbot_kinova.urdf.xacro arm_mount_error:='$(arg arm_mount_error)' camera_mount_error:='$(arg camera_mount_error)'"/>
+
+  <node name="pybullet_bridge" pkg="vs_grasping" type="pybullet_bridge" output="screen" required="true">
+    <param name="gui" value="$(arg gui)"/>
+    <param name="renderer" value="$(arg renderer)"/>
+    <param name="real_time_factor" value="$(arg real_time_factor)"/>
+    <param name="camera_width" value="$(arg camera_width)"/>
+    <param name="camera_height" value="$(arg camera_height)"/>
+    <param name="initial_pose" value="$(arg initial_pose)"/>
+    <rosparam command="load" file="$(find vs_grasping)/config/sim.yaml"/>
+  </node>
+
+  <node name="robot_state_publisher" pkg="robot_state_publisher" type="robot_state_publisher">
+    <param name="publish_frequency" value="100.0"/>
+  </node>
+
+  <node if="$(arg rviz)" name="rviz" pkg="rviz" type="rviz" args="-d $(find vs_grasping)/config/sim.rviz"/>
+</launch>

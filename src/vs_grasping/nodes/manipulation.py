@@ -1,0 +1,163 @@
+"""Manipulation API for the Kinova arm, after the reference system's `kinova_manipulation` MBot class.
+
+    from vs_grasping.nodes.manipulation import KinovaManipulation
+    arm = KinovaManipulation()          # inside an initialised rospy node
+    arm.go_to_pose("resting"); arm.close_gripper(); arm.move_eef_relative(0, 0, 0.05)
+
+Talks to the arm driver's interfaces (the real Kinova driver or pybullet_bridge): `/joint_states`,
+action `arm/follow_joint_trajectory`, action `arm/finger_positions`. Forward and inverse
+kinematics use `robot_description`, i.e. the model the stack believes. Every motion call returns
+an `Outcome` (success, code, message) instead of raising.
+
+Named poses come from config/arm_poses.yaml (rad). `go_to_pose` moves in joint space, taking the
+short way round on continuous joints; collision-aware planning is the pregrasp planner's job.
+"""
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+import rospy
+import actionlib
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg, JointTrajectoryPoint
+
+from vs_grasping.msg import (FollowJointTrajectoryAction, FollowJointTrajectoryGoal,
+                             SetFingerPositionsAction, SetFingerPositionsGoal, SimStatus)
+from vs_grasping.planning.kinematics import ArmKinematics
+from vs_grasping.sim.poses import load_named_poses
+from vs_grasping.sim.simulator import ARM_JOINTS
+from vs_grasping.sim.trajectory import JointTrajectory
+
+EEF_LINK = "j2s6s300_end_effector"
+
+
+@dataclass
+class Outcome:
+    success: bool
+    code: int          # vs_grasping/SimStatus code of the driver's reply (or INVALID_REQUEST)
+    message: str
+
+
+def shortest_goal(q_now, q_goal, continuous):
+    """q_goal moved by whole turns on continuous joints so that each is nearest to q_now."""
+    q_goal = np.array(q_goal, dtype=float)
+    d = np.asarray(q_goal) - q_now
+    wrapped = (d + np.pi) % (2 * np.pi) - np.pi
+    return np.where(continuous, q_now + wrapped, q_goal)
+
+
+class KinovaManipulation:
+    """Arm and gripper functions; construct after rospy.init_node()."""
+
+    def __init__(self, speed_fraction=0.5, timeout=60.0):
+        if not 0.0 < speed_fraction <= 1.0:
+            raise ValueError("speed_fraction must be in (0, 1]")
+        self.speed_fraction = speed_fraction
+        self.timeout = timeout
+        self.poses = load_named_poses()
+        self.kin = ArmKinematics(rospy.get_param("robot_description"), root="base_link",
+                                 tip=EEF_LINK)
+        self.continuous = np.array(self.kin.continuous, dtype=bool)
+        self._joint_lock = threading.Lock()
+        self._q = None
+        rospy.Subscriber("/joint_states", JointState, self._on_joints, queue_size=1)
+        self.traj_client = actionlib.SimpleActionClient("arm/follow_joint_trajectory",
+                                                        FollowJointTrajectoryAction)
+        self.finger_client = actionlib.SimpleActionClient("arm/finger_positions",
+                                                          SetFingerPositionsAction)
+        for client in (self.traj_client, self.finger_client):
+            if not client.wait_for_server(rospy.Duration(timeout)):
+                raise RuntimeError("arm driver action %s not available" % client.action_client.ns)
+
+    def _on_joints(self, msg):
+        if all(n in msg.name for n in ARM_JOINTS):
+            q = np.array([msg.position[msg.name.index(n)] for n in ARM_JOINTS])
+            with self._joint_lock:
+                self._q = q
+
+    def joint_positions(self, timeout=5.0):
+        """Current arm joint positions (rad, j1..j6) from /joint_states."""
+        deadline = rospy.get_time() + timeout
+        while not rospy.is_shutdown():
+            with self._joint_lock:
+                if self._q is not None:
+                    return self._q.copy()
+            if rospy.get_time() > deadline:
+                raise RuntimeError("no /joint_states with the arm joints")
+            rospy.sleep(0.01)
+
+    # ------------------------------------------------------------------ fingers
+    def set_fingers(self, finger1, finger2, finger3):
+        """Finger goals, 0 open .. 100 closed; STALLED on an object counts as success."""
+        self.finger_client.send_goal(SetFingerPositionsGoal(positions=[finger1, finger2, finger3]))
+        if not self.finger_client.wait_for_result(rospy.Duration(self.timeout)):
+            self.finger_client.cancel_goal()
+            return Outcome(False, SimStatus.PREEMPTED, "finger goal timed out")
+        st = self.finger_client.get_result().status
+        return Outcome(st.code in (SimStatus.SUCCESS, SimStatus.STALLED), st.code, st.message)
+
+    def open_gripper(self):
+        return self.set_fingers(0, 0, 0)
+
+    def close_gripper(self):
+        return self.set_fingers(100, 100, 100)
+
+    # ------------------------------------------------------------------ arm
+    def execute(self, trajectory: JointTrajectory, goal_tolerance=0.0):
+        """Send a joint trajectory (ARM_JOINTS order) and wait for the driver's result."""
+        msg = JointTrajectoryMsg(joint_names=list(ARM_JOINTS))
+        for t, q, v in zip(trajectory.times, trajectory.positions, trajectory.velocities):
+            msg.points.append(JointTrajectoryPoint(positions=q.tolist(), velocities=v.tolist(),
+                                                   time_from_start=rospy.Duration(float(t))))
+        self.traj_client.send_goal(FollowJointTrajectoryGoal(trajectory=msg,
+                                                             goal_tolerance=goal_tolerance))
+        limit = rospy.Duration(trajectory.duration + self.timeout)
+        if not self.traj_client.wait_for_result(limit):
+            self.traj_client.cancel_goal()
+            return Outcome(False, SimStatus.PREEMPTED, "trajectory timed out")
+        st = self.traj_client.get_result().status
+        return Outcome(st.code == SimStatus.SUCCESS, st.code, st.message)
+
+    def go_to_joints(self, q_goal):
+        q_now = self.joint_positions()
+        q_goal = shortest_goal(q_now, q_goal, self.continuous)
+        if not self.kin.within_limits(q_goal):
+            return Outcome(False, SimStatus.INVALID_REQUEST, "goal outside the joint limits")
+        traj = JointTrajectory.linear(q_now, q_goal, self.kin.max_velocity * self.speed_fraction)
+        return self.execute(traj)
+
+    def go_to_pose(self, name):
+        """Move to a named pose of config/arm_poses.yaml (e.g. 'resting')."""
+        if name not in self.poses:
+            return Outcome(False, SimStatus.INVALID_REQUEST, "unknown pose '%s' (known: %s)"
+                           % (name, ", ".join(self.poses)))
+        return self.go_to_joints(self.poses[name])
+
+    def get_eef_pose(self):
+        """4x4 pose of j2s6s300_end_effector in base_link (m), by forward kinematics of the
+        believed model at the current joint positions."""
+        return self.kin.fk(self.joint_positions())
+
+    def move_eef_relative(self, x, y, z, steps_per_cm=1.0):
+        """Translate the end effector by (x, y, z) m in base_link, orientation kept, along a
+        straight line (IK at waypoints, each seeded by the previous one)."""
+        q = self.joint_positions()
+        start = self.kin.fk(q)
+        offset = np.array([x, y, z], dtype=float)
+        n = max(2, int(np.ceil(np.linalg.norm(offset) * 100 * steps_per_cm)) + 1)
+        waypoints = [q]
+        for s in np.linspace(0.0, 1.0, n)[1:]:
+            target = start.copy()
+            target[:3, 3] += s * offset
+            res = self.kin.ik(target, seed=waypoints[-1])
+            if not res.success:
+                return Outcome(False, SimStatus.INVALID_REQUEST,
+                               "no IK %.0f%% along the move: %s" % (100 * s, res.message))
+            if np.max(np.abs(res.q - waypoints[-1])) > 0.3:
+                return Outcome(False, SimStatus.INVALID_REQUEST,
+                               "the straight line needs a joint flip %.0f%% along" % (100 * s))
+            waypoints.append(res.q)
+        vmax = self.kin.max_velocity * self.speed_fraction
+        seg = [max(0.05, np.max(np.abs(b - a) / vmax)) for a, b in zip(waypoints, waypoints[1:])]
+        times = np.concatenate([[0.0], np.cumsum(seg)]) * 1.5
+        return self.execute(JointTrajectory(times, np.array(waypoints)))

@@ -1,0 +1,83 @@
+"""Catalogue of the five benchmark objects and the dining table, built from PyBullet primitives.
+
+Every object's body frame sits at the centre of its bottom face (z up), so placing an object on the
+table means putting that frame on the table top. Sizes in metres, masses in kilograms. Each object
+has its own colours so a detector can tell them apart; class names follow COCO.
+"""
+from dataclasses import dataclass, field
+from typing import List, Tuple
+
+
+@dataclass(frozen=True)
+class Part:
+    """One primitive of an object, in the object's bottom-centre frame."""
+    shape: str                         # "cylinder", "box" or "sphere"
+    size: Tuple[float, ...]            # cylinder (radius, height); box (x, y, z); sphere (radius,)
+    position: Tuple[float, float, float]
+    rgba: Tuple[float, float, float, float]
+    collides: bool = True
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    object_id: str
+    class_name: str                    # COCO class name used by the detector
+    height: float                      # m, bottom to top
+    width: float                       # m, largest horizontal extent of the body (no handle)
+    mass: float                        # kg
+    lateral_friction: float
+    parts: List[Part] = field(default_factory=list)
+
+
+def _cyl(r, h, z0, rgba, collides=True):
+    return Part("cylinder", (r, h), (0.0, 0.0, z0 + h / 2.0), rgba, collides)
+
+
+OBJECTS = {
+    # 0.5 l water bottle, 6.5 cm x 21 cm: clear-blue body, white label band, blue cap.
+    "water_bottle": ObjectSpec(
+        "water_bottle", "bottle", 0.21, 0.065, 0.35, 0.9, [
+            _cyl(0.0325, 0.165, 0.0, (0.55, 0.75, 0.95, 1.0)),
+            _cyl(0.0330, 0.06, 0.06, (0.95, 0.95, 0.97, 1.0), collides=False),
+            _cyl(0.020, 0.030, 0.165, (0.55, 0.75, 0.95, 1.0)),
+            _cyl(0.0145, 0.015, 0.195, (0.05, 0.2, 0.75, 1.0)),
+        ]),
+    # Tall mug, 8 x 12 cm, dark red with a handle on its +x side.
+    "tall_mug": ObjectSpec(
+        "tall_mug", "cup", 0.12, 0.08, 0.30, 0.8, [
+            _cyl(0.040, 0.12, 0.0, (0.65, 0.08, 0.08, 1.0)),
+            Part("box", (0.012, 0.014, 0.075), (0.052, 0.0, 0.06), (0.65, 0.08, 0.08, 1.0)),
+            _cyl(0.0395, 0.004, 0.1185, (0.25, 0.12, 0.06, 1.0), collides=False),
+        ]),
+    # Large coffee cup, 9 x 9.5 cm: white paper cup with a green band and brown lid.
+    "coffee_cup": ObjectSpec(
+        "coffee_cup", "cup", 0.095, 0.09, 0.25, 0.8, [
+            _cyl(0.045, 0.095, 0.0, (0.96, 0.96, 0.92, 1.0)),
+            _cyl(0.0455, 0.03, 0.035, (0.10, 0.55, 0.25, 1.0), collides=False),
+            _cyl(0.0452, 0.006, 0.092, (0.35, 0.2, 0.1, 1.0), collides=False),
+        ]),
+    # Espresso cup, 6 x 5.5 cm, yellow.
+    "espresso_cup": ObjectSpec(
+        "espresso_cup", "cup", 0.055, 0.06, 0.10, 0.8, [
+            _cyl(0.030, 0.055, 0.0, (0.95, 0.80, 0.10, 1.0)),
+            Part("box", (0.008, 0.010, 0.03), (0.036, 0.0, 0.028), (0.95, 0.80, 0.10, 1.0)),
+        ]),
+    # Orange, 7.5 cm sphere.
+    "orange": ObjectSpec(
+        "orange", "orange", 0.075, 0.075, 0.15, 1.0, [
+            Part("sphere", (0.0375,), (0.0, 0.0, 0.0375), (1.0, 0.50, 0.05, 1.0)),
+        ]),
+}
+"""Benchmark objects by id (DESIGN.md: water_bottle, tall_mug, coffee_cup, espresso_cup, orange)."""
+
+
+@dataclass(frozen=True)
+class TableSpec:
+    """A 74 cm dining table in front of the robot (base_link frame, m)."""
+    height: float = 0.74               # top surface above the floor
+    near_edge_x: float = 0.36          # m in front of base_link
+    depth: float = 0.80                # along base x
+    width: float = 1.20                # along base y
+    centre_y: float = -0.10
+    thickness: float = 0.03
+    rgba: Tuple[float, float, float, float] = (0.62, 0.45, 0.30, 1.0)

@@ -1,0 +1,512 @@
+"""PyBullet simulation of the MBot-like robot with its Kinova j2s6s300 arm, head camera and table.
+
+`Simulator` owns its PyBullet client (DIRECT by default, GUI on request) and addresses bodies by
+name. The world frame is the true `base_link` of the robot (the base is fixed). The robot is the
+TRUE model: calibration errors exist only in what the control stack believes.
+
+Control, as on the real robot: arm joint velocities (rad/s, expire after `velocity_timeout` s like
+the Kinova driver's watchdog), joint trajectories, finger positions (0 open .. 100 closed, force
+limited), head pan (rad). Grasping is contact physics only: nothing attaches an object to the hand.
+No rospy here; the `pybullet_bridge` node is a thin adapter over this class.
+"""
+import dataclasses
+import logging
+import math
+import os
+import pkgutil
+import shutil
+import tempfile
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from typing import Dict, Optional, Sequence
+
+import numpy as np
+import pybullet
+from pybullet_utils import bullet_client
+
+from vs_grasping.sim.camera import CameraIntrinsics, opengl_view
+from vs_grasping.sim.objects import OBJECTS, TableSpec
+from vs_grasping.sim.tag_textures import write_tag_textures
+from vs_grasping.sim.trajectory import JointTrajectory
+
+ARM_JOINTS = tuple("j2s6s300_joint_%d" % i for i in range(1, 7))
+FINGER_JOINTS = tuple("j2s6s300_joint_finger_%d" % i for i in range(1, 4))
+FINGER_TIP_JOINTS = tuple("j2s6s300_joint_finger_tip_%d" % i for i in range(1, 4))
+HEAD_JOINT = "head_pan_joint"
+WRIST_TAG_LINKS = ("wrist_tag_0", "wrist_tag_1", "wrist_tag_2")
+
+
+@dataclass
+class SimConfig:
+    """Simulator settings (SI units). Validated by `validate()`."""
+    gui: bool = False
+    time_step: float = 1.0 / 240.0          # s, physics step
+    renderer: str = "auto"                  # "auto" (EGL if it loads, else tiny), "egl", "tiny"
+    camera: CameraIntrinsics = field(default_factory=CameraIntrinsics)
+    velocity_timeout: float = 0.1           # s, joint velocity command watchdog (Kinova driver)
+    finger_max_closure: float = 1.51        # rad, proximal finger joint at command 100
+    finger_speed: float = 1.0               # rad/s
+    finger_force: float = 1.5               # N m, proximal joint torque limit of fingers 2 and 3
+    thumb_force_ratio: float = 2.0          # finger 1 (the thumb) opposes two fingers: twice the torque
+    finger_tip_ratio: float = 0.4           # tip joint target as a fraction of the proximal angle
+    head_speed: float = 1.5                 # rad/s
+    arm_force_scale: float = 1.0            # x URDF effort limits
+    grid_origin: Sequence[float] = (0.50, -0.10)   # m, base_link xy of the grid's near-row centre
+    table: TableSpec = field(default_factory=TableSpec)
+    depth_noise: bool = False               # add structured-light depth noise (sigma grows with z^2)
+    seed: int = 0
+
+    def validate(self):
+        if not 0.0 < self.time_step <= 0.02:
+            raise ValueError("time_step must be in (0, 0.02] s, got %r" % self.time_step)
+        if self.renderer not in ("auto", "egl", "tiny"):
+            raise ValueError("renderer must be auto, egl or tiny, got %r" % self.renderer)
+        if self.velocity_timeout <= 0.0:
+            raise ValueError("velocity_timeout must be > 0 s")
+        if not 0.0 < self.finger_max_closure <= 1.51:
+            raise ValueError("finger_max_closure must be in (0, 1.51] rad")
+        if len(self.grid_origin) != 2:
+            raise ValueError("grid_origin must be [x, y] in m")
+        return self
+
+
+@dataclass
+class JointState:
+    names: Sequence[str]
+    position: np.ndarray      # rad
+    velocity: np.ndarray      # rad/s
+    effort: np.ndarray        # N m
+
+
+def pose_matrix(position, quaternion_xyzw):
+    m = np.eye(4)
+    m[:3, :3] = np.array(pybullet.getMatrixFromQuaternion(quaternion_xyzw)).reshape(3, 3)
+    m[:3, 3] = position
+    return m
+
+
+def _load_egl(client):
+    """Load PyBullet's EGL renderer plugin (hardware path, Mesa's llvmpipe on a CPU); -1 if absent."""
+    loader = pkgutil.get_loader("eglRenderer")
+    if loader is None:
+        return -1
+    return client.loadPlugin(loader.get_filename(), "_eglRendererPlugin")
+
+
+class Simulator:
+    """The simulated robot, table and objects; one PyBullet client per instance."""
+
+    def __init__(self, config: Optional[SimConfig] = None, urdf_xml: Optional[str] = None,
+                 logger: Optional[logging.Logger] = None):
+        self.config = (config or SimConfig()).validate()
+        self.log = logger or logging.getLogger("vs_grasping.sim")
+        self._rng = np.random.default_rng(self.config.seed)
+        self._tmpdir = tempfile.TemporaryDirectory(prefix="vs_grasping_sim_")
+        mode = pybullet.GUI if self.config.gui else pybullet.DIRECT
+        self.client = bullet_client.BulletClient(connection_mode=mode)
+        self._egl_plugin = -1
+        if not self.config.gui and self.config.renderer in ("auto", "egl"):
+            self._egl_plugin = _load_egl(self.client)
+            if self._egl_plugin < 0 and self.config.renderer == "egl":
+                raise RuntimeError("renderer 'egl' requested but PyBullet's EGL plugin did not load")
+        self._renderer = (pybullet.ER_BULLET_HARDWARE_OPENGL
+                          if self._egl_plugin >= 0 or self.config.gui else pybullet.ER_TINY_RENDERER)
+        self.client.setTimeStep(self.config.time_step)
+        self.client.setGravity(0, 0, -9.81)
+        self.client.setPhysicsEngineParameter(numSolverIterations=80)
+        self.bodies: Dict[str, int] = {}
+        self._object_ids: Dict[str, str] = {}     # body name -> catalogue id
+        self.time = 0.0
+        self._build_world(urdf_xml)
+        self.reset()
+
+    # ------------------------------------------------------------------ construction
+    def _build_world(self, urdf_xml):
+        c = self.client
+        if urdf_xml is None:
+            from vs_grasping.robot_model import load_robot_urdf
+            urdf_xml = load_robot_urdf()
+        from vs_grasping import PACKAGE_ROOT
+        urdf_xml = self._with_own_tag_meshes(urdf_xml.replace("package://vs_grasping/",
+                                                              PACKAGE_ROOT + "/"))
+        urdf_path = os.path.join(self._tmpdir.name, "robot.urdf")
+        with open(urdf_path, "w") as f:
+            f.write(urdf_xml)
+        plane = c.createCollisionShape(pybullet.GEOM_PLANE)
+        floor_vis = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=[5, 5, 0.001],
+                                        rgbaColor=[0.75, 0.75, 0.72, 1])
+        self.bodies["floor"] = c.createMultiBody(0, plane, floor_vis, [0, 0, 0])
+        self.robot = c.loadURDF(urdf_path, [0, 0, 0], useFixedBase=True,
+                                flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
+        self.bodies["robot"] = self.robot
+        self.joint_index, self.link_index = {}, {}
+        self._lower, self._upper, self._max_velocity, self._max_force = {}, {}, {}, {}
+        for j in range(c.getNumJoints(self.robot)):
+            info = c.getJointInfo(self.robot, j)
+            name, link = info[1].decode(), info[12].decode()
+            self.joint_index[name] = j
+            self.link_index[link] = j
+            self._lower[name], self._upper[name] = info[8], info[9]
+            self._max_force[name], self._max_velocity[name] = info[10], info[11]
+        missing = [n for n in ARM_JOINTS + FINGER_JOINTS + FINGER_TIP_JOINTS + (HEAD_JOINT,)
+                   if n not in self.joint_index]
+        if missing:
+            raise ValueError("robot URDF lacks joints %s" % missing)
+        self.arm_idx = [self.joint_index[n] for n in ARM_JOINTS]
+        self.finger_idx = [self.joint_index[n] for n in FINGER_JOINTS]
+        self.tip_idx = [self.joint_index[n] for n in FINGER_TIP_JOINTS]
+        self.head_idx = self.joint_index[HEAD_JOINT]
+        self.arm_max_velocity = np.array([self._max_velocity[n] for n in ARM_JOINTS])
+        self.camera_link = self.link_index["camera_rgb_optical_frame"]
+        self.hand_tool_link = self.link_index["hand_tool"]
+        # Rigid bodies everywhere; friction so that the finger pads can hold objects.
+        for link in range(-1, c.getNumJoints(self.robot)):
+            c.changeDynamics(self.robot, link, lateralFriction=1.0, spinningFriction=0.002,
+                             rollingFriction=0.0001)
+        self._apply_tag_textures()
+        self._build_table()
+
+    def _with_own_tag_meshes(self, urdf_xml):
+        """Give every tag plate its own copy of the quad mesh: PyBullet shares one graphics shape
+        between links that load the same file, and a texture set on one then shows up on another."""
+        root = ET.fromstring(urdf_xml)
+        for link in root.iter("link"):
+            if link.get("name") in WRIST_TAG_LINKS:
+                for mesh in (m for visual in link.findall("visual") for m in visual.iter("mesh")):
+                    copy = os.path.join(self._tmpdir.name, link.get("name") + ".obj")
+                    shutil.copyfile(mesh.get("filename"), copy)
+                    mesh.set("filename", copy)
+        return ET.tostring(root, encoding="unicode")
+
+    def _apply_tag_textures(self):
+        paths = write_tag_textures(os.path.join(self._tmpdir.name, "tags"))
+        for tag_id, link_name in enumerate(WRIST_TAG_LINKS):
+            texture = self.client.loadTexture(paths[tag_id])
+            self.client.changeVisualShape(self.robot, self.link_index[link_name],
+                                          textureUniqueId=texture, rgbaColor=[1, 1, 1, 1])
+
+    def _build_table(self):
+        c, t = self.client, self.config.table
+        half = [t.depth / 2, t.width / 2, t.thickness / 2]
+        centre = [t.near_edge_x + t.depth / 2, t.centre_y, t.height - t.thickness / 2]
+        top_col = c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half)
+        top_vis = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=half, rgbaColor=t.rgba)
+        leg_half = [0.025, 0.025, (t.height - t.thickness) / 2]
+        leg_col = c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=leg_half)
+        leg_vis = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=leg_half,
+                                      rgbaColor=[0.35, 0.25, 0.18, 1])
+        legs = [[sx * (t.depth / 2 - 0.05), sy * (t.width / 2 - 0.05), -t.height / 2]
+                for sx in (-1, 1) for sy in (-1, 1)]
+        self.bodies["table"] = c.createMultiBody(
+            0, top_col, top_vis, centre,
+            linkMasses=[0] * 4, linkCollisionShapeIndices=[leg_col] * 4,
+            linkVisualShapeIndices=[leg_vis] * 4, linkPositions=legs,
+            linkOrientations=[[0, 0, 0, 1]] * 4, linkInertialFramePositions=[[0, 0, 0]] * 4,
+            linkInertialFrameOrientations=[[0, 0, 0, 1]] * 4, linkParentIndices=[0] * 4,
+            linkJointTypes=[pybullet.JOINT_FIXED] * 4, linkJointAxis=[[0, 0, 1]] * 4)
+        c.changeDynamics(self.bodies["table"], -1, lateralFriction=0.6)
+
+    def set_table_color(self, rgba):
+        """Change the table top's colour (for rendering variety)."""
+        self.client.changeVisualShape(self.bodies["table"], -1, rgbaColor=list(rgba))
+
+    # ------------------------------------------------------------------ objects
+    def grid_to_base(self, x, y):
+        """Table grid frame (x to the robot's left, y away from it; m) -> base_link xy (m)."""
+        gx, gy = self.config.grid_origin
+        return gx + y, gy + x
+
+    def spawn_object(self, object_id: str, x: float, y: float, yaw: float = 0.0,
+                     name: Optional[str] = None) -> str:
+        """Place catalogue object `object_id` upright on the table at grid position (x, y) m with
+        yaw rad; returns its body name. Raises KeyError for an unknown id, ValueError when the
+        position is off the table or the name is taken."""
+        if object_id not in OBJECTS:
+            raise KeyError("unknown object '%s' (known: %s)" % (object_id, ", ".join(OBJECTS)))
+        name = name or object_id
+        if name in self.bodies:
+            raise ValueError("a body named '%s' exists already" % name)
+        if not all(math.isfinite(v) for v in (x, y, yaw)):
+            raise ValueError("object pose must be finite")
+        spec, t = OBJECTS[object_id], self.config.table
+        bx, by = self.grid_to_base(x, y)
+        margin = spec.width / 2 + 0.01
+        if not (t.near_edge_x + margin <= bx <= t.near_edge_x + t.depth - margin
+                and abs(by - t.centre_y) <= t.width / 2 - margin):
+            raise ValueError("position (%.3f, %.3f) m is off the table" % (x, y))
+        c = self.client
+        kinds = {"cylinder": pybullet.GEOM_CYLINDER, "box": pybullet.GEOM_BOX,
+                 "sphere": pybullet.GEOM_SPHERE}
+        vis_kw = dict(shapeTypes=[], radii=[], halfExtents=[], lengths=[], rgbaColors=[],
+                      visualFramePositions=[])
+        col_kw = dict(shapeTypes=[], radii=[], halfExtents=[], lengths=[], collisionFramePositions=[])
+        for part in spec.parts:
+            r = part.size[0] if part.shape != "box" else 0.0
+            half = [s / 2 for s in part.size] if part.shape == "box" else [0, 0, 0]
+            length = part.size[1] if part.shape == "cylinder" else 0.0
+            for kw, pos_key in ((vis_kw, "visualFramePositions"),) + (
+                    ((col_kw, "collisionFramePositions"),) if part.collides else ()):
+                kw["shapeTypes"].append(kinds[part.shape])
+                kw["radii"].append(r)
+                kw["halfExtents"].append(half)
+                kw["lengths"].append(length)
+                kw[pos_key].append(list(part.position))
+            vis_kw["rgbaColors"].append(list(part.rgba))
+        vis = c.createVisualShapeArray(**vis_kw)
+        col = c.createCollisionShapeArray(**col_kw)
+        com = [0, 0, spec.height / 2]
+        body = c.createMultiBody(spec.mass, col, vis, [bx, by, t.height + 0.0005],
+                                 c.getQuaternionFromEuler([0, 0, yaw]),
+                                 baseInertialFramePosition=com)
+        c.changeDynamics(body, -1, lateralFriction=spec.lateral_friction, spinningFriction=0.002,
+                         rollingFriction=0.0005 if object_id == "orange" else 0.0001)
+        self.bodies[name] = body
+        self._object_ids[name] = object_id
+        return name
+
+    def remove_object(self, name: str):
+        if name not in self._object_ids:
+            raise KeyError("no object named '%s'" % name)
+        self.client.removeBody(self.bodies.pop(name))
+        del self._object_ids[name]
+
+    def object_names(self):
+        return list(self._object_ids)
+
+    def object_id(self, name):
+        return self._object_ids[name]
+
+    def body_pose(self, name) -> np.ndarray:
+        """Ground truth: 4x4 pose of body `name` (its bottom-centre frame for objects) in base_link."""
+        if name not in self.bodies:
+            raise KeyError("no body named '%s'" % name)
+        pos, orn = self.client.getBasePositionAndOrientation(self.bodies[name])
+        m = pose_matrix(pos, orn)
+        if name in self._object_ids:   # base frame is the inertial frame: shift to the bottom
+            m[:3, 3] -= m[:3, :3] @ np.array([0, 0, OBJECTS[self._object_ids[name]].height / 2])
+        return m
+
+    # ------------------------------------------------------------------ state
+    def link_pose(self, link_name) -> np.ndarray:
+        """Ground truth: 4x4 pose of a robot link frame in base_link (m)."""
+        s = self.client.getLinkState(self.robot, self.link_index[link_name],
+                                     computeForwardKinematics=True)
+        return pose_matrix(s[4], s[5])
+
+    def hand_tool_pose(self):
+        return self.link_pose("hand_tool")
+
+    def camera_pose(self):
+        return self.link_pose("camera_rgb_optical_frame")
+
+    def joint_state(self) -> JointState:
+        names = ARM_JOINTS + FINGER_JOINTS + FINGER_TIP_JOINTS + (HEAD_JOINT,)
+        idx = self.arm_idx + self.finger_idx + self.tip_idx + [self.head_idx]
+        states = self.client.getJointStates(self.robot, idx)
+        return JointState(names, np.array([s[0] for s in states]),
+                          np.array([s[1] for s in states]), np.array([s[3] for s in states]))
+
+    def arm_positions(self):
+        return np.array([s[0] for s in self.client.getJointStates(self.robot, self.arm_idx)])
+
+    def finger_positions(self):
+        """Current finger closure, 0 open .. 100 closed."""
+        q = [s[0] for s in self.client.getJointStates(self.robot, self.finger_idx)]
+        return np.clip(np.array(q) / self.config.finger_max_closure * 100.0, 0.0, 100.0)
+
+    def head_pan(self):
+        return self.client.getJointState(self.robot, self.head_idx)[0]
+
+    def contacts(self, body_a: str, body_b: Optional[str] = None):
+        """Ground truth contact points between two named bodies (or with anything)."""
+        a = self.bodies[body_a]
+        if body_b is None:
+            return self.client.getContactPoints(bodyA=a)
+        return self.client.getContactPoints(bodyA=a, bodyB=self.bodies[body_b])
+
+    def save_state(self):
+        """Snapshot of physics and controller state; restore with `restore_state`."""
+        return (self.client.saveState(), self.time, dict(self._ctrl))
+
+    def restore_state(self, snapshot):
+        state_id, self.time, ctrl = snapshot
+        self.client.restoreState(stateId=state_id)
+        self._ctrl = dict(ctrl)
+
+    def reset(self, arm_positions: Optional[Sequence[float]] = None, remove_objects=False):
+        """Teleport the arm to `arm_positions` (rad; default: the resting pose), open the fingers,
+        centre the head and hold everything still."""
+        if remove_objects:
+            for name in list(self._object_ids):
+                self.remove_object(name)
+        if arm_positions is None:
+            from vs_grasping.sim.poses import load_named_poses
+            arm_positions = load_named_poses()["resting"]
+        q = self._check_arm_positions(arm_positions)
+        c = self.client
+        for i, j in enumerate(self.arm_idx):
+            c.resetJointState(self.robot, j, q[i], 0.0)
+        for j in self.finger_idx + self.tip_idx:
+            c.resetJointState(self.robot, j, 0.0, 0.0)
+        c.resetJointState(self.robot, self.head_idx, 0.0, 0.0)
+        self._ctrl = {"mode": "hold", "hold": q.copy(), "velocity": np.zeros(6),
+                      "velocity_expires": 0.0, "trajectory": None, "fingers": np.zeros(3),
+                      "head": 0.0}
+        self._apply_controls()
+
+    # ------------------------------------------------------------------ commands
+    def _check_arm_positions(self, q):
+        q = np.asarray(q, dtype=float).reshape(-1)
+        if q.shape != (6,) or not np.all(np.isfinite(q)):
+            raise ValueError("arm positions must be 6 finite values (rad), got %s" % (q,))
+        for name, v in zip(ARM_JOINTS, q):
+            lo, hi = self._lower[name], self._upper[name]
+            if lo < hi and not lo - 1e-6 <= v <= hi + 1e-6:
+                raise ValueError("%s target %.3f rad outside its limits [%.3f, %.3f]"
+                                 % (name, v, lo, hi))
+        return q
+
+    def set_arm_velocity(self, qdot: Sequence[float]):
+        """Command arm joint velocities (rad/s, j1..j6) for the next `velocity_timeout` s.
+        A vector above the joint speed limits is scaled down as a whole (direction kept).
+        Raises ValueError on a wrong count or non-finite values. Cancels a running trajectory."""
+        v = np.asarray(qdot, dtype=float).reshape(-1)
+        if v.shape != (6,) or not np.all(np.isfinite(v)):
+            raise ValueError("joint velocity command must be 6 finite values (rad/s), got %s" % (v,))
+        ratio = np.max(np.abs(v) / self.arm_max_velocity)
+        if ratio > 1.0:
+            v = v / ratio
+        self._ctrl.update(mode="velocity", velocity=v,
+                          velocity_expires=self.time + self.config.velocity_timeout, trajectory=None)
+
+    def follow_trajectory(self, trajectory: JointTrajectory):
+        """Start following a joint trajectory of the arm (validated by JointTrajectory, times
+        relative to now). Raises ValueError if it would jump from the current position or break
+        the joint limits."""
+        q_now = self.arm_positions()
+        start_error = np.max(np.abs(trajectory.positions[0] - q_now))
+        if trajectory.times[0] == 0.0 and start_error > 0.05:
+            raise ValueError("trajectory starts %.3f rad away from the current position" % start_error)
+        for q in trajectory.positions:
+            self._check_arm_positions(q)
+        trajectory.check_velocity(self.arm_max_velocity * 1.05)
+        if trajectory.times[0] > 0.0:
+            trajectory = trajectory.prepend(q_now)
+        self._ctrl.update(mode="trajectory", trajectory=trajectory, trajectory_start=self.time)
+
+    def trajectory_progress(self):
+        """(active, time into the trajectory s, desired q rad) of the running trajectory."""
+        traj = self._ctrl.get("trajectory")
+        if traj is None:
+            return False, 0.0, None
+        t = self.time - self._ctrl["trajectory_start"]
+        return True, t, traj.sample(t)[0]
+
+    def stop_arm(self):
+        """Hold the arm where it is now (cancels velocity and trajectory commands)."""
+        self._ctrl.update(mode="hold", hold=self.arm_positions(), trajectory=None)
+
+    def set_fingers(self, positions: Sequence[float]):
+        """Finger goals, 0 open .. 100 closed each; raises ValueError outside [0, 100] or NaN."""
+        f = np.asarray(positions, dtype=float).reshape(-1)
+        if f.shape != (3,) or not np.all(np.isfinite(f)) or np.any(f < 0) or np.any(f > 100):
+            raise ValueError("finger goals must be 3 values in [0, 100], got %s" % (f,))
+        self._ctrl["fingers"] = f
+
+    def finger_goals(self):
+        return np.array(self._ctrl["fingers"])
+
+    def set_head_pan(self, angle: float):
+        lo, hi = self._lower[HEAD_JOINT], self._upper[HEAD_JOINT]
+        if not math.isfinite(angle) or not lo <= angle <= hi:
+            raise ValueError("head pan %.3f rad outside [%.2f, %.2f]" % (angle, lo, hi))
+        self._ctrl["head"] = float(angle)
+
+    def _apply_controls(self):
+        c, ctrl, cfg = self.client, self._ctrl, self.config
+        forces = [self._max_force[n] * cfg.arm_force_scale for n in ARM_JOINTS]
+        if ctrl["mode"] == "velocity" and self.time >= ctrl["velocity_expires"]:
+            ctrl.update(mode="hold", hold=self.arm_positions())   # watchdog: stop like the driver
+        if ctrl["mode"] == "trajectory":
+            traj = ctrl["trajectory"]
+            q_des, v_des = traj.sample(self.time - ctrl["trajectory_start"])
+            c.setJointMotorControlArray(self.robot, self.arm_idx, pybullet.POSITION_CONTROL,
+                                        targetPositions=q_des, targetVelocities=v_des,
+                                        forces=forces, positionGains=[0.3] * 6,
+                                        velocityGains=[1.0] * 6)
+        elif ctrl["mode"] == "velocity":
+            v = ctrl["velocity"].copy()
+            q = self.arm_positions()
+            for i, name in enumerate(ARM_JOINTS):   # never drive through a position limit
+                lo, hi = self._lower[name], self._upper[name]
+                if lo < hi and ((q[i] <= lo and v[i] < 0) or (q[i] >= hi and v[i] > 0)):
+                    v[i] = 0.0
+            c.setJointMotorControlArray(self.robot, self.arm_idx, pybullet.VELOCITY_CONTROL,
+                                        targetVelocities=v, forces=forces)
+        else:
+            c.setJointMotorControlArray(self.robot, self.arm_idx, pybullet.POSITION_CONTROL,
+                                        targetPositions=ctrl["hold"], targetVelocities=[0.0] * 6,
+                                        forces=forces, positionGains=[0.3] * 6,
+                                        velocityGains=[1.0] * 6)
+        closure = ctrl["fingers"] / 100.0 * cfg.finger_max_closure
+        finger_forces = [cfg.finger_force * cfg.thumb_force_ratio, cfg.finger_force, cfg.finger_force]
+        c.setJointMotorControlArray(self.robot, self.finger_idx, pybullet.POSITION_CONTROL,
+                                    targetPositions=closure, forces=finger_forces,
+                                    positionGains=[0.2] * 3)
+        for j, target in zip(self.finger_idx, closure):
+            c.changeDynamics(self.robot, j, maxJointVelocity=cfg.finger_speed)
+        c.setJointMotorControlArray(self.robot, self.tip_idx, pybullet.POSITION_CONTROL,
+                                    targetPositions=closure * cfg.finger_tip_ratio,
+                                    forces=[f * 0.5 for f in finger_forces], positionGains=[0.2] * 3)
+        c.setJointMotorControl2(self.robot, self.head_idx, pybullet.POSITION_CONTROL,
+                                targetPosition=ctrl["head"], force=5.0,
+                                maxVelocity=cfg.head_speed)
+
+    def step(self, n: int = 1):
+        """Advance physics by n steps of `time_step` s, applying the current commands."""
+        for _ in range(n):
+            self._apply_controls()
+            self.client.stepSimulation()
+            self.time += self.config.time_step
+            traj = self._ctrl.get("trajectory")
+            if traj is not None and self.time - self._ctrl["trajectory_start"] > traj.duration + 5.0:
+                self.stop_arm()   # long after its end: fall back to a plain hold
+
+    def run(self, seconds: float):
+        self.step(int(round(seconds / self.config.time_step)))
+
+    # ------------------------------------------------------------------ camera
+    def render(self, intrinsics: Optional[CameraIntrinsics] = None, segmentation=False):
+        """Render the head camera: (rgb HxWx3 uint8, depth HxW float32 m with NaN where invalid,
+        segmentation HxW int32 body ids or None). Depth is registered to the RGB image."""
+        k = intrinsics or self.config.camera
+        flags = 0 if segmentation else pybullet.ER_NO_SEGMENTATION_MASK
+        _, _, rgba, zbuf, seg = self.client.getCameraImage(
+            k.width, k.height, opengl_view(self.camera_pose()), k.opengl_projection(),
+            renderer=self._renderer, flags=flags, shadow=0)
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(k.height, k.width, 4)[:, :, :3]
+        depth = k.depth_from_zbuffer(np.asarray(zbuf).reshape(k.height, k.width))
+        if self.config.depth_noise:
+            sigma = 0.0012 + 0.0019 * (np.nan_to_num(depth) - 0.4) ** 2
+            depth = depth + self._rng.normal(0.0, 1.0, depth.shape).astype(np.float32) * sigma
+        seg_img = np.asarray(seg, dtype=np.int32).reshape(k.height, k.width) if segmentation else None
+        return rgb, depth, seg_img
+
+    @property
+    def renderer_name(self):
+        return "egl" if self._renderer == pybullet.ER_BULLET_HARDWARE_OPENGL else "tiny"
+
+    def close(self):
+        try:
+            if self._egl_plugin >= 0:
+                self.client.unloadPlugin(self._egl_plugin)
+            self.client.disconnect()
+        except pybullet.error:
+            pass
+        self._tmpdir.cleanup()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

@@ -1,0 +1,115 @@
+#!/usr/bin/env python3
+"""rostest node for test/sim_bridge.test: the bridge as a ROS user drives it."""
+import unittest
+
+import numpy as np
+import rospy
+import rostest
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, Image, JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+import actionlib
+from vs_grasping.msg import FollowJointTrajectoryAction, FollowJointTrajectoryGoal, SimStatus
+from vs_grasping.nodes.manipulation import KinovaManipulation
+from vs_grasping.sim.simulator import ARM_JOINTS
+from vs_grasping.srv import GetGroundTruth, ResetSim, SpawnObject
+
+
+class StampRecorder:
+    """Records the sim-time stamps of a topic's messages."""
+
+    def __init__(self, topic, msg_type):
+        self.stamps = []
+        self.last = None
+        self.sub = rospy.Subscriber(topic, msg_type, self._cb, queue_size=50)
+
+    def _cb(self, msg):
+        self.last = msg
+        self.stamps.append(msg.clock.to_sec() if isinstance(msg, Clock) else msg.header.stamp.to_sec())
+
+    def rate(self):
+        s = np.array(self.stamps)
+        return (len(s) - 1) / (s[-1] - s[0])
+
+
+class TestSimBridge(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        rospy.init_node("rt_sim_bridge")
+        rospy.wait_for_service("sim/reset", timeout=60)
+        cls.arm = KinovaManipulation(speed_fraction=1.0)
+
+    def test_1_rates_in_sim_time(self):
+        rec = {name: StampRecorder(topic, t) for name, topic, t in (
+            ("clock", "/clock", Clock), ("joints", "/joint_states", JointState),
+            ("rgb", "camera/rgb/image_raw", Image), ("depth", "camera/depth_registered/image_raw", Image),
+            ("info", "camera/rgb/camera_info", CameraInfo))}
+        rospy.sleep(3.0)   # sim time
+        self.assertGreater(rec["clock"].rate(), 100.0)
+        self.assertAlmostEqual(rec["joints"].rate(), 100.0, delta=5.0)
+        for name in ("rgb", "depth", "info"):
+            self.assertAlmostEqual(rec[name].rate(), 15.0, delta=1.0, msg=name)
+        rgb, depth = rec["rgb"].last, rec["depth"].last
+        self.assertEqual((rgb.encoding, rgb.width, rgb.height), ("rgb8", 640, 480))
+        self.assertEqual(depth.encoding, "32FC1")
+        self.assertEqual(rgb.header.frame_id, "camera_rgb_optical_frame")
+        d = np.frombuffer(depth.data, dtype=np.float32)
+        valid = d[np.isfinite(d)]
+        self.assertGreater(valid.size, 0.5 * d.size)
+        self.assertTrue(0.35 <= valid.min() and valid.max() <= 4.5)   # metres, REP-118
+        js = rec["joints"].last
+        self.assertTrue(all(n in js.name for n in ARM_JOINTS + ("head_pan_joint",)))
+
+    def test_2_named_poses_reached_within_1_deg(self):
+        for name in ("ready", "resting"):
+            outcome = self.arm.go_to_pose(name)
+            self.assertTrue(outcome.success, outcome.message)
+            rospy.sleep(0.2)
+            q = self.arm.joint_positions()
+            goal = np.array(self.arm.poses[name])
+            err = np.abs((q - goal + np.pi) % (2 * np.pi) - np.pi)
+            self.assertLess(np.degrees(err.max()), 1.0, "%s: %s" % (name, np.degrees(err)))
+
+    def test_3_finger_goal_completes(self):
+        outcome = self.arm.close_gripper()
+        self.assertEqual(outcome.code, SimStatus.SUCCESS, outcome.message)
+        outcome = self.arm.open_gripper()
+        self.assertEqual(outcome.code, SimStatus.SUCCESS, outcome.message)
+        bad = self.arm.set_fingers(0, 120, 0)
+        self.assertEqual(bad.code, SimStatus.INVALID_REQUEST, bad.message)
+
+    def test_4_bad_trajectory_refused_and_arm_still(self):
+        client = actionlib.SimpleActionClient("arm/follow_joint_trajectory", FollowJointTrajectoryAction)
+        client.wait_for_server(rospy.Duration(10))
+        q0 = self.arm.joint_positions()
+        for names, point in (
+                (list(ARM_JOINTS[:5]), q0[:5].tolist()),                       # 5 joints
+                (list(ARM_JOINTS), [float("nan")] + q0[1:].tolist()),           # NaN
+                (list(ARM_JOINTS), [q0[0], 0.1] + q0[2:].tolist())):            # j2 below 47 deg
+            traj = JointTrajectory(joint_names=names, points=[
+                JointTrajectoryPoint(positions=point, time_from_start=rospy.Duration(2.0))])
+            client.send_goal(FollowJointTrajectoryGoal(trajectory=traj))
+            self.assertTrue(client.wait_for_result(rospy.Duration(10)))
+            self.assertEqual(client.get_result().status.code, SimStatus.INVALID_REQUEST)
+        rospy.sleep(0.5)
+        self.assertLess(np.abs(self.arm.joint_positions() - q0).max(), np.radians(0.5))
+
+    def test_5_sim_services(self):
+        reset = rospy.ServiceProxy("sim/reset", ResetSim)
+        spawn = rospy.ServiceProxy("sim/spawn_object", SpawnObject)
+        truth = rospy.ServiceProxy("sim/get_ground_truth", GetGroundTruth)
+        self.assertEqual(reset(arm_pose="", remove_objects=True).status.code, SimStatus.SUCCESS)
+        ok = spawn(object_id="orange", name="", x=0.125, y=0.1, yaw=0.0)
+        self.assertEqual(ok.status.code, SimStatus.SUCCESS, ok.status.message)
+        self.assertEqual(spawn(object_id="teapot", name="", x=0, y=0, yaw=0).status.code,
+                         SimStatus.UNKNOWN_OBJECT)
+        self.assertEqual(spawn(object_id="orange", name="o2", x=3.0, y=0, yaw=0).status.code,
+                         SimStatus.INVALID_REQUEST)
+        gt = truth(names=["orange"])
+        self.assertEqual(gt.status.code, SimStatus.SUCCESS)
+        self.assertAlmostEqual(gt.object_poses[0].position.z, 0.74, delta=0.005)
+
+
+if __name__ == "__main__":
+    rostest.rosrun("vs_grasping", "sim_bridge", TestSimBridge)
