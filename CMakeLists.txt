@@ -25,7 +25,7 @@ catkin_package(
 include_directories(include ${catkin_INCLUDE_DIRS})
 
 # ROS-free C++ servo core (KDL + ViSP) and its gtests.
-include(cmake/servo_core.cmake OPTIONAL)
+include(cmake/servo_core.cmake)
 
 # Executables that rosrun/roslaunch start (thin wrappers around vs_grasping.nodes / .bench).
 catkin_install_python(PROGRAMS

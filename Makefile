@@ -6,7 +6,11 @@
 SHELL := /bin/bash
 ROOT := $(abspath $(dir $(lastword $(MAKEFILE_LIST))))
 VENV := $(ROOT)/.venv
+# Catkin workspace: a hidden source space (.ws/src/vs_grasping -> this folder; roslaunch's
+# file search skips hidden folders, so it never loops through the link) and build + devel spaces
+# under build/ (rosrun ignores executables below <package>/build/, so it finds each one once).
 WS := $(ROOT)/.ws
+BUILD := $(ROOT)/build
 STAMPS := $(ROOT)/.build
 OUT ?= $(ROOT)/out
 JOBS ?= 2
@@ -46,30 +50,31 @@ $(STAMPS)/venv.stamp: $(ROOT)/requirements.txt $(STAMPS)/apt.stamp
 build: setup
 	@mkdir -p $(WS)/src
 	@ln -sfn $(ROOT) $(WS)/src/vs_grasping
-	@export PATH=$(VENV)/bin:$$PATH && cd $(WS) && catkin_make -j$(JOBS) \
-	  -DCMAKE_BUILD_TYPE=Release -DCATKIN_ENABLE_TESTING=ON -DPYTHON_EXECUTABLE=$(PY) \
+	@export PATH=$(VENV)/bin:$$PATH && cd $(WS) && catkin_make -j$(JOBS) --build $(BUILD)/catkin \
+	  -DCATKIN_DEVEL_PREFIX=$(BUILD)/devel -DCMAKE_BUILD_TYPE=Release -DCATKIN_ENABLE_TESTING=ON -DPYTHON_EXECUTABLE=$(PY) \
 	  > $(STAMPS)/catkin_make.log 2>&1 || { tail -n 60 $(STAMPS)/catkin_make.log; echo "catkin_make failed (full log: $(STAMPS)/catkin_make.log)"; exit 1; }
 	@echo "== built ($(WS))"
 
 # The main job: the simulated robot, headless, through a scripted motion; saves a head image.
 demo: build
-	@mkdir -p $(OUT)
-	$(IN_ENV) export ROS_MASTER_URI=http://localhost:$(DEMO_PORT) && \
+	@mkdir -p $(OUT) && rm -f $(OUT)/demo_result.json
+	@$(IN_ENV) export ROS_MASTER_URI=http://localhost:$(DEMO_PORT) && \
 	  roslaunch -p $(DEMO_PORT) vs_grasping demo.launch out_dir:=$(OUT)
+	@python3 -c "import json,sys; r=json.load(open('$(OUT)/demo_result.json')); print('== demo', 'succeeded' if r['success'] else 'FAILED', r); sys.exit(0 if r['success'] else 1)"
 
 # Every test: pytest (ROS-free cores), then gtest + rostest through catkin; one summary line.
 test: build
-	@rm -rf $(WS)/build/test_results $(STAMPS)/pytest.xml
+	@rm -rf $(BUILD)/catkin/test_results $(STAMPS)/pytest.xml
 	@set +e; \
 	  $(IN_ENV) cd $(ROOT) && python3 -m pytest -q test --junitxml=$(STAMPS)/pytest.xml; \
 	  py_rc=$$?; \
-	  $(IN_ENV) cd $(WS) && catkin_make -j$(JOBS) run_tests > $(STAMPS)/run_tests.log 2>&1; \
-	  $(IN_ENV) python3 $(ROOT)/test/summarize_results.py $(STAMPS)/pytest.xml $(WS)/build/test_results; \
+	  $(IN_ENV) cd $(WS) && catkin_make -j$(JOBS) --build $(BUILD)/catkin run_tests > $(STAMPS)/run_tests.log 2>&1; \
+	  $(IN_ENV) python3 $(ROOT)/test/summarize_results.py $(STAMPS)/pytest.xml $(BUILD)/catkin/test_results; \
 	  sum_rc=$$?; \
 	  [ $$py_rc -eq 0 ] && [ $$sum_rc -eq 0 ]
 
 clean:
-	rm -rf $(WS)/build $(WS)/devel $(STAMPS)/catkin_make.log
+	rm -rf $(BUILD) $(STAMPS)/catkin_make.log
 
 distclean:
-	rm -rf $(WS) $(VENV) $(STAMPS) $(OUT)
+	rm -rf $(WS) $(BUILD) $(VENV) $(STAMPS) $(OUT)

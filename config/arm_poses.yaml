@@ -1,7 +1,9 @@
 # Named arm poses for go_to_pose(name): joint positions j2s6s300_joint_1..6 in rad
 # (limits: j2 47..313 deg, j3 19..341 deg, j5 30..330 deg; j1, j4, j6 continuous).
+# The straight joint-space path between resting and ready stays >= 5 cm from the body and the
+# table (checked by test/test_sim.py).
 poses:
-  # Folded beside the torso: upper arm up, forearm down, hand at ~0.65 m by the arm root.
-  resting: [4.47, 1.47, 5.60, 2.28, 3.73, 4.33]
-  # Forearm level towards the table, hand ~0.2 m above the table's near edge.
-  ready: [2.82, 4.72, 0.53, 3.83, 2.71, 1.84]
+  # Folded beside the torso: upper arm up, forearm down, hand at ~(0.07, -0.33, 0.65) m in base_link.
+  resting: [5.05, 1.54, 5.69, 0.19, 2.23, 2.82]
+  # Elbow up, hand ~(0.31, -0.31, 0.93) m in front of the arm, pointing forward 0.2 rad down.
+  ready: [4.62, 1.96, 5.63, 1.32, 1.71, 4.21]

@@ -22,15 +22,19 @@ class StampRecorder:
     def __init__(self, topic, msg_type):
         self.stamps = []
         self.last = None
-        self.sub = rospy.Subscriber(topic, msg_type, self._cb, queue_size=50)
+        self.sub = rospy.Subscriber(topic, msg_type, self._cb, queue_size=200)
 
     def _cb(self, msg):
         self.last = msg
         self.stamps.append(msg.clock.to_sec() if isinstance(msg, Clock) else msg.header.stamp.to_sec())
 
     def rate(self):
+        """Mean rate in sim time over the recording."""
         s = np.array(self.stamps)
         return (len(s) - 1) / (s[-1] - s[0])
+
+    def stop(self):
+        self.sub.unregister()
 
 
 class TestSimBridge(unittest.TestCase):
@@ -41,13 +45,18 @@ class TestSimBridge(unittest.TestCase):
         cls.arm = KinovaManipulation(speed_fraction=1.0)
 
     def test_1_rates_in_sim_time(self):
+        # Small messages first, alone: deserialising images in this process would make it drop some.
         rec = {name: StampRecorder(topic, t) for name, topic, t in (
-            ("clock", "/clock", Clock), ("joints", "/joint_states", JointState),
-            ("rgb", "camera/rgb/image_raw", Image), ("depth", "camera/depth_registered/image_raw", Image),
-            ("info", "camera/rgb/camera_info", CameraInfo))}
-        rospy.sleep(3.0)   # sim time
-        self.assertGreater(rec["clock"].rate(), 100.0)
+            ("clock", "/clock", Clock), ("joints", "/joint_states", JointState))}
+        rospy.sleep(2.0)   # sim time
+        for r in rec.values():
+            r.stop()
+        self.assertAlmostEqual(rec["clock"].rate(), 240.0, delta=10.0)   # one per physics step
         self.assertAlmostEqual(rec["joints"].rate(), 100.0, delta=5.0)
+        rec.update({name: StampRecorder(topic, t) for name, topic, t in (
+            ("rgb", "camera/rgb/image_raw", Image), ("depth", "camera/depth_registered/image_raw", Image),
+            ("info", "camera/rgb/camera_info", CameraInfo))})
+        rospy.sleep(3.0)
         for name in ("rgb", "depth", "info"):
             self.assertAlmostEqual(rec[name].rate(), 15.0, delta=1.0, msg=name)
         rgb, depth = rec["rgb"].last, rec["depth"].last

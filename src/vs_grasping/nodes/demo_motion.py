@@ -3,8 +3,9 @@
 Spawns a water bottle, moves the arm through named poses, opens and closes the fingers, sweeps the
 head, saves the head camera's image and prints a summary. Exits non-zero if any step fails.
 
-Parameters: ~out_dir (str): where `head_camera.png` is written.
+Parameters: ~out_dir (str): where `head_camera.png` and `demo_result.json` are written.
 """
+import json
 import os
 import sys
 import time
@@ -63,7 +64,12 @@ def main():
     path = os.path.join(out_dir, "head_camera.png")
     cv2.imwrite(path, cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
     rospy.loginfo("demo: head camera image saved to %s", path)
+    summary = {"success": failures == 0, "steps_ok": len(steps) - failures, "steps": len(steps),
+               "sim_time_s": rospy.get_time(), "wall_time_s": time.monotonic() - wall0,
+               "image": path}
+    with open(os.path.join(out_dir, "demo_result.json"), "w") as f:
+        json.dump(summary, f, indent=1)
     print("demo: %d of %d steps ok, %.1f s sim, %.1f s wall; image %s"
-          % (len(steps) - failures, len(steps), rospy.get_time(), time.monotonic() - wall0, path))
+          % (summary["steps_ok"], len(steps), summary["sim_time_s"], summary["wall_time_s"], path))
     rospy.signal_shutdown("demo finished")
     sys.exit(1 if failures else 0)

@@ -16,6 +16,7 @@ Parameters (private, read once):
   ~depth_noise (bool, false)         structured-light depth noise
   ~initial_pose (str, resting)       named arm pose at start
 """
+import queue
 import threading
 import time
 from dataclasses import dataclass
@@ -89,6 +90,7 @@ class PyBulletBridge:
         rospy.loginfo("pybullet_bridge: renderer %s, camera %dx%d at %.0f Hz", self.sim.renderer_name,
                       params.camera_width, params.camera_height, params.camera_rate)
         self.lock = threading.RLock()
+        self._jobs = queue.Queue()
         self.clock_pub = rospy.Publisher("/clock", Clock, queue_size=10)
         self.js_pub = rospy.Publisher("/joint_states", JointState, queue_size=10)
         self.rgb_pub = rospy.Publisher("camera/rgb/image_raw", Image, queue_size=2)
@@ -126,6 +128,29 @@ class PyBulletBridge:
     def _sim_time(self):
         with self.lock:
             return self.sim.time
+
+    def _in_sim_thread(self, fn):
+        """Run fn() in the main loop's thread and return its result (or raise its exception).
+        Creating or removing bodies must happen there: the EGL renderer's OpenGL context belongs
+        to that thread, and bodies made from another thread are never drawn."""
+        job = {"fn": fn, "done": threading.Event()}
+        self._jobs.put(job)
+        while not job["done"].wait(0.1):
+            if rospy.is_shutdown():
+                raise RuntimeError("shutting down")
+        if "error" in job:
+            raise job["error"]
+        return job["result"]
+
+    def _run_jobs(self):
+        while not self._jobs.empty():
+            job = self._jobs.get()
+            try:
+                with self.lock:
+                    job["result"] = job["fn"]()
+            except Exception as e:   # handed back to the caller's thread
+                job["error"] = e
+            job["done"].set()
 
     def _wait_sim(self, seconds):
         """Sleep `seconds` of sim time (the main loop advances it)."""
@@ -266,14 +291,14 @@ class PyBulletBridge:
         name = req.arm_pose or "resting"
         if name not in self.poses:
             return ResetSimResponse(status(SimStatus.INVALID_REQUEST, "unknown pose '%s'" % name))
-        with self.lock:
-            self.sim.reset(self.poses[name], remove_objects=req.remove_objects)
+        self._in_sim_thread(lambda: self.sim.reset(self.poses[name],
+                                                   remove_objects=req.remove_objects))
         return ResetSimResponse(status(SimStatus.SUCCESS, "reset to '%s'" % name))
 
     def _on_spawn(self, req):
         try:
-            with self.lock:
-                name = self.sim.spawn_object(req.object_id, req.x, req.y, req.yaw, req.name or None)
+            name = self._in_sim_thread(lambda: self.sim.spawn_object(
+                req.object_id, req.x, req.y, req.yaw, req.name or None))
         except KeyError as e:
             return SpawnObjectResponse(status(SimStatus.UNKNOWN_OBJECT, str(e).strip("'\"")), "")
         except ValueError as e:
@@ -321,6 +346,7 @@ class PyBulletBridge:
         next_js = next_cam = 0.0
         wall0, sim0 = time.monotonic(), self._sim_time()
         while not rospy.is_shutdown():
+            self._run_jobs()
             with self.lock:
                 self.sim.step()
                 now = self.sim.time

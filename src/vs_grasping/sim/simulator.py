@@ -9,12 +9,13 @@ the Kinova driver's watchdog), joint trajectories, finger positions (0 open .. 1
 limited), head pan (rad). Grasping is contact physics only: nothing attaches an object to the hand.
 No rospy here; the `pybullet_bridge` node is a thin adapter over this class.
 """
-import dataclasses
+import contextlib
 import logging
 import math
 import os
 import pkgutil
 import shutil
+import sys
 import tempfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
@@ -85,6 +86,20 @@ def pose_matrix(position, quaternion_xyzw):
     return m
 
 
+@contextlib.contextmanager
+def _c_stdout_to_stderr():
+    """PyBullet's C++ code prints warnings on stdout; keep stdout clean for JSON and pipes."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 def _load_egl(client):
     """Load PyBullet's EGL renderer plugin (hardware path, Mesa's llvmpipe on a CPU); -1 if absent."""
     loader = pkgutil.get_loader("eglRenderer")
@@ -103,12 +118,13 @@ class Simulator:
         self._rng = np.random.default_rng(self.config.seed)
         self._tmpdir = tempfile.TemporaryDirectory(prefix="vs_grasping_sim_")
         mode = pybullet.GUI if self.config.gui else pybullet.DIRECT
-        self.client = bullet_client.BulletClient(connection_mode=mode)
-        self._egl_plugin = -1
-        if not self.config.gui and self.config.renderer in ("auto", "egl"):
-            self._egl_plugin = _load_egl(self.client)
-            if self._egl_plugin < 0 and self.config.renderer == "egl":
-                raise RuntimeError("renderer 'egl' requested but PyBullet's EGL plugin did not load")
+        with _c_stdout_to_stderr():
+            self.client = bullet_client.BulletClient(connection_mode=mode)
+            self._egl_plugin = -1
+            if not self.config.gui and self.config.renderer in ("auto", "egl"):
+                self._egl_plugin = _load_egl(self.client)
+        if self._egl_plugin < 0 and self.config.renderer == "egl":
+            raise RuntimeError("renderer 'egl' requested but PyBullet's EGL plugin did not load")
         self._renderer = (pybullet.ER_BULLET_HARDWARE_OPENGL
                           if self._egl_plugin >= 0 or self.config.gui else pybullet.ER_TINY_RENDERER)
         self.client.setTimeStep(self.config.time_step)
@@ -136,8 +152,9 @@ class Simulator:
         floor_vis = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=[5, 5, 0.001],
                                         rgbaColor=[0.75, 0.75, 0.72, 1])
         self.bodies["floor"] = c.createMultiBody(0, plane, floor_vis, [0, 0, 0])
-        self.robot = c.loadURDF(urdf_path, [0, 0, 0], useFixedBase=True,
-                                flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
+        with _c_stdout_to_stderr():
+            self.robot = c.loadURDF(urdf_path, [0, 0, 0], useFixedBase=True,
+                                    flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
         self.bodies["robot"] = self.robot
         self.joint_index, self.link_index = {}, {}
         self._lower, self._upper, self._max_velocity, self._max_force = {}, {}, {}, {}
@@ -481,9 +498,10 @@ class Simulator:
         segmentation HxW int32 body ids or None). Depth is registered to the RGB image."""
         k = intrinsics or self.config.camera
         flags = 0 if segmentation else pybullet.ER_NO_SEGMENTATION_MASK
-        _, _, rgba, zbuf, seg = self.client.getCameraImage(
-            k.width, k.height, opengl_view(self.camera_pose()), k.opengl_projection(),
-            renderer=self._renderer, flags=flags, shadow=0)
+        with _c_stdout_to_stderr():
+            _, _, rgba, zbuf, seg = self.client.getCameraImage(
+                k.width, k.height, opengl_view(self.camera_pose()), k.opengl_projection(),
+                renderer=self._renderer, flags=flags, shadow=0)
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(k.height, k.width, 4)[:, :, :3]
         depth = k.depth_from_zbuffer(np.asarray(zbuf).reshape(k.height, k.width))
         if self.config.depth_noise:
@@ -498,9 +516,10 @@ class Simulator:
 
     def close(self):
         try:
-            if self._egl_plugin >= 0:
-                self.client.unloadPlugin(self._egl_plugin)
-            self.client.disconnect()
+            with _c_stdout_to_stderr():
+                if self._egl_plugin >= 0:
+                    self.client.unloadPlugin(self._egl_plugin)
+                self.client.disconnect()
         except pybullet.error:
             pass
         self._tmpdir.cleanup()

@@ -1,0 +1,106 @@
+# ROS-free servo core of vs_grasping: KDL chain + Jacobian, damped SVD pseudo-inverse, PBVS law
+# (ViSP), limits and termination logic, as the library vs_grasping_servo_core, and its gtests.
+#
+# Included from the package's CMakeLists.txt after catkin_package() and
+# include_directories(include ...). The library links no roscpp: only orocos-kdl, the
+# kdl_parser library itself (not kdl_parser_LIBRARIES, which carries urdf/rosconsole/roscpp),
+# urdfdom and the ViSP core/vs modules.
+#
+# Tests: test_servo_core (catkin_add_gtest). The URDFs it uses are generated at build time with
+# xacro from urdf/mbot_kinova.urdf.xacro into the build folder (true model + believed models with
+# an arm mount error); xacro is searched on PATH (the venv first, as in CI) and in .venv/bin.
+
+get_filename_component(VS_GRASPING_SERVO_ROOT "${CMAKE_CURRENT_LIST_DIR}/.." ABSOLUTE)
+
+find_package(Eigen3 REQUIRED)
+find_package(orocos_kdl REQUIRED)
+find_package(kdl_parser REQUIRED)
+find_package(urdfdom REQUIRED)
+find_package(VISP REQUIRED COMPONENTS visp_core visp_vs)
+set(VS_GRASPING_SERVO_VISP_INCLUDE_DIRS ${VISP_INCLUDE_DIRS})
+set(VS_GRASPING_SERVO_VISP_LIBRARIES ${VISP_LIBRARIES})
+
+find_library(VS_GRASPING_KDL_PARSER_LIBRARY NAMES kdl_parser
+  HINTS ${kdl_parser_LIBRARY_DIRS} ${kdl_parser_PREFIX}/lib)
+if(NOT VS_GRASPING_KDL_PARSER_LIBRARY)
+  message(FATAL_ERROR "servo_core: the kdl_parser library was not found (install libkdl-parser-dev)")
+endif()
+
+add_library(vs_grasping_servo_core
+  ${VS_GRASPING_SERVO_ROOT}/src/servo/core/arm_kinematics.cpp
+  ${VS_GRASPING_SERVO_ROOT}/src/servo/core/servo_core.cpp)
+set_target_properties(vs_grasping_servo_core PROPERTIES
+  CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON POSITION_INDEPENDENT_CODE ON)
+target_include_directories(vs_grasping_servo_core PUBLIC ${VS_GRASPING_SERVO_ROOT}/include)
+target_include_directories(vs_grasping_servo_core SYSTEM PUBLIC
+  ${EIGEN3_INCLUDE_DIRS} ${VS_GRASPING_SERVO_VISP_INCLUDE_DIRS})
+target_include_directories(vs_grasping_servo_core SYSTEM PRIVATE
+  ${orocos_kdl_INCLUDE_DIRS} ${kdl_parser_INCLUDE_DIRS} ${urdfdom_INCLUDE_DIRS})
+target_link_libraries(vs_grasping_servo_core
+  PUBLIC ${VS_GRASPING_SERVO_VISP_LIBRARIES}
+  PRIVATE ${orocos_kdl_LIBRARIES} ${VS_GRASPING_KDL_PARSER_LIBRARY} ${urdfdom_LIBRARIES})
+
+if(DEFINED CATKIN_PACKAGE_LIB_DESTINATION)
+  install(TARGETS vs_grasping_servo_core
+    ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
+    LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
+    RUNTIME DESTINATION ${CATKIN_GLOBAL_BIN_DESTINATION})
+endif()
+
+if(CATKIN_ENABLE_TESTING)
+  find_program(XACRO_EXECUTABLE xacro HINTS ${VS_GRASPING_SERVO_ROOT}/.venv/bin)
+  set(_vs_servo_xacro_cmd ${XACRO_EXECUTABLE})
+  if(NOT XACRO_EXECUTABLE AND PYTHON_EXECUTABLE)
+    # No xacro script on PATH: use the xacro module of catkin's Python, if it has one.
+    execute_process(COMMAND ${PYTHON_EXECUTABLE} -c "import xacro"
+      RESULT_VARIABLE _vs_servo_no_xacro OUTPUT_QUIET ERROR_QUIET)
+    if(_vs_servo_no_xacro EQUAL 0)
+      set(_vs_servo_xacro_cmd ${PYTHON_EXECUTABLE} -c "__import__('xacro').main()")
+    endif()
+  endif()
+  if(NOT _vs_servo_xacro_cmd)
+    message(FATAL_ERROR "servo_core: xacro not found (PATH, .venv/bin, python module): "
+      "cannot generate the URDFs of test_servo_core")
+  else()
+    set(VS_GRASPING_SERVO_TEST_URDF_DIR ${CMAKE_CURRENT_BINARY_DIR}/servo_test_urdf)
+    set(_vs_servo_xacro ${VS_GRASPING_SERVO_ROOT}/urdf/mbot_kinova.urdf.xacro)
+    set(_vs_servo_xacro_deps ${_vs_servo_xacro}
+      ${VS_GRASPING_SERVO_ROOT}/urdf/j2s6s300.xacro ${VS_GRASPING_SERVO_ROOT}/urdf/wrist_tags.xacro)
+    # name | xacro arguments (the simulated truth has no errors)
+    set(_vs_servo_urdfs
+      "mbot_kinova_true|"
+      "mbot_kinova_mount_8cm|arm_mount_error:=0 -0.08 0 0 0 0"
+      "mbot_kinova_mount_8cm_rot|arm_mount_error:=0.02 -0.07 0.03 0.05 -0.05 0.10")
+    set(_vs_servo_urdf_files)
+    foreach(_entry ${_vs_servo_urdfs})
+      string(REPLACE "|" ";" _parts "${_entry}")
+      list(GET _parts 0 _name)
+      list(LENGTH _parts _nparts)
+      set(_args)
+      if(_nparts GREATER 1)
+        list(GET _parts 1 _args)
+      endif()
+      set(_out ${VS_GRASPING_SERVO_TEST_URDF_DIR}/${_name}.urdf)
+      add_custom_command(OUTPUT ${_out}
+        COMMAND ${CMAKE_COMMAND} -E make_directory ${VS_GRASPING_SERVO_TEST_URDF_DIR}
+        COMMAND ${CMAKE_COMMAND} -E env ROS_PACKAGE_PATH=${VS_GRASPING_SERVO_ROOT}
+          ${_vs_servo_xacro_cmd} ${_vs_servo_xacro} ${_args} -o ${_out}
+        DEPENDS ${_vs_servo_xacro_deps}
+        COMMENT "xacro: servo test model ${_name}.urdf"
+        VERBATIM)
+      list(APPEND _vs_servo_urdf_files ${_out})
+    endforeach()
+    add_custom_target(vs_grasping_servo_test_urdf DEPENDS ${_vs_servo_urdf_files})
+
+    catkin_add_gtest(test_servo_core
+      ${VS_GRASPING_SERVO_ROOT}/test/servo/test_servo_core.cpp
+      ${VS_GRASPING_SERVO_ROOT}/test/servo/test_servo_loop.cpp)
+    if(TARGET test_servo_core)
+      set_target_properties(test_servo_core PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
+      target_link_libraries(test_servo_core vs_grasping_servo_core)
+      target_compile_definitions(test_servo_core PRIVATE
+        VS_GRASPING_TEST_URDF_DIR="${VS_GRASPING_SERVO_TEST_URDF_DIR}")
+      add_dependencies(test_servo_core vs_grasping_servo_test_urdf)
+    endif()
+  endif()
+endif()
