@@ -13,9 +13,10 @@ find_package(catkin REQUIRED COMPONENTS
 
 catkin_python_setup()
 
-add_message_files(FILES SimStatus.msg)
-add_service_files(FILES SpawnObject.srv ResetSim.srv GetGroundTruth.srv)
-add_action_files(FILES FollowJointTrajectory.action SetFingerPositions.action)
+# Every .msg, .srv and .action in msg/, srv/ and action/.
+add_message_files(DIRECTORY msg)
+add_service_files(DIRECTORY srv)
+add_action_files(DIRECTORY action)
 generate_messages(DEPENDENCIES std_msgs geometry_msgs sensor_msgs trajectory_msgs actionlib_msgs)
 
 catkin_package(
@@ -27,12 +28,16 @@ include_directories(include ${catkin_INCLUDE_DIRS})
 # ROS-free C++ servo core (KDL + ViSP) and its gtests.
 include(cmake/servo_core.cmake)
 
-# Executables that rosrun/roslaunch start (thin wrappers around vs_grasping.nodes / .bench).
-catkin_install_python(PROGRAMS
-  scripts/pybullet_bridge scripts/bench_sim scripts/demo_motion
+# Executables that rosrun/roslaunch start (thin wrappers around vs_grasping.nodes / .bench):
+# every file in scripts/.
+file(GLOB VS_GRASPING_SCRIPTS RELATIVE ${CMAKE_CURRENT_SOURCE_DIR} CONFIGURE_DEPENDS scripts/*)
+catkin_install_python(PROGRAMS ${VS_GRASPING_SCRIPTS}
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 
 if(CATKIN_ENABLE_TESTING)
   find_package(rostest REQUIRED)
-  add_rostest(test/sim_bridge.test)
+  file(GLOB VS_GRASPING_ROSTESTS RELATIVE ${CMAKE_CURRENT_SOURCE_DIR} CONFIGURE_DEPENDS test/*.test)
+  foreach(t ${VS_GRASPING_ROSTESTS})
+    add_rostest(${t})
+  endforeach()
 endif()
