@@ -11,6 +11,8 @@ VENV := $(ROOT)/.venv
 # under build/ (rosrun ignores executables below <package>/build/, so it finds each one once).
 WS := $(ROOT)/.ws
 BUILD := $(ROOT)/build
+# catkin_make resets the devel space to <ws>/devel unless told otherwise: always pass both.
+CATKIN_MAKE := catkin_make -j$(JOBS) --build $(BUILD)/catkin -DCATKIN_DEVEL_PREFIX=$(BUILD)/devel
 STAMPS := $(ROOT)/.build
 OUT ?= $(ROOT)/out
 JOBS ?= 2
@@ -50,8 +52,8 @@ $(STAMPS)/venv.stamp: $(ROOT)/requirements.txt $(STAMPS)/apt.stamp
 build: setup
 	@mkdir -p $(WS)/src
 	@ln -sfn $(ROOT) $(WS)/src/vs_grasping
-	@export PATH=$(VENV)/bin:$$PATH && cd $(WS) && catkin_make -j$(JOBS) --build $(BUILD)/catkin \
-	  -DCATKIN_DEVEL_PREFIX=$(BUILD)/devel -DCMAKE_BUILD_TYPE=Release -DCATKIN_ENABLE_TESTING=ON -DPYTHON_EXECUTABLE=$(PY) \
+	@rm -rf $(WS)/devel $(WS)/build   # strays from a bare catkin_make would shadow build/devel
+	@export PATH=$(VENV)/bin:$$PATH && cd $(WS) && $(CATKIN_MAKE) -DCMAKE_BUILD_TYPE=Release -DCATKIN_ENABLE_TESTING=ON -DPYTHON_EXECUTABLE=$(PY) \
 	  > $(STAMPS)/catkin_make.log 2>&1 || { tail -n 60 $(STAMPS)/catkin_make.log; echo "catkin_make failed (full log: $(STAMPS)/catkin_make.log)"; exit 1; }
 	@echo "== built ($(WS))"
 
@@ -68,7 +70,7 @@ test: build
 	@set +e; \
 	  $(IN_ENV) cd $(ROOT) && python3 -m pytest -q test --junitxml=$(STAMPS)/pytest.xml; \
 	  py_rc=$$?; \
-	  $(IN_ENV) cd $(WS) && catkin_make -j$(JOBS) --build $(BUILD)/catkin run_tests > $(STAMPS)/run_tests.log 2>&1; \
+	  $(IN_ENV) cd $(WS) && $(CATKIN_MAKE) run_tests > $(STAMPS)/run_tests.log 2>&1; \
 	  $(IN_ENV) python3 $(ROOT)/test/summarize_results.py $(STAMPS)/pytest.xml $(BUILD)/catkin/test_results; \
 	  sum_rc=$$?; \
 	  [ $$py_rc -eq 0 ] && [ $$sum_rc -eq 0 ]

@@ -46,9 +46,8 @@ class CameraIntrinsics:
     def depth_from_zbuffer(self, zbuffer):
         """Metric depth along the optical axis (m, float32) from OpenGL z-buffer values in [0, 1];
         out-of-range pixels become NaN (REP-118)."""
-        n, f = self.near, self.far
-        z = np.asarray(zbuffer, dtype=np.float64)
-        depth = (f * n / (f - (f - n) * z)).astype(np.float32)
+        n, f = np.float32(self.near), np.float32(self.far)
+        depth = (f * n) / (f - (f - n) * np.asarray(zbuffer, dtype=np.float32))
         depth[(depth < self.min_range) | (depth > self.max_range)] = np.nan
         return depth
 

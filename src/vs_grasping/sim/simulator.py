@@ -27,6 +27,7 @@ from pybullet_utils import bullet_client
 
 from vs_grasping.sim.camera import CameraIntrinsics, opengl_view
 from vs_grasping.sim.objects import OBJECTS, TableSpec
+from vs_grasping.sim.poses import load_named_poses
 from vs_grasping.sim.tag_textures import write_tag_textures
 from vs_grasping.sim.trajectory import JointTrajectory
 
@@ -133,6 +134,7 @@ class Simulator:
         self.bodies: Dict[str, int] = {}
         self._object_ids: Dict[str, str] = {}     # body name -> catalogue id
         self.time = 0.0
+        self._resting = load_named_poses()["resting"]
         self._build_world(urdf_xml)
         self.reset()
 
@@ -180,6 +182,8 @@ class Simulator:
         for link in range(-1, c.getNumJoints(self.robot)):
             c.changeDynamics(self.robot, link, lateralFriction=1.0, spinningFriction=0.002,
                              rollingFriction=0.0001)
+        for j in self.finger_idx:
+            c.changeDynamics(self.robot, j, maxJointVelocity=self.config.finger_speed)
         self._apply_tag_textures()
         self._build_table()
 
@@ -357,8 +361,7 @@ class Simulator:
             for name in list(self._object_ids):
                 self.remove_object(name)
         if arm_positions is None:
-            from vs_grasping.sim.poses import load_named_poses
-            arm_positions = load_named_poses()["resting"]
+            arm_positions = self._resting
         q = self._check_arm_positions(arm_positions)
         c = self.client
         for i, j in enumerate(self.arm_idx):
@@ -470,8 +473,6 @@ class Simulator:
         c.setJointMotorControlArray(self.robot, self.finger_idx, pybullet.POSITION_CONTROL,
                                     targetPositions=closure, forces=finger_forces,
                                     positionGains=[0.2] * 3)
-        for j, target in zip(self.finger_idx, closure):
-            c.changeDynamics(self.robot, j, maxJointVelocity=cfg.finger_speed)
         c.setJointMotorControlArray(self.robot, self.tip_idx, pybullet.POSITION_CONTROL,
                                     targetPositions=closure * cfg.finger_tip_ratio,
                                     forces=[f * 0.5 for f in finger_forces], positionGains=[0.2] * 3)
