@@ -37,11 +37,13 @@
   <exec_depend>message_runtime</exec_depend>
 
   <exec_depend>robot_state_publisher</exec_depend>
+  <exec_depend>rviz</exec_depend>
   <exec_depend>xacro</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>image_geometry</exec_depend>
   <exec_depend>python3-pykdl</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
