@@ -288,10 +288,9 @@ def test_ik_margin_and_limits(arm):
 def test_ik_unreachable_fails_fast(arm):
     far = np.eye(4)
     far[:3, 3] = [3.0, 0.0, 0.8]
-    t0 = time.perf_counter()
     res = arm.ik(far)
-    assert time.perf_counter() - t0 < 0.01
     assert not res.success and "unreachable" in res.message
+    assert res.restarts == 0          # refused by the reach bound, no search
     # inside the reach sphere but out of the arm's reach (1.05 m from the j1 axis, which points
     # along -y of base_link; the arm spans 0.985 m from the shoulder, 0.119 m along that axis):
     # the time budget stops the search

@@ -1,0 +1,60 @@
+# Scene map and pregrasp planning parameters (octomap_builder, pregrasp_planner).
+# Loaded into each node's private namespace by launch/planning.launch; read once at start-up and
+# validated (vs_grasping.planning.params). Units in the comments; angles in rad.
+octomap:
+  frame_id: base_link          # map frame
+  resolution: 0.015            # m, voxel edge
+  max_range: 2.5               # m, longest ray inserted
+  stride: 1                    # use every n-th pixel row and column (1 = all)
+  body_margin: 0.03            # m, inflation of the robot's link shapes for the self filter
+  bounds_min: [-0.5, -1.2, 0.0]   # m, map box in base_link
+  bounds_max: [1.6, 1.0, 1.6]     # m
+  prob_hit: 0.7                # OctoMap sensor model, probability of a hit
+  prob_miss: 0.4               # probability of a miss
+  integrate_every: 1           # integrate every n-th depth frame
+  marker_rate: 1.0             # Hz, occupied voxel MarkerArray (0 = only after each change)
+  tf_timeout: 0.2              # s, wait for the camera / link transforms of a frame
+  save_path: /tmp/vs_grasping_scene.bt   # default file of the save service
+
+collision:
+  margin: 0.01                 # m, clearance to voxels and the body beyond the conservative shapes
+  self_margin: 0.0             # m, clearance between arm links
+  edge_step: 0.02              # m, max motion of any arm point between checked configurations on an edge
+  edge_resolution: 0.02        # rad, max joint step between checked configurations if edge_step is 0
+
+pregrasp:
+  table_height: 0.74           # m, table top in base_link
+  height_threshold: 0.04       # m, object point above the table: > horizontal wrist, else angled
+  standoff: 0.08               # m, pregrasp distance from the object point along the approach
+  angled_pitch: 0.6            # rad, approach pitch (down) of the angled-wrist pregrasp
+  yaw_offsets: [0.0, 0.2, -0.2, 0.4, -0.4, 0.6, -0.6]     # rad, candidate yaw about the object
+  pitch_offsets: [0.0, 0.2, -0.2, 0.4]                    # rad, candidate wrist pitch offsets
+  roll_offsets: [0.0, 3.14159265, 0.35, -0.35, 3.49159265, 2.79159265, 0.7, -0.7]  # rad, wrist roll
+  limit_margin: 0.1            # rad, IK solutions this far inside the joint limits
+  ik_time_budget: 0.01         # s per IK call
+  head_pan_offset: -0.15       # rad, head turned this much right of the object (wrist in view)
+  min_tag_cos: 0.4             # cos of the largest tag-to-camera angle (0.4 = 66 deg)
+  fov_margin: 25.0             # px, tag and object point this far inside the image
+  half_depth:                  # m, default object half depth along the approach, per class
+    bottle: 0.0325
+    cup: 0.04
+    orange: 0.0375
+    default: 0.035
+  exclusion_radius: 0.13       # m, map sphere around the target ignored for planning
+
+planner:
+  timeout: 2.0                 # s, RRT-Connect
+  range: 1.0                   # rad, RRT-Connect step (longest tree edge)
+  continuous_slack: 1.5708     # rad, continuous joints bounded to [min(start, goal) - s, max + s]
+  simplify_steps: 10           # vertex-reduction and shortcut attempts (OMPL PathSimplifier)
+  smooth_steps: 2              # B-spline smoothing passes
+  speed_scale: 0.8             # fraction of the Kinova joint speed limits (36 / 48 deg/s)
+  accel_time: 0.5              # s, to reach full speed along the path
+  dense_step: 0.05             # rad, between timed trajectory points
+  attempts: 3                  # replans when the final edge check rejects a path
+  seed: 1                      # OMPL RNG seed
+
+execution:
+  goal_tolerance: 0.0175       # rad, max |q - q_goal| at the end (trajectory action)
+  arrival_tolerance: 0.03      # rad, max |q - q_pregrasp| from /joint_states after execution
+  ready_seed: true             # seed IK with the 'ready' pose of config/arm_poses.yaml

@@ -1,0 +1,24 @@
+<!--
+  Scene map and pregrasp planning: octomap_builder (registered depth + tf -> OctoMap, services
+  clear/get/save/exclude/enable, occupied voxel markers) and pregrasp_planner (pregrasp choice,
+  RRT-Connect against the map, execution through arm/follow_joint_trajectory). Needs a robot (the
+  simulator of sim.launch or the real one) publishing depth, camera_info, /joint_states and tf.
+  Parameters: config/planning.yaml (units in its comments).
+  Usage: roslaunch vs_grasping planning.launch [params:=my_planning.yaml]
+         rosservice call /pregrasp_planner/plan "{target: {header: {frame_id: base_link}, point: {x: 0.567, y: -0.1, z: 0.845}}, object_class: bottle, execute: true}"
+-->
+<launch>
+  <arg name="params" default="$(find vs_grasping)/config/planning.yaml" doc="YAML with the octomap, collision, pregrasp, planner and execution sections"/>
+  <arg name="octomap_service" default="/octomap_builder/get" doc="map service the planner fetches the OctoMap from"/>
+  <arg name="aim_head" default="true" doc="turn the head to the checked pan before moving the arm"/>
+
+  <node name="octomap_builder" pkg="vs_grasping" type="octomap_builder" output="screen">
+    <rosparam command="load" file="$(arg params)"/>
+  </node>
+
+  <node name="pregrasp_planner" pkg="vs_grasping" type="pregrasp_planner" output="screen">
+    <rosparam command="load" file="$(arg params)"/>
+    <param name="octomap_service" value="$(arg octomap_service)"/>
+    <param name="aim_head" value="$(arg aim_head)"/>
+  </node>
+</launch>

@@ -1,0 +1,312 @@
+"""ROS-free joint-space motion planning: OMPL RRT-Connect, path shortcutting, time parametrisation.
+
+Joint values in rad, ordered j2s6s300_joint_1..6; times in s; velocities rad/s.
+
+State space: OMPL RealVectorStateSpace(6). Revolute joints keep their URDF limits. Continuous
+joints (j1, j4, j6) are bounded to [min(start, goal) - continuous_slack,
+max(start, goal) + continuous_slack] (default slack pi/2), within the kinematics' nominal
++/-2 pi: the arm never winds up a continuous joint by more than needed. The goal's continuous
+joints are first moved by whole turns to the turn nearest the start (same pose).
+
+Validity: `ArmCollisionChecker.is_valid` for states, and a custom OMPL MotionValidator that checks
+an edge in one vectorised call (configurations so close that no point of the arm moves more than
+the checker's `edge_step`, 2 cm, between them; see ArmCollisionChecker.edge_configs).
+After RRT-Connect: OMPL's PathSimplifier with bounded steps (reduce vertices, partial shortcuts,
+B-spline smoothing; every change is validated by the same motion validator), then a final check
+of every edge of the result and of the sampled timed trajectory; a path that fails it is
+rejected (never executed).
+
+Timing: the path is densified (<= `dense_step` rad per segment) and timed with a trapezoidal
+profile along its length so that no joint exceeds speed_scale x the Kinova limits (36 deg/s
+j1-j3, 48 deg/s j4-j6, from the URDF) and the path parameter accelerates in `accel_time` s; the
+interpolated (cubic Hermite) velocity is sampled and time stretched where it would peak above a
+limit.
+"""
+import logging
+import math
+import time
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from vs_grasping.sim.trajectory import JointTrajectory
+
+SUCCESS = 0
+PLANNING_FAILED = -4
+_SEEDED = False
+
+
+@dataclass
+class PlannerConfig:
+    """timeout: s for RRT-Connect. range: RRT-Connect step, rad (0 = OMPL's default).
+    continuous_slack: rad (see module doc). simplify_steps: vertex-reduction / shortcut attempts.
+    smooth_steps: B-spline smoothing passes.
+    speed_scale: fraction of the
+    joint speed limits. accel_time: s to reach full speed. dense_step: rad between timed points.
+    attempts: RRT-Connect runs if the final check rejects a path. seed: OMPL RNG seed."""
+    timeout: float = 2.0
+    range: float = 1.0
+    continuous_slack: float = math.pi / 2
+    simplify_steps: int = 10
+    smooth_steps: int = 2
+    speed_scale: float = 0.8
+    accel_time: float = 0.5
+    dense_step: float = 0.05
+    attempts: int = 3
+    seed: int = 1
+
+    def validate(self):
+        if not 0.01 <= self.timeout <= 60.0:
+            raise ValueError("planner timeout must be in [0.01, 60] s, got %r" % self.timeout)
+        if not 0.0 <= self.range <= 3.0:
+            raise ValueError("planner range must be in [0, 3] rad")
+        if not 0.0 <= self.continuous_slack <= 2 * math.pi:
+            raise ValueError("continuous_slack must be in [0, 2 pi] rad")
+        if not 0.05 <= self.speed_scale <= 1.0:
+            raise ValueError("speed_scale must be in [0.05, 1]")
+        if not 0.0 < self.accel_time <= 5.0:
+            raise ValueError("accel_time must be in (0, 5] s")
+        if not 0.005 <= self.dense_step <= 0.5:
+            raise ValueError("dense_step must be in [0.005, 0.5] rad")
+        if not (0 <= self.simplify_steps <= 1000 and 0 <= self.smooth_steps <= 20):
+            raise ValueError("simplify_steps must be in [0, 1000], smooth_steps in [0, 20]")
+        if not 1 <= self.attempts <= 20:
+            raise ValueError("attempts must be in [1, 20]")
+        return self
+
+
+@dataclass
+class PlanResult:
+    """code SUCCESS or PLANNING_FAILED; message says why. path: (K, 6) waypoints (rad);
+    trajectory: the timed JointTrajectory; planning_time: s of RRT-Connect; total_time: s of
+    everything; checks: configurations collision-checked."""
+    code: int
+    message: str
+    path: Optional[np.ndarray] = None
+    trajectory: Optional[JointTrajectory] = None
+    planning_time: float = 0.0
+    total_time: float = 0.0
+    checks: int = 0
+
+    @property
+    def success(self):
+        return self.code == SUCCESS
+
+
+def time_path(path, max_velocity, accel_time=0.5, dense_step=0.05):
+    """JointTrajectory through the (K, n) waypoints, trapezoidal along the path, no joint above
+    max_velocity (rad/s). Zero velocity at both ends."""
+    path = np.asarray(path, float)
+    dense = [path[0]]
+    for a, b in zip(path[:-1], path[1:]):
+        n = max(1, int(math.ceil(np.max(np.abs(b - a)) / dense_step)))
+        for s in np.linspace(0, 1, n + 1)[1:]:
+            dense.append(a + s * (b - a))
+    dense = np.array(dense)
+    if len(dense) < 2:
+        return JointTrajectory([0.0, 0.5], [path[0], path[0]])
+    vmax = np.asarray(max_velocity, float)
+    # Path parameter u in "seconds at full speed": du = time needed per segment at vmax.
+    du = np.max(np.abs(np.diff(dense, axis=0)) / vmax, axis=1)
+    u = np.concatenate([[0.0], np.cumsum(du)])
+    total = u[-1]
+    # Trapezoid: speed (du/dt) ramps 0 -> 1 over accel_time; a = 1 / accel_time.
+    acc = 1.0 / accel_time
+    u_ramp = 0.5 * acc * accel_time ** 2
+    if 2 * u_ramp > total:                      # triangle profile
+        t_peak = math.sqrt(total / acc)
+        t_total = 2 * t_peak
+
+        def t_of(x):
+            return np.where(x <= total / 2, np.sqrt(2 * x / acc),
+                            t_total - np.sqrt(np.maximum(2 * (total - x) / acc, 0.0)))
+
+        def speed(x):
+            return np.minimum(np.sqrt(2 * acc * x), np.sqrt(2 * acc * np.maximum(total - x, 0)))
+    else:
+        t_total = total + accel_time
+
+        def t_of(x):
+            return np.where(x < u_ramp, np.sqrt(2 * x / acc),
+                            np.where(x <= total - u_ramp, accel_time + (x - u_ramp),
+                                     t_total - np.sqrt(np.maximum(2 * (total - x) / acc, 0.0))))
+
+        def speed(x):
+            return np.minimum(1.0, np.minimum(np.sqrt(2 * acc * x),
+                                              np.sqrt(2 * acc * np.maximum(total - x, 0))))
+    times = t_of(u)
+    times = np.maximum.accumulate(times)
+    for i in range(1, len(times)):              # strictly increasing
+        if times[i] <= times[i - 1]:
+            times[i] = times[i - 1] + 1e-4
+    # Velocity: dq/du (central differences) x du/dt.
+    dq_du = np.zeros_like(dense)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        if len(dense) > 2:
+            dq_du[1:-1] = (dense[2:] - dense[:-2]) / np.maximum(u[2:] - u[:-2], 1e-9)[:, None]
+    vel = dq_du * speed(u)[:, None]
+    vel[0] = vel[-1] = 0.0
+    vel = np.clip(vel, -vmax, vmax)
+    traj = JointTrajectory(times, dense, vel)
+    # The cubic Hermite pieces can peak above their end velocities at corners: sample them and
+    # stretch time uniformly if any joint would exceed its limit.
+    peak = 0.0
+    for t in np.linspace(0.0, traj.duration, 8 * len(times)):
+        peak = max(peak, float(np.max(np.abs(traj.sample(t)[1]) / vmax)))
+    if peak > 1.0:
+        f = peak * 1.001
+        traj = JointTrajectory(times * f, dense, vel / f)
+    return traj
+
+
+class JointSpacePlanner:
+    """RRT-Connect (OMPL) for the arm in joint space.
+
+    kinematics: ArmKinematics of the arm (limits, continuous mask, speed limits).
+    checker: ArmCollisionChecker (its current obstacles are used). config: PlannerConfig.
+    """
+
+    def __init__(self, kinematics, checker, config=None, logger=None):
+        import ompl.util as ou
+        self.config = (config or PlannerConfig()).validate()
+        self.log = logger or logging.getLogger(__name__)
+        self.kin = kinematics
+        self.checker = checker
+        global _SEEDED
+        ou.setLogLevel(ou.LogLevel.LOG_WARN)
+        if not _SEEDED and hasattr(ou, "RNG"):
+            ou.RNG.setSeed(self.config.seed)   # OMPL seeds once per process
+            _SEEDED = True
+
+    def _bounds(self, q0, q1):
+        cfg = self.config
+        lo = self.kin.lower.copy()
+        hi = self.kin.upper.copy()
+        cont = self.kin.continuous
+        lo[cont] = np.maximum(lo[cont], np.minimum(q0, q1)[cont] - cfg.continuous_slack)
+        hi[cont] = np.minimum(hi[cont], np.maximum(q0, q1)[cont] + cfg.continuous_slack)
+        return lo, hi
+
+    def unwrap_goal(self, q_start, q_goal):
+        """q_goal with continuous joints moved by whole turns to the turn nearest q_start."""
+        q = np.array(q_goal, float)
+        cont = self.kin.continuous
+        q[cont] = q[cont] + 2 * math.pi * np.round((q_start[cont] - q[cont]) / (2 * math.pi))
+        # stay within the nominal range
+        for i in np.nonzero(cont)[0]:
+            while q[i] > self.kin.upper[i]:
+                q[i] -= 2 * math.pi
+            while q[i] < self.kin.lower[i]:
+                q[i] += 2 * math.pi
+        return q
+
+    def plan(self, q_start, q_goal, timeout=None):
+        """Plan q_start -> q_goal (rad). Returns a PlanResult (never raises for infeasible
+        problems)."""
+        import ompl.base as ob
+        import ompl.geometric as og
+        cfg = self.config
+        t_begin = time.perf_counter()
+        checks0 = self.checker.n_checks
+        q_start = np.asarray(q_start, float)
+        q_goal = self.unwrap_goal(q_start, q_goal)
+        n = len(q_start)
+
+        def fail(msg, t_plan=0.0):
+            return PlanResult(PLANNING_FAILED, msg, planning_time=t_plan,
+                              total_time=time.perf_counter() - t_begin,
+                              checks=self.checker.n_checks - checks0)
+
+        if not self.kin.within_limits(q_goal):
+            return fail("goal outside the joint limits")
+        if not self.checker.is_valid(q_start):
+            return fail("start configuration is in collision")
+        if not self.checker.is_valid(q_goal):
+            return fail("goal configuration is in collision")
+        if self.checker.edge_valid(q_start, q_goal):
+            path = np.array([q_start, q_goal])
+            return self._finish(path, 0.0, t_begin, checks0, "direct joint-space line is free")
+
+        lo, hi = self._bounds(q_start, q_goal)
+        if np.any(q_start < lo - 1e-9) or np.any(q_start > hi + 1e-9):
+            return fail("start configuration outside the joint limits")
+        space = ob.RealVectorStateSpace(n)
+        bounds = ob.RealVectorBounds(n)
+        for i in range(n):
+            bounds.setLow(i, float(lo[i]))
+            bounds.setHigh(i, float(hi[i]))
+        space.setBounds(bounds)
+        ss = og.SimpleSetup(space)
+        si = ss.getSpaceInformation()
+        checker = self.checker
+
+        def state_valid(s):
+            return checker.is_valid(np.array([s[i] for i in range(n)]))
+
+        class EdgeValidator(ob.MotionValidator):
+            def checkMotion(self, s1, s2, *args):
+                a = np.array([s1[i] for i in range(n)])
+                b = np.array([s2[i] for i in range(n)])
+                return checker.edge_valid(a, b)
+
+        ss.setStateValidityChecker(state_valid)
+        validator = EdgeValidator(si)
+        si.setMotionValidator(validator)
+        si.setStateValidityCheckingResolution(0.01)   # unused: EdgeValidator checks edges
+        start, goal = space.allocState(), space.allocState()
+        for i in range(n):
+            start[i], goal[i] = float(q_start[i]), float(q_goal[i])
+        ss.setStartAndGoalStates(start, goal)
+        planner = og.RRTConnect(si)
+        if cfg.range > 0:
+            planner.setRange(cfg.range)
+        ss.setPlanner(planner)
+        t_plan = 0.0
+        timeout = cfg.timeout if timeout is None else timeout
+        for attempt in range(cfg.attempts):
+            remaining = timeout - t_plan
+            if remaining <= 0:
+                break
+            t0 = time.perf_counter()
+            status = ss.solve(remaining)
+            t_plan += time.perf_counter() - t0
+            if not ss.haveExactSolutionPath():
+                return fail("RRT-Connect found no path within %.2f s (%s)" % (timeout, status),
+                            t_plan)
+            t0 = time.perf_counter()
+            path_g = ss.getSolutionPath()
+            # Bounded simplification (OMPL's simplifySolution overruns its time budget with a
+            # Python motion validator): reduce vertices, shortcut, B-spline smoothing; every
+            # change is validated by the edge validator.
+            simplifier = og.PathSimplifier(si)
+            simplifier.reduceVertices(path_g, cfg.simplify_steps, 0, 0.33)
+            simplifier.partialShortcutPath(path_g, cfg.simplify_steps, 0, 0.33, 0.005)
+            simplifier.reduceVertices(path_g, cfg.simplify_steps, 0, 0.33)
+            simplifier.smoothBSpline(path_g, cfg.smooth_steps)
+            self.last_simplify_time = time.perf_counter() - t0
+            path = np.array([[path_g.getState(k)[i] for i in range(n)]
+                             for k in range(path_g.getStateCount())])
+            if checker.path_valid(path):
+                return self._finish(path, t_plan, t_begin, checks0,
+                                    "RRT-Connect path, %d waypoints after simplification"
+                                    % len(path))
+            self.log.warning("planned path failed the final edge check; replanning")
+            ss.clear()
+        return fail("no path passed the final collision check after %d attempts" % cfg.attempts,
+                    t_plan)
+
+    def _finish(self, path, t_plan, t_begin, checks0, message):
+        cfg = self.config
+        traj = time_path(path, self.kin.max_velocity * cfg.speed_scale, cfg.accel_time,
+                         cfg.dense_step)
+        # The timed points lie on the checked path; the cubic pieces between them may cut corners
+        # by a hair: check the trajectory sampled at 4 x the point density too.
+        samples = np.array([traj.sample(t)[0] for t in
+                            np.linspace(0.0, traj.duration, 4 * len(traj.times))])
+        if not np.all(self.checker.valid_batch(samples)):
+            return PlanResult(PLANNING_FAILED, "timed trajectory left the checked path",
+                              path=path, planning_time=t_plan)
+        return PlanResult(SUCCESS, message, path=path, trajectory=traj, planning_time=t_plan,
+                          total_time=time.perf_counter() - t_begin,
+                          checks=self.checker.n_checks - checks0)

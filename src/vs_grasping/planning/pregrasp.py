@@ -1,0 +1,323 @@
+"""ROS-free pregrasp choice: the reference rule plus scored candidates around it.
+
+Frames and units: base_link, m, rad. The object point g is the measured surface point of the
+target (what the perception gives: the visible surface at the object's centre height), in
+base_link. The hand pose is the pose of `hand_tool` (z = approach direction, x = the closing
+fingers' axis for roll 0), as `ArmKinematics(tip="hand_tool")` solves it.
+
+Approach direction of a candidate (yaw psi about the vertical from base_link +x, pitch theta down
+from the horizontal):  a = (cos(theta) cos(psi), cos(theta) sin(psi), -sin(theta)).
+Hand axes: z = a; x0 = normalise(up x a) (horizontal), y0 = z x x0; roll phi about z turns
+x = cos(phi) x0 + sin(phi) y0. Roll 0 is the reference's horizontal grasp (fingers close
+horizontally); roll pi closes along the same axis with the thumb on the other side.
+Pregrasp position = g - standoff * a; final grasp position = g + half_depth * a (the servo's
+goal: the object centred between the fingers).
+
+Reference rule (thesis sec. 5.4): object point height above the table > height_threshold (4 cm)
+-> horizontal wrist (psi 0, theta 0), else the raised angled wrist (psi 0, theta angled_pitch);
+standoff 8 cm along the approach.
+
+Candidates: the reference plus every combination of yaw_offsets, pitch_offsets and
+roll_offsets. Each has a deviation from the reference (sum of |offset| / step over the three
+offsets; a roll of pi counts as 0). Candidates are evaluated by increasing deviation; the first
+deviation level with a qualifying candidate wins, and within it the best score (tag facing
+cosine + 0.5 x normalised joint-limit clearance). A candidate qualifies when
+  (a) IK reaches the pregrasp and the final grasp (and `path_checks` points between them, each
+      reached from the previous one within `max_joint_step`) within `limit_margin` of the joint
+      limits,
+  (b) at least one wrist tag faces the camera (cos of the angle between its z axis and the
+      direction to the camera >= min_tag_cos) and projects inside the image with `fov_margin`
+      px to spare, with the head aimed as the pipeline aims it (`head_pan_for`), and the object
+      point is in the image too,
+  (c) the pregrasp configuration is collision-free (an ArmCollisionChecker holding the map with
+      the target's neighbourhood excluded).
+Head aim: pan = atan2 of the object point seen from the pan axis + head_pan_offset (default
+-0.15 rad: the head turns slightly to the right of the object, towards the arm that comes from
+the robot's right, so the wrist stays in view), clipped to the pan limits.
+"""
+import logging
+import math
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
+
+import numpy as np
+
+from vs_grasping.planning.collision import WRIST_LINK, fixed_transform
+from vs_grasping.planning.kinematics import ArmKinematics
+
+TAG_LINKS = ("wrist_tag_0", "wrist_tag_1", "wrist_tag_2")
+
+SUCCESS = 0
+NO_PREGRASP = -3
+
+
+@dataclass
+class PregraspConfig:
+    """Settings of the pregrasp choice (units in the names' docs; see module docstring)."""
+    table_height: float = 0.74          # m, table top above base_link
+    height_threshold: float = 0.04      # m, object point height above the table: > horizontal
+    standoff: float = 0.08              # m, pregrasp distance from the object point along a
+    angled_pitch: float = 0.6           # rad, approach pitch (down) of the angled-wrist pregrasp
+    yaw_offsets: Sequence[float] = (0.0, 0.2, -0.2, 0.4, -0.4, 0.6, -0.6)   # rad
+    pitch_offsets: Sequence[float] = (0.0, 0.2, -0.2, 0.4)                  # rad
+    roll_offsets: Sequence[float] = (0.0, math.pi, 0.35, -0.35, math.pi + 0.35,
+                                     math.pi - 0.35, 0.7, -0.7)              # rad
+    yaw_step: float = 0.2               # rad per deviation unit
+    pitch_step: float = 0.2             # rad per deviation unit
+    roll_step: float = 0.35             # rad per deviation unit
+    max_pitch: float = 1.2              # rad, steepest approach allowed
+    limit_margin: float = 0.1           # rad, IK solutions this far inside the joint limits
+    ik_time_budget: float = 0.01        # s per IK call
+    path_checks: int = 3                # IK points between pregrasp and grasp
+    max_joint_step: float = 0.6         # rad, largest joint change between those points
+    head_pan_offset: float = -0.15      # rad, added to the pan that centres the object
+    min_tag_cos: float = 0.4            # cos of the largest tag-to-camera angle (66 deg)
+    fov_margin: float = 25.0            # px, tag and object point this far inside the image
+    min_tag_distance: float = 0.3       # m, closest a tag may be to the camera
+    seed: int = 0                       # IK restart seed (deterministic)
+
+    def validate(self):
+        if not 0.0 < self.standoff <= 0.3:
+            raise ValueError("standoff must be in (0, 0.3] m, got %r" % self.standoff)
+        if not 0.0 <= self.height_threshold <= 0.3:
+            raise ValueError("height_threshold must be in [0, 0.3] m")
+        if not 0.0 < self.angled_pitch < 1.5:
+            raise ValueError("angled_pitch must be in (0, 1.5) rad")
+        if not 0.0 <= self.limit_margin <= 0.5:
+            raise ValueError("limit_margin must be in [0, 0.5] rad")
+        if not -1.0 <= self.head_pan_offset <= 1.0:
+            raise ValueError("head_pan_offset must be in [-1, 1] rad")
+        if not -1.0 <= self.min_tag_cos < 1.0:
+            raise ValueError("min_tag_cos must be in [-1, 1)")
+        if not (self.yaw_offsets and self.pitch_offsets and self.roll_offsets):
+            raise ValueError("yaw/pitch/roll offsets must not be empty")
+        return self
+
+
+@dataclass
+class Candidate:
+    yaw: float
+    pitch: float
+    roll: float
+    deviation: float
+    is_reference: bool
+
+
+@dataclass
+class PregraspChoice:
+    """Outcome of PregraspSelector.select. code SUCCESS or NO_PREGRASP; message says why.
+    pregrasp_pose / grasp_pose: hand_tool poses (4x4, base_link); q_pregrasp / q_grasp: joint
+    values (rad); head_pan: the pan (rad) it was checked with; tag: the visible tag's index;
+    rule: 'reference-horizontal' / 'reference-angled' or 'candidate'; evaluated: candidates
+    tried; rejections: counts per reason."""
+    code: int
+    message: str
+    rule: str = ""
+    candidate: Optional[Candidate] = None
+    pregrasp_pose: Optional[np.ndarray] = None
+    grasp_pose: Optional[np.ndarray] = None
+    q_pregrasp: Optional[np.ndarray] = None
+    q_grasp: Optional[np.ndarray] = None
+    head_pan: float = 0.0
+    tag: int = -1
+    tag_cos: float = 0.0
+    evaluated: int = 0
+    rejections: dict = field(default_factory=dict)
+
+    @property
+    def success(self):
+        return self.code == SUCCESS
+
+
+def hand_pose(position, yaw, pitch, roll):
+    """hand_tool pose (4x4, base_link) at `position` with the approach of (yaw, pitch, roll)."""
+    a = np.array([math.cos(pitch) * math.cos(yaw), math.cos(pitch) * math.sin(yaw),
+                  -math.sin(pitch)])
+    x0 = np.cross([0.0, 0.0, 1.0], a)
+    x0 /= np.linalg.norm(x0)
+    y0 = np.cross(a, x0)
+    x = math.cos(roll) * x0 + math.sin(roll) * y0
+    t = np.eye(4)
+    t[:3, 0], t[:3, 1], t[:3, 2], t[:3, 3] = x, np.cross(a, x), a, position
+    return t
+
+
+class HeadModel:
+    """Camera optical frame pose in base_link as a function of the head pan (URDF chain)."""
+
+    def __init__(self, urdf_xml, camera_frame="camera_rgb_optical_frame"):
+        self.kin = ArmKinematics(urdf_xml, root="base_link", tip=camera_frame)
+        axis_origin = fixed_transform(urdf_xml, "base_link", "head_pan_link")
+        self.pan_axis_xy = axis_origin[:2, 3]
+        self.lower, self.upper = float(self.kin.lower[0]), float(self.kin.upper[0])
+
+    def camera_pose(self, pan):
+        return self.kin.fk(np.array([pan]))
+
+    def pan_towards(self, point, offset=0.0):
+        """Pan (rad) that turns the head to `point` (base_link) plus `offset`, within limits."""
+        d = np.asarray(point, float)[:2] - self.pan_axis_xy
+        return float(np.clip(math.atan2(d[1], d[0]) + offset, self.lower, self.upper))
+
+
+class PregraspSelector:
+    """Chooses the pregrasp (see the module docstring).
+
+    urdf_xml: robot URDF (believed model). intrinsics: object with fx, fy, cx, cy, width, height
+    (px) of the head camera. checker: ArmCollisionChecker (holding the map) or None (no
+    collision filter). seeds: IK seeds (rad) tried in order (e.g. the ready pose).
+    """
+
+    def __init__(self, urdf_xml, intrinsics, config=None, checker=None, seeds=(), logger=None):
+        self.config = (config or PregraspConfig()).validate()
+        self.log = logger or logging.getLogger(__name__)
+        self.kin = ArmKinematics(urdf_xml, root="base_link", tip="hand_tool")
+        self.head = HeadModel(urdf_xml)
+        self.k = intrinsics
+        self.checker = checker
+        self.seeds = [np.asarray(s, float) for s in seeds] or [None]
+        self._tags = [fixed_transform(urdf_xml, WRIST_LINK, t) for t in TAG_LINKS]
+        self._rng = np.random.default_rng(self.config.seed)
+
+    # --- the reference rule ----------------------------------------------------------------------
+    def reference(self, object_point):
+        """('horizontal' | 'angled', pitch rad) of the reference rule for this object point."""
+        height = float(object_point[2]) - self.config.table_height
+        if height > self.config.height_threshold:
+            return "horizontal", 0.0
+        return "angled", self.config.angled_pitch
+
+    def candidates(self, object_point):
+        """All candidates, sorted by deviation from the reference (reference first)."""
+        cfg = self.config
+        _, ref_pitch = self.reference(object_point)
+        out = []
+        for dy in cfg.yaw_offsets:
+            for dp in cfg.pitch_offsets:
+                pitch = ref_pitch + dp
+                if not -0.3 <= pitch <= cfg.max_pitch:
+                    continue
+                for r in cfg.roll_offsets:
+                    roll_dev = min(abs(r), abs(abs(r) - math.pi))
+                    dev = (round(abs(dy) / cfg.yaw_step) + round(abs(dp) / cfg.pitch_step)
+                           + round(roll_dev / cfg.roll_step))
+                    out.append(Candidate(dy, pitch, r, dev, dev == 0))
+        out.sort(key=lambda c: c.deviation)
+        return out
+
+    # --- checks ----------------------------------------------------------------------------------
+    def tag_visibility(self, q, head_pan, object_point=None):
+        """(best tag index or -1, its facing cosine) of the wrist tags at joint values q seen
+        from the camera at head_pan; -1 when none is facing and inside the image."""
+        cfg, k = self.config, self.k
+        cam = self.head.camera_pose(head_pan)
+        cam_inv = np.linalg.inv(cam)
+        if object_point is not None and not self._in_image(cam_inv, object_point):
+            return -1, -1.0
+        link6 = self.kin.fk_frame(q, WRIST_LINK)
+        best = (-1, -1.0)
+        for i, t_tag in enumerate(self._tags):
+            tag = link6 @ t_tag
+            p = tag[:3, 3]
+            to_cam = cam[:3, 3] - p
+            dist = np.linalg.norm(to_cam)
+            cos = float(tag[:3, 2] @ to_cam / dist)
+            if cos < cfg.min_tag_cos or dist < cfg.min_tag_distance:
+                continue
+            if self._in_image(cam_inv, p) and cos > best[1]:
+                best = (i, cos)
+        return best
+
+    def _in_image(self, cam_inv, point):
+        k, m = self.k, self.config.fov_margin
+        pc = cam_inv[:3, :3] @ np.asarray(point, float) + cam_inv[:3, 3]
+        if pc[2] <= 0.05:
+            return False
+        u = k.fx * pc[0] / pc[2] + k.cx
+        v = k.fy * pc[1] / pc[2] + k.cy
+        return m <= u <= k.width - 1 - m and m <= v <= k.height - 1 - m
+
+    def _ik(self, pose, seed, restarts=30):
+        cfg = self.config
+        return self.kin.ik(pose, seed=seed, limit_margin=cfg.limit_margin,
+                           time_budget=cfg.ik_time_budget, max_restarts=restarts, rng=self._rng)
+
+    def _reach(self, pre_pose, grasp_pose):
+        """(q_pre, q_grasp) or (None, reason)."""
+        cfg = self.config
+        res = None
+        for seed in self.seeds:
+            res = self._ik(pre_pose, seed)
+            if res.success:
+                break
+        if res is None or not res.success:
+            return None, "ik_pregrasp"
+        q_pre = res.q
+        q = q_pre
+        for s in np.linspace(0.0, 1.0, cfg.path_checks + 2)[1:]:
+            pose = pre_pose.copy()
+            pose[:3, 3] = (1 - s) * pre_pose[:3, 3] + s * grasp_pose[:3, 3]
+            step = self._ik(pose, q, restarts=0)
+            if not step.success:
+                return None, "ik_grasp"
+            if np.max(np.abs(step.q - q)) > cfg.max_joint_step:
+                return None, "grasp_branch_jump"
+            q = step.q
+        return (q_pre, q), ""
+
+    # --- choice ----------------------------------------------------------------------------------
+    def select(self, object_point, half_depth=0.03, head_pan=None):
+        """Choose the pregrasp for the object point g (base_link, m); half_depth (m) moves the
+        final grasp beyond g along the approach. head_pan: the pan the pipeline will use (None:
+        head_pan_for(g)). Returns a PregraspChoice (never raises for unreachable objects)."""
+        g = np.asarray(object_point, dtype=float).reshape(3)
+        if not np.all(np.isfinite(g)):
+            return PregraspChoice(NO_PREGRASP, "object point is not finite")
+        cfg = self.config
+        pan = self.head.pan_towards(g, cfg.head_pan_offset) if head_pan is None else head_pan
+        family, _ = self.reference(g)
+        rejections = {}
+        evaluated = 0
+        level, level_best = None, None
+        for cand in self.candidates(g):
+            if level is not None and cand.deviation != level:
+                if level_best is not None:
+                    break
+            level = cand.deviation
+            evaluated += 1
+            pre = hand_pose(g, cand.yaw, cand.pitch, cand.roll)
+            a = pre[:3, 2]
+            grasp = pre.copy()
+            pre[:3, 3] = g - cfg.standoff * a
+            grasp[:3, 3] = g + half_depth * a
+            reach, why = self._reach(pre, grasp)
+            if reach is None:
+                rejections[why] = rejections.get(why, 0) + 1
+                continue
+            q_pre, q_grasp = reach
+            tag, cos = self.tag_visibility(q_pre, pan, g)
+            if tag < 0:
+                rejections["tag_not_visible"] = rejections.get("tag_not_visible", 0) + 1
+                continue
+            if self.checker is not None and not self.checker.is_valid(q_pre):
+                rejections["collision"] = rejections.get("collision", 0) + 1
+                continue
+            clearance = min(np.min(q_pre - self.kin.lower), np.min(self.kin.upper - q_pre))
+            score = cos + 0.5 * min(clearance, 1.0)
+            if level_best is None or score > level_best[0]:
+                rule = ("reference-" + family) if cand.is_reference else "candidate"
+                level_best = (score, PregraspChoice(
+                    SUCCESS, "", rule, cand, pre, grasp, q_pre, q_grasp, pan, tag, cos))
+        if level_best is None:
+            reasons = ", ".join("%s: %d" % kv for kv in sorted(rejections.items()))
+            return PregraspChoice(NO_PREGRASP, "no pregrasp qualifies among %d candidates (%s)"
+                                  % (evaluated, reasons), evaluated=evaluated,
+                                  rejections=rejections, head_pan=pan)
+        choice = level_best[1]
+        choice.evaluated, choice.rejections = evaluated, rejections
+        c = choice.candidate
+        choice.message = ("%s: yaw %+.2f pitch %.2f roll %+.2f rad, tag %d (cos %.2f), head pan "
+                          "%+.2f rad, %d candidates tried" % (choice.rule, c.yaw, c.pitch, c.roll,
+                                                             choice.tag, choice.tag_cos, pan,
+                                                             evaluated))
+        return choice

@@ -1,0 +1,173 @@
+"""IK rate on pregrasp-like targets, RRT-Connect with OctoMap-style obstacles, timing, failures."""
+import math
+import time
+
+import numpy as np
+import pytest
+
+from vs_grasping.planning.collision import ArmCollisionChecker
+from vs_grasping.planning.kinematics import ArmKinematics
+from vs_grasping.planning.motion_planner import (PLANNING_FAILED, SUCCESS, JointSpacePlanner,
+                                                 PlannerConfig, time_path)
+from vs_grasping.robot_model import load_robot_urdf
+from vs_grasping.sim.objects import TableSpec
+from vs_grasping.sim.poses import load_named_poses
+
+POSES = load_named_poses()
+RES = 0.015
+
+
+@pytest.fixture(scope="module")
+def urdf():
+    return load_robot_urdf()
+
+
+@pytest.fixture(scope="module")
+def kin(urdf):
+    return ArmKinematics(urdf, tip="hand_tool")
+
+
+def table_and_box():
+    t = TableSpec()
+    xs = np.arange(t.near_edge_x + RES / 2, t.near_edge_x + t.depth, RES)
+    ys = np.arange(t.centre_y - t.width / 2 + RES / 2, t.centre_y + t.width / 2, RES)
+    x, y = np.meshgrid(xs, ys)
+    table = np.c_[x.ravel(), y.ravel(), np.full(x.size, t.height - RES / 2)]
+    axes = [np.arange(0.41, 0.49, RES), np.arange(-0.32, -0.20, RES), np.arange(0.745, 0.92, RES)]
+    box = np.array(np.meshgrid(*axes, indexing="ij")).reshape(3, -1).T
+    return np.vstack([table, box])
+
+
+@pytest.fixture(scope="module")
+def checker(urdf):
+    c = ArmCollisionChecker(urdf)
+    c.set_obstacles(table_and_box(), RES)
+    return c
+
+
+def pregrasp_targets(kin, checker, n, seed):
+    """Reachable hand poses over the table (from random free configurations)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < n:
+        q = kin.random_q(rng, margin=0.1)
+        p = kin.fk(q)
+        if 0.40 < p[0, 3] < 0.75 and -0.35 < p[1, 3] < 0.1 and 0.76 < p[2, 3] < 0.95 \
+                and checker.is_valid(q):
+            out.append((q, p))
+    return out
+
+
+def test_ik_rate_and_time_on_pregrasp_targets(kin, checker):
+    targets = pregrasp_targets(kin, checker, 150, seed=11)
+    ok, times = 0, []
+    for i, (_, pose) in enumerate(targets):
+        t0 = time.perf_counter()
+        res = kin.ik(pose, seed=POSES["ready"], limit_margin=0.0, rng=i)
+        times.append(time.perf_counter() - t0)
+        ok += res.success
+    rate = ok / len(targets)
+    print("IK on %d pregrasp targets: %.3f success, median %.2f ms, p95 %.2f ms"
+          % (len(targets), rate, 1e3 * np.median(times), 1e3 * np.percentile(times, 95)))
+    assert rate >= 0.99
+    assert np.median(times) < 0.01
+
+
+def test_time_path_respects_speed_limits(kin):
+    path = np.array([POSES["resting"], POSES["ready"], np.array(POSES["ready"]) + 0.3])
+    vmax = kin.max_velocity * 0.8
+    traj = time_path(path, vmax, accel_time=0.5, dense_step=0.05)
+    traj.check_velocity(vmax * 1.0001)
+    np.testing.assert_allclose(traj.positions[0], path[0])
+    np.testing.assert_allclose(traj.positions[-1], path[-1])
+    # sampled velocity stays within the limits too (Hermite between points)
+    for t in np.linspace(0, traj.duration, 400):
+        _, v = traj.sample(t)
+        assert np.all(np.abs(v) <= vmax * 1.1)
+    # the slowest possible time: longest joint at full speed
+    assert traj.duration >= np.max(np.abs(np.diff(path, axis=0)).sum(axis=0) / vmax) - 1e-6
+
+
+def test_plans_around_the_box_to_pregrasp_targets(kin, checker):
+    planner = JointSpacePlanner(kin, checker, PlannerConfig(timeout=5.0, seed=3))
+    q0 = np.array(POSES["resting"])
+    times, detours = [], 0
+    for q_goal, _ in pregrasp_targets(kin, checker, 6, seed=5):
+        res = planner.plan(q0, q_goal)
+        assert res.code == SUCCESS, res.message
+        goal = planner.unwrap_goal(q0, q_goal)
+        np.testing.assert_allclose(res.trajectory.positions[-1], goal, atol=1e-9)
+        np.testing.assert_allclose(kin.fk(res.trajectory.positions[-1]), kin.fk(q_goal),
+                                   atol=1e-9)
+        assert checker.path_valid(res.trajectory.positions, 0.01)
+        res.trajectory.check_velocity(kin.max_velocity)
+        detours += not checker.edge_valid(q0, goal)
+        times.append(res.planning_time)
+    print("RRT-Connect: median %.3f s, max %.3f s" % (np.median(times), max(times)))
+    assert detours >= 1, "no target needed a detour: the test proves nothing"
+
+
+def test_planning_failed_with_reasons(kin, checker):
+    planner = JointSpacePlanner(kin, checker, PlannerConfig(timeout=0.3, attempts=1))
+    q0 = np.array(POSES["resting"])
+    # goal in the table
+    low = kin.ik([0.6, -0.1, 0.70], seed=POSES["ready"], position_only=True, rng=0)
+    assert low.success
+    res = planner.plan(q0, low.q)
+    assert res.code == PLANNING_FAILED and "goal configuration is in collision" in res.message
+
+    class Islands:
+        """Only small balls around the start and the goal are free: no path exists."""
+        n_checks = 0
+
+        def __init__(self, a, b):
+            self.a, self.b = a, b
+
+        def valid_batch(self, q):
+            q = np.atleast_2d(q)
+            return (np.min([np.max(np.abs(q - self.a), axis=1),
+                            np.max(np.abs(q - self.b), axis=1)], axis=0) < 0.1)
+
+        def is_valid(self, q):
+            return bool(self.valid_batch(q)[0])
+
+        def edge_valid(self, q0, q1, resolution=None):
+            s = np.linspace(0, 1, 50)[:, None]
+            return bool(np.all(self.valid_batch(q0 + s * (q1 - q0))))
+
+        def path_valid(self, path, resolution=None):
+            return all(self.edge_valid(a, b) for a, b in zip(path[:-1], path[1:]))
+
+    goal = np.array(POSES["ready"])
+    islands = JointSpacePlanner(kin, Islands(q0, goal), PlannerConfig(timeout=0.3, attempts=1))
+    t0 = time.perf_counter()
+    res = islands.plan(q0, goal)
+    assert res.code == PLANNING_FAILED
+    assert "no path within 0.30 s" in res.message
+    assert time.perf_counter() - t0 < 2.0
+
+
+def test_continuous_joints_take_the_short_way(kin, checker):
+    planner = JointSpacePlanner(kin, checker, PlannerConfig())
+    q0 = np.array(POSES["ready"])
+    q1 = q0.copy()
+    q1[5] -= 2 * math.pi - 0.2          # same pose as +0.2 rad
+    np.testing.assert_allclose(planner.unwrap_goal(q0, q1)[5], q0[5] + 0.2, atol=1e-9)
+
+
+def test_shipped_parameters_load_and_bad_ones_fail_fast():
+    from vs_grasping import PACKAGE_ROOT
+    from vs_grasping.planning.params import load_params, load_yaml
+    import os
+    p = load_yaml(os.path.join(PACKAGE_ROOT, "config", "planning.yaml"))
+    assert p.octomap.resolution == pytest.approx(0.015)
+    assert p.pregrasp.standoff == pytest.approx(0.08)
+    assert p.pregrasp.height_threshold == pytest.approx(0.04)
+    assert p.half_depth_for("cup") == pytest.approx(0.04)
+    assert p.half_depth_for("unknown") == pytest.approx(0.035)
+    with pytest.raises(ValueError, match="resolution"):
+        load_params({"octomap": {"resolution": 0.5}})
+    with pytest.raises(ValueError, match="unknown parameter"):
+        load_params({"planner": {"timout": 1.0}})
+    with pytest.raises(ValueError, match="speed_scale"):
+        load_params({"planner": {"speed_scale": 2.0}})

@@ -1,0 +1,130 @@
+"""Pregrasp choice (no ROS master): reference rule, 5 objects x 9 grid positions, NO_PREGRASP."""
+import math
+
+import numpy as np
+import pytest
+
+from vs_grasping.planning.collision import ArmCollisionChecker
+from vs_grasping.planning.pregrasp import (NO_PREGRASP, SUCCESS, HeadModel, PregraspConfig,
+                                           PregraspSelector, hand_pose)
+from vs_grasping.robot_model import load_robot_urdf
+from vs_grasping.sim.camera import CameraIntrinsics
+from vs_grasping.sim.objects import OBJECTS, TableSpec
+from vs_grasping.sim.poses import load_named_poses
+from vs_grasping.sim.simulator import SimConfig
+
+POSES = load_named_poses()
+GRID = [(x, y) for x in (-0.125, 0.0, 0.125) for y in (0.0, 0.10, 0.20)]
+RES = 0.015
+
+
+@pytest.fixture(scope="module")
+def urdf():
+    return load_robot_urdf()
+
+
+@pytest.fixture(scope="module")
+def selector(urdf):
+    """Selector with the table top in the map (one layer of voxels, as the sweep maps it)."""
+    t = TableSpec()
+    xs = np.arange(t.near_edge_x + RES / 2, t.near_edge_x + t.depth, RES)
+    ys = np.arange(t.centre_y - t.width / 2 + RES / 2, t.centre_y + t.width / 2, RES)
+    x, y = np.meshgrid(xs, ys)
+    checker = ArmCollisionChecker(urdf)
+    checker.set_obstacles(np.c_[x.ravel(), y.ravel(), np.full(x.size, t.height - RES / 2)], RES)
+    return PregraspSelector(urdf, CameraIntrinsics(), PregraspConfig(), checker=checker,
+                            seeds=[POSES["ready"]])
+
+
+def object_point(selector, object_id, gx, gy):
+    """Ground truth stand-in for the perception: the visible surface point at centre height."""
+    spec, go = OBJECTS[object_id], SimConfig().grid_origin
+    centre = np.array([go[0] + gy, go[1] + gx])
+    cam = selector.head.camera_pose(0.0)[:2, 3]
+    d = (centre - cam) / np.linalg.norm(centre - cam)
+    return np.array([*(centre - d * spec.width / 2), TableSpec().height + spec.height / 2])
+
+
+def test_hand_pose_axes():
+    t = hand_pose([0.5, 0, 0.8], 0.0, 0.0, 0.0)
+    np.testing.assert_allclose(t[:3, :3], [[0, 0, 1], [1, 0, 0], [0, 1, 0]], atol=1e-12)
+    t = hand_pose([0, 0, 0], 0.3, 0.6, 1.0)
+    np.testing.assert_allclose(t[:3, :3].T @ t[:3, :3], np.eye(3), atol=1e-12)
+    assert t[2, 2] == pytest.approx(-math.sin(0.6))
+
+
+def test_reference_rule_threshold(selector):
+    table = selector.config.table_height
+    assert selector.reference([0.6, 0, table + 0.041])[0] == "horizontal"
+    assert selector.reference([0.6, 0, table + 0.039])[0] == "angled"
+    # espresso cup and orange (centre height 2.75 / 3.75 cm) take the angled wrist
+    for oid, family in (("water_bottle", "horizontal"), ("tall_mug", "horizontal"),
+                        ("coffee_cup", "horizontal"), ("espresso_cup", "angled"),
+                        ("orange", "angled")):
+        assert selector.reference(object_point(selector, oid, 0, 0.1))[0] == family
+
+
+def test_head_aims_right_of_the_object(urdf):
+    head = HeadModel(urdf)
+    assert head.pan_towards([1.0, 0.0, 0.8]) == pytest.approx(0.0, abs=1e-9)
+    assert head.pan_towards([1.0, 0.0, 0.8], -0.15) == pytest.approx(-0.15)
+    assert head.pan_towards([0.0, -5.0, 0.8]) == pytest.approx(head.lower)
+
+
+def test_all_45_benchmark_placements_get_a_visible_reachable_pregrasp(selector):
+    rules = {}
+    for oid, spec in OBJECTS.items():
+        for gx, gy in GRID:
+            g = object_point(selector, oid, gx, gy)
+            choice = selector.select(g, half_depth=spec.width / 2)
+            assert choice.code == SUCCESS, "%s at %s: %s" % (oid, (gx, gy), choice.message)
+            # re-check the winner independently
+            kin = selector.kin
+            np.testing.assert_allclose(kin.fk(choice.q_pregrasp), choice.pregrasp_pose,
+                                       atol=2e-3)
+            np.testing.assert_allclose(kin.fk(choice.q_grasp)[:3, 3], choice.grasp_pose[:3, 3],
+                                       atol=2e-3)
+            assert kin.within_limits(choice.q_pregrasp, selector.config.limit_margin - 1e-9)
+            assert kin.within_limits(choice.q_grasp, selector.config.limit_margin - 1e-9)
+            assert selector.tag_visibility(choice.q_pregrasp, choice.head_pan, g)[0] >= 0
+            assert selector.checker.is_valid(choice.q_pregrasp)
+            dist = np.linalg.norm(choice.pregrasp_pose[:3, 3] - g)
+            assert dist == pytest.approx(selector.config.standoff)
+            rules[choice.rule] = rules.get(choice.rule, 0) + 1
+    print("pregrasp rules over 45 placements:", rules)
+    assert sum(rules.values()) == 45
+
+
+def test_no_pregrasp_with_reason_when_out_of_reach(selector):
+    choice = selector.select([1.6, -0.1, 0.8], half_depth=0.03)
+    assert choice.code == NO_PREGRASP
+    assert "ik_pregrasp" in choice.message
+    assert not choice.success
+    nan = selector.select([np.nan, 0, 0.8])
+    assert nan.code == NO_PREGRASP and "finite" in nan.message
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="standoff"):
+        PregraspConfig(standoff=-0.1).validate()
+    with pytest.raises(ValueError, match="limit_margin"):
+        PregraspConfig(limit_margin=2.0).validate()
+
+
+def test_no_pregrasp_when_the_map_blocks_every_approach(urdf):
+    """A shell of voxels around the object (as if it stood in a box open at the far side):
+    every reachable, tag-visible candidate collides, and the reply says so."""
+    g = np.array([0.567, -0.10, 0.845])
+    rng = np.random.default_rng(2)
+    d = rng.normal(size=(20000, 3))
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    shell = g + 0.09 * d
+    shell = shell[shell[:, 0] < g[0] + 0.03]
+    checker = ArmCollisionChecker(urdf)
+    checker.set_obstacles(shell, RES)
+    sel = PregraspSelector(urdf, CameraIntrinsics(), PregraspConfig(), checker=checker,
+                           seeds=[POSES["ready"]])
+    choice = sel.select(g, half_depth=0.0325)
+    assert choice.code == NO_PREGRASP
+    assert choice.rejections.get("collision", 0) > 0
+    assert "collision" in choice.message
