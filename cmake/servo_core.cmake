@@ -1,5 +1,9 @@
-# ROS-free servo core of vs_grasping: KDL chain + Jacobian, damped SVD pseudo-inverse, PBVS law
-# (ViSP), limits and termination logic, as the library vs_grasping_servo_core, and its gtests.
+# The visual servo of vs_grasping:
+#  - vs_grasping_servo_core: the ROS-free core (KDL chain + Jacobian, damped SVD pseudo-inverse,
+#    PBVS law with ViSP, limits, termination logic) and its gtest test_servo_core;
+#  - servo_node (roscpp wiring: topics, tf, the visual_servo action) and bench_servo_core (the
+#    C++ half of `rosrun vs_grasping bench_servo`), at the end of this file;
+#  - gtest test_servo_status_msg: msg/ServoStatus.msg constants == the C++ StatusCode enum.
 #
 # Included from the package's CMakeLists.txt after catkin_package() and
 # include_directories(include ...). The library links no roscpp: only orocos-kdl, the
@@ -102,5 +106,44 @@ if(CATKIN_ENABLE_TESTING)
         VS_GRASPING_TEST_URDF_DIR="${VS_GRASPING_SERVO_TEST_URDF_DIR}")
       add_dependencies(test_servo_core vs_grasping_servo_test_urdf)
     endif()
+  endif()
+endif()
+
+# ------------------------------------------------------------------------------------------------
+# servo_node: the roscpp wiring over the core (topics, tf, action), and bench_servo_core.
+# Needs the package's generated messages (ServoStatus, VisualServoAction) and tf2_ros, which is
+# not among the catkin COMPONENTS of CMakeLists.txt, so it is found here on its own.
+# ------------------------------------------------------------------------------------------------
+find_package(tf2_ros REQUIRED)
+
+add_executable(servo_node ${VS_GRASPING_SERVO_ROOT}/src/servo/servo_node.cpp)
+set_target_properties(servo_node PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
+target_include_directories(servo_node SYSTEM PRIVATE
+  ${CATKIN_DEVEL_PREFIX}/include ${catkin_INCLUDE_DIRS} ${tf2_ros_INCLUDE_DIRS})
+target_link_libraries(servo_node vs_grasping_servo_core ${catkin_LIBRARIES} ${tf2_ros_LIBRARIES})
+add_dependencies(servo_node ${PROJECT_NAME}_generate_messages_cpp)
+
+# Control-step timing and closed-loop convergence on a kinematic plant, ROS-free; prints JSON.
+# `rosrun vs_grasping bench_servo` (scripts/bench_servo) runs it next to a numpy implementation.
+add_executable(bench_servo_core ${VS_GRASPING_SERVO_ROOT}/src/servo/bench_servo.cpp)
+set_target_properties(bench_servo_core PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
+target_link_libraries(bench_servo_core vs_grasping_servo_core)
+
+if(DEFINED CATKIN_PACKAGE_BIN_DESTINATION)
+  install(TARGETS servo_node bench_servo_core RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+endif()
+
+if(CATKIN_ENABLE_TESTING)
+  # The status constants of msg/ServoStatus.msg against the C++ enum (servo_status.h), both ways.
+  catkin_add_gtest(test_servo_status_msg ${VS_GRASPING_SERVO_ROOT}/test/servo/test_servo_status_msg.cpp)
+  if(TARGET test_servo_status_msg)
+    set_target_properties(test_servo_status_msg PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
+    target_include_directories(test_servo_status_msg SYSTEM PRIVATE
+      ${CATKIN_DEVEL_PREFIX}/include ${catkin_INCLUDE_DIRS})
+    target_include_directories(test_servo_status_msg PRIVATE ${VS_GRASPING_SERVO_ROOT}/include)
+    target_link_libraries(test_servo_status_msg ${catkin_LIBRARIES})
+    target_compile_definitions(test_servo_status_msg PRIVATE
+      VS_GRASPING_SERVO_STATUS_MSG="${VS_GRASPING_SERVO_ROOT}/msg/ServoStatus.msg")
+    add_dependencies(test_servo_status_msg ${PROJECT_NAME}_generate_messages_cpp)
   endif()
 endif()

@@ -22,7 +22,7 @@ class StampRecorder:
     def __init__(self, topic, msg_type):
         self.stamps = []
         self.last = None
-        self.sub = rospy.Subscriber(topic, msg_type, self._cb, queue_size=200)
+        self.sub = rospy.Subscriber(topic, msg_type, self._cb, queue_size=None)
 
     def _cb(self, msg):
         self.last = msg
@@ -32,6 +32,10 @@ class StampRecorder:
         """Mean rate in sim time over the recording."""
         s = np.array(self.stamps)
         return (len(s) - 1) / (s[-1] - s[0])
+
+    def step(self):
+        """Median interval between stamps (s): robust to a dropped message."""
+        return float(np.median(np.diff(self.stamps)))
 
     def stop(self):
         self.sub.unregister()
@@ -51,7 +55,7 @@ class TestSimBridge(unittest.TestCase):
         rospy.sleep(2.0)   # sim time
         for r in rec.values():
             r.stop()
-        self.assertAlmostEqual(rec["clock"].rate(), 240.0, delta=10.0)   # one per physics step
+        self.assertAlmostEqual(rec["clock"].step(), 1.0 / 240.0, delta=1e-5)   # every physics step
         self.assertAlmostEqual(rec["joints"].rate(), 100.0, delta=5.0)
         rec.update({name: StampRecorder(topic, t) for name, topic, t in (
             ("rgb", "camera/rgb/image_raw", Image), ("depth", "camera/depth_registered/image_raw", Image),

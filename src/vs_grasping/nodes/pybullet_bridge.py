@@ -91,8 +91,9 @@ class PyBulletBridge:
                       params.camera_width, params.camera_height, params.camera_rate)
         self.lock = threading.RLock()
         self._jobs = queue.Queue()
-        self.clock_pub = rospy.Publisher("/clock", Clock, queue_size=10)
-        self.js_pub = rospy.Publisher("/joint_states", JointState, queue_size=10)
+        # Deep queues: a slow subscriber must not make the bridge drop clock ticks or joint states.
+        self.clock_pub = rospy.Publisher("/clock", Clock, queue_size=500)
+        self.js_pub = rospy.Publisher("/joint_states", JointState, queue_size=200)
         self.rgb_pub = rospy.Publisher("camera/rgb/image_raw", Image, queue_size=2)
         self.rgb_info_pub = rospy.Publisher("camera/rgb/camera_info", CameraInfo, queue_size=2)
         self.depth_pub = rospy.Publisher("camera/depth_registered/image_raw", Image, queue_size=2)
