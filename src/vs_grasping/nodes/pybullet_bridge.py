@@ -290,11 +290,17 @@ class PyBulletBridge:
     # ------------------------------------------------------------------ services
     def _on_reset(self, req):
         name = req.arm_pose or "resting"
-        if name not in self.poses:
+        if req.arm_positions:
+            q, name = list(req.arm_positions), "%s rad" % np.round(req.arm_positions, 3).tolist()
+        elif name in self.poses:
+            q = self.poses[name]
+        else:
             return ResetSimResponse(status(SimStatus.INVALID_REQUEST, "unknown pose '%s'" % name))
-        self._in_sim_thread(lambda: self.sim.reset(self.poses[name],
-                                                   remove_objects=req.remove_objects))
-        return ResetSimResponse(status(SimStatus.SUCCESS, "reset to '%s'" % name))
+        try:
+            self._in_sim_thread(lambda: self.sim.reset(q, remove_objects=req.remove_objects))
+        except ValueError as e:
+            return ResetSimResponse(status(SimStatus.INVALID_REQUEST, str(e)))
+        return ResetSimResponse(status(SimStatus.SUCCESS, "reset to %s" % name))
 
     def _on_spawn(self, req):
         try:
