@@ -1,0 +1,36 @@
+# object_localizer parameters (private; loaded by launch files with <rosparam>). Read once at
+# start and validated; a bad value or a missing/malformed model stops the node with a message.
+# Algorithm: vs_grasping/perception/localizer.py; detector: vs_grasping/perception/detector.py.
+
+# --- detector
+model: models/vs_grasping_yolo.onnx   # path (relative to the package root, or absolute) of a YOLOv8-layout ONNX model ([1, 4+nc, N] output); a COCO YOLOv8/YOLO11 export works too
+metadata: ""                          # sidecar YAML with 'names' and 'imgsz'; "" = <model>.yaml if present, else the ONNX metadata
+target_class: ""                      # class to localize at start (COCO name: bottle, cup, orange); "" = idle until a String arrives on object_localizer/target_class
+score_threshold: 0.25                 # [0, 1], minimum class score of a box
+nms_iou: 0.45                         # (0, 1], IoU above which a lower-scored box of the same class is dropped
+threads: 1                            # ONNX Runtime intra-op threads (CPU cores), [1, 64]
+
+# --- depth and ray (reference system)
+central_fraction: 0.5                 # (0, 1], side of the sampled central region / side of the box
+depth_percentile: 25.0                # [0, 100], percentile of the valid depths in that region
+min_depth_pixels: 20                  # px, fewer valid depth pixels there: NO_VALID_DEPTH
+min_depth: 0.1                        # m, depths at or below are invalid (zeros, noise)
+max_depth: 10.0                       # m, depths at or above are invalid
+
+# --- approach handling
+target_tracking: false                # false: g locked once the hand is within approach_distance (reference system); true: keep measuring, mask the hand, gate outliers, hold
+approach_distance: 0.15               # m, hand-to-g distance that locks g (tracking off) / counts as "hand near" (tracking on)
+gate_distance: 0.04                   # m, tracking on: a new g farther than this from the last good one is an outlier (held)
+occlusion_limit: 0.25                 # [0, 1], tracking on: hand region covering more of the box's central region holds g
+reacquire_frames: 10                  # images, tracking on: this many agreeing, unoccluded outliers replace the held g (object moved)
+hold_timeout: 2.0                     # s, tracking on: object unseen and hand away for longer: NOT_DETECTED
+hand_frames: [hand_visual, hand_tool] # tf frames of the hand point, first one available wins (marker tracker, then kinematics)
+hand_spheres:                         # [x, y, z, radius] m in the hand frame (z = approach): the region masked around the fingers and wrist
+  - [0.0, 0.0, 0.0, 0.08]
+  - [0.0, 0.0, -0.10, 0.07]
+  - [0.0, 0.0, -0.20, 0.06]
+hand_max_age: 0.5                     # s, a hand transform older than this (vs the image stamp) is not used
+
+# --- output
+publish_debug_image: false            # publish object_localizer/debug_image (rgb8, annotated) when someone subscribes
+max_rate: 0.0                         # Hz, process at most this many image pairs per second (wall time); 0 = every pair

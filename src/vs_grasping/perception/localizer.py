@@ -1,0 +1,426 @@
+"""Object localization: the target point g from detections and the registered depth image.
+
+No rospy: numbers and arrays in, numbers and arrays out (the `object_localizer` node wires it).
+
+Measurement, as in the reference system:
+  1. keep only boxes of the requested class; take the best-scored one;
+  2. sample the central region of the box (`central_fraction` of its width and height, centred)
+     in the depth image registered to the RGB image; ignore zeros, NaN and depths outside
+     [min_depth, max_depth] m; d = the `depth_percentile`-th percentile (25) of what is left;
+  3. rectify the box centre and cast its ray with image_geometry's pinhole model
+     (PinholeCameraModel.projectPixelTo3dRay, from the camera_info); g = d * r / r_z.
+     projectPixelTo3dRay returns a unit vector while a depth image stores z (the distance along
+     the optical axis, REP-118), so the ray is rescaled to z = 1 first; g = d * r with the unit
+     ray would put g up to ~10 % short at the image border.
+g is in the camera optical frame (x right, y down, z forward), metres.
+
+Approach handling (`target_tracking`):
+  off (default, the reference system): g is re-measured in every image until the hand comes
+      within `approach_distance` of g, then locked (LOCKED) until the next `set_target`/`reset`.
+  on: g keeps being measured while the hand approaches, but an image in which the fingers may
+      corrupt it does not move g: the hand region (spheres around hand points, from the hand's
+      pose, projected into the image) is masked out of the depth sample; when it covers more
+      than `occlusion_limit` of the box's central region, or the new point lies farther than
+      `gate_distance` from the last good one, or the object is not seen while the hand is near,
+      the last good estimate is held (HELD) and the result says why. `reacquire_frames`
+      consecutive unoccluded measurements that agree with each other but not with the held
+      point replace it (the object was moved).
+Held and locked points assume the camera has not moved since they were measured (the head is
+still during the approach).
+"""
+import logging
+import math
+from dataclasses import dataclass, fields
+from typing import List, Optional, Sequence, Tuple
+
+import numpy as np
+
+# Status codes, the same values as vs_grasping/ObjectDetection.msg constants.
+DETECTED = 0          # g measured in this image
+HELD = 1              # tracking: this image's measurement rejected, the last good g repeated
+LOCKED = 2            # tracking off: g locked when the hand approached, repeated unchanged
+IDLE = 3              # no class requested
+NOT_DETECTED = -1     # no box of the requested class above the score threshold
+NO_VALID_DEPTH = -2   # a box, but too few valid depth pixels in its central region
+UNKNOWN_CLASS = -3    # the requested class is not one of the model's classes
+NO_CAMERA_INFO = -4   # (node) no camera_info received yet
+BAD_INPUT = -5        # (node) image and depth sizes or encodings unusable
+
+STATUS_NAMES = {DETECTED: "DETECTED", HELD: "HELD", LOCKED: "LOCKED", IDLE: "IDLE",
+                NOT_DETECTED: "NOT_DETECTED", NO_VALID_DEPTH: "NO_VALID_DEPTH",
+                UNKNOWN_CLASS: "UNKNOWN_CLASS", NO_CAMERA_INFO: "NO_CAMERA_INFO",
+                BAD_INPUT: "BAD_INPUT"}
+
+
+@dataclass
+class LocalizerConfig:
+    """Settings of the localizer (SI units); `validate()` raises ValueError naming a bad one."""
+    central_fraction: float = 0.5     # sampled region's side / box side (0, 1]
+    depth_percentile: float = 25.0    # percentile of the valid depths, [0, 100]
+    min_depth_pixels: int = 20        # fewer valid depth pixels: NO_VALID_DEPTH
+    min_depth: float = 0.1            # m, depths outside [min_depth, max_depth] are invalid
+    max_depth: float = 10.0           # m
+    target_tracking: bool = False     # keep measuring during the approach (see module doc)
+    approach_distance: float = 0.15   # m, tracking off: lock g when the hand is this close
+    gate_distance: float = 0.04       # m, tracking on: farther from the last good g = outlier
+    occlusion_limit: float = 0.25     # tracking on: hand covers more of the central region: hold
+    reacquire_frames: int = 10        # tracking on: agreeing outliers that replace a held g
+    hold_timeout: float = 2.0         # s, tracking on: unseen object with the hand away: give up
+
+    def validate(self):
+        if not 0.0 < self.central_fraction <= 1.0:
+            raise ValueError("central_fraction must be in (0, 1], got %r" % self.central_fraction)
+        if not 0.0 <= self.depth_percentile <= 100.0:
+            raise ValueError("depth_percentile must be in [0, 100], got %r" % self.depth_percentile)
+        if self.min_depth_pixels < 1:
+            raise ValueError("min_depth_pixels must be >= 1")
+        if not 0.0 <= self.min_depth < self.max_depth:
+            raise ValueError("need 0 <= min_depth < max_depth (m)")
+        for name in ("approach_distance", "gate_distance", "hold_timeout"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError("%s must be > 0" % name)
+        if not 0.0 <= self.occlusion_limit <= 1.0:
+            raise ValueError("occlusion_limit must be in [0, 1]")
+        if self.reacquire_frames < 1:
+            raise ValueError("reacquire_frames must be >= 1")
+        return self
+
+    @classmethod
+    def from_dict(cls, d):
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError("unknown localizer settings %s" % sorted(unknown))
+        return cls(**d).validate()
+
+
+class CameraGeometry:
+    """Pinhole camera of a camera_info, through image_geometry.PinholeCameraModel.
+
+    from_camera_info(msg): a sensor_msgs/CameraInfo (or anything with its fields).
+    from_intrinsics(K, width, height, D=None, R=None, P=None): plain arrays (P defaults to [K|0]).
+    """
+
+    def __init__(self, model):
+        self.model = model
+        self.width, self.height = int(model.width), int(model.height)
+        d = model.D
+        self._distorted = d is not None and np.any(np.abs(np.asarray(d)) > 0)
+
+    @classmethod
+    def from_camera_info(cls, msg):
+        from image_geometry import PinholeCameraModel
+        if len(msg.K) != 9 or len(msg.P) != 12 or msg.K[0] <= 0 or msg.K[4] <= 0:
+            raise ValueError("camera_info has no valid K/P (uncalibrated camera?)")
+        m = PinholeCameraModel()
+        m.fromCameraInfo(msg)
+        return cls(m)
+
+    @classmethod
+    def from_intrinsics(cls, K, width, height, D=None, R=None, P=None):
+        from types import SimpleNamespace
+        K = np.asarray(K, dtype=float).reshape(3, 3)
+        P = np.c_[K, np.zeros(3)] if P is None else np.asarray(P, dtype=float).reshape(3, 4)
+        roi = SimpleNamespace(x_offset=0, y_offset=0, width=0, height=0, do_rectify=False)
+        info = SimpleNamespace(
+            K=K.reshape(-1).tolist(), D=[] if D is None else list(np.ravel(D)),
+            R=(np.eye(3) if R is None else np.asarray(R, float)).reshape(-1).tolist(),
+            P=P.reshape(-1).tolist(), width=int(width), height=int(height), binning_x=0,
+            binning_y=0, roi=roi, header=SimpleNamespace(frame_id="", stamp=0),
+            distortion_model="plumb_bob")
+        return cls.from_camera_info(info)
+
+    def ray(self, u, v):
+        """Ray through raw ROS pixel (u, v) (pixel centres at integers), rectified, scaled so its
+        z is 1: a point at depth d on it is d * ray."""
+        if self._distorted:
+            u, v = self.model.rectifyPoint((u, v))
+        r = np.array(self.model.projectPixelTo3dRay((float(u), float(v))), dtype=float)
+        return r / r[2]
+
+    def project(self, point):
+        """Rectified pixel (u, v) of a point in the optical frame (m)."""
+        return self.model.project3dToPixel(tuple(float(c) for c in point))
+
+    def focal(self):
+        return float(self.model.fx()), float(self.model.fy())
+
+
+@dataclass
+class HandSphere:
+    centre: np.ndarray      # m, camera optical frame
+    radius: float           # m
+
+
+def hand_spheres(cam_T_hand, offsets_radii):
+    """Spheres around the hand: offsets [x, y, z, r] in the hand frame (m) -> HandSphere list in
+    the camera optical frame, for a hand pose cam_T_hand (4x4)."""
+    t = np.asarray(cam_T_hand, dtype=float)
+    out = []
+    for x, y, z, r in offsets_radii:
+        out.append(HandSphere(t[:3, :3] @ np.array([x, y, z]) + t[:3, 3], float(r)))
+    return out
+
+
+def hand_mask(geometry, spheres, shape):
+    """Boolean image (H, W): pixels covered by the projection of any hand sphere (a disc of
+    radius f * r / (z - r) about the projected centre, conservative). A sphere around the camera
+    covers everything; one behind it nothing."""
+    h, w = shape
+    mask = np.zeros((h, w), bool)
+    if not spheres:
+        return mask
+    fx, fy = geometry.focal()
+    yy, xx = None, None
+    for s in spheres:
+        z = float(s.centre[2])
+        if z + s.radius <= 0:
+            continue
+        if z - s.radius <= 0.02:
+            mask[:] = True
+            return mask
+        u, v = geometry.project(s.centre)
+        rad = max(fx, fy) * s.radius / (z - s.radius)
+        x0, x1 = int(max(0, math.floor(u - rad))), int(min(w, math.ceil(u + rad) + 1))
+        y0, y1 = int(max(0, math.floor(v - rad))), int(min(h, math.ceil(v + rad) + 1))
+        if x0 >= x1 or y0 >= y1:
+            continue
+        if yy is None:
+            yy, xx = np.mgrid[0:h, 0:w]
+        sub = (xx[y0:y1, x0:x1] - u) ** 2 + (yy[y0:y1, x0:x1] - v) ** 2 <= rad * rad
+        mask[y0:y1, x0:x1] |= sub
+    return mask
+
+
+def central_region(box, fraction, shape):
+    """(row slice, column slice) of the central `fraction` of a box (continuous coordinates) in
+    an image of `shape` (H, W): the pixels whose centres lie in it, at least one."""
+    h, w = shape
+    x1, y1, x2, y2 = (float(v) for v in box)
+    cx, cy = 0.5 * (x1 + x2), 0.5 * (y1 + y2)
+    hw, hh = 0.5 * fraction * (x2 - x1), 0.5 * fraction * (y2 - y1)
+    c0 = int(np.clip(math.ceil(cx - hw - 0.5), 0, w - 1))
+    c1 = int(np.clip(math.floor(cx + hw - 0.5), c0, w - 1)) + 1
+    r0 = int(np.clip(math.ceil(cy - hh - 0.5), 0, h - 1))
+    r1 = int(np.clip(math.floor(cy + hh - 0.5), r0, h - 1)) + 1
+    return slice(r0, r1), slice(c0, c1)
+
+
+def sample_depth(depth, box, config, exclude=None):
+    """(d m or None, valid pixel count, the region slices): the percentile of the valid depths
+    in the box's central region, leaving out pixels where `exclude` (bool image) is set."""
+    rows, cols = central_region(box, config.central_fraction, depth.shape)
+    patch = np.asarray(depth[rows, cols], dtype=np.float32)
+    valid = np.isfinite(patch) & (patch > config.min_depth) & (patch < config.max_depth)
+    if exclude is not None:
+        valid &= ~exclude[rows, cols]
+    n = int(valid.sum())
+    if n < config.min_depth_pixels:
+        return None, n, (rows, cols)
+    return float(np.percentile(patch[valid], config.depth_percentile)), n, (rows, cols)
+
+
+@dataclass
+class Localization:
+    """One image's result. point: g in the camera optical frame (m) or None; box: (x1, y1, x2,
+    y2) continuous px of the box used (None if none); depth: d (m, z along the optical axis);
+    point_age: s since the point was measured (0 when measured in this image)."""
+    status: int
+    message: str
+    class_name: str = ""
+    score: float = 0.0
+    box: Optional[np.ndarray] = None
+    point: Optional[np.ndarray] = None
+    depth: float = float("nan")
+    depth_pixels: int = 0
+    target_tracking: bool = False
+    held: bool = False
+    hand_occluding: bool = False
+    occluded_fraction: float = 0.0
+    point_age: float = 0.0
+
+    @property
+    def status_name(self):
+        return STATUS_NAMES.get(self.status, str(self.status))
+
+    @property
+    def has_point(self):
+        return self.point is not None
+
+
+@dataclass
+class _Estimate:
+    point: np.ndarray
+    stamp: float
+    box: np.ndarray
+    score: float
+    depth: float
+    depth_pixels: int
+
+
+def measure(detections, depth, geometry, class_name, config, exclude=None):
+    """Stateless measurement (steps 1-3 of the module doc): (Localization, estimate or None)."""
+    cands = [d for d in detections if d.class_name == class_name]
+    if not cands:
+        return Localization(NOT_DETECTED, "no '%s' box above the score threshold" % class_name,
+                            class_name), None
+    best = max(cands, key=lambda d: d.score)
+    box = np.asarray(best.box, dtype=float)
+    d, n, _ = sample_depth(depth, box, config, exclude)
+    if d is None:
+        return Localization(NO_VALID_DEPTH, "'%s' box (score %.2f) has %d valid depth pixels in "
+                            "its central region (< %d)" % (class_name, best.score, n,
+                                                          config.min_depth_pixels),
+                            class_name, best.score, box, depth_pixels=n), None
+    cx, cy = 0.5 * (box[0] + box[2]), 0.5 * (box[1] + box[3])
+    g = d * geometry.ray(cx - 0.5, cy - 0.5)
+    est = _Estimate(g, 0.0, box, best.score, d, n)
+    return Localization(DETECTED, "'%s' at %.3f m (score %.2f)" % (class_name, float(np.linalg.norm(g)),
+                                                                   best.score),
+                        class_name, best.score, box, g, d, n), est
+
+
+class ObjectLocalizer:
+    """Stateful localizer of one requested class (see the module doc).
+
+    class_names: the detector's classes. update() is called once per image with that image's
+    detections, its registered depth (HxW float32 m, NaN/0 invalid), the CameraGeometry, the
+    image stamp (s) and optionally the hand spheres (camera frame) from the hand's pose.
+    """
+
+    def __init__(self, class_names: Sequence[str], config: Optional[LocalizerConfig] = None,
+                 logger=None):
+        self.class_names = list(class_names)
+        self.config = (config or LocalizerConfig()).validate()
+        self.log = logger or logging.getLogger(__name__)
+        self.target = ""
+        self.reset()
+
+    def reset(self):
+        self._good: Optional[_Estimate] = None
+        self._locked = False
+        self._outliers: List[_Estimate] = []
+
+    def set_target(self, class_name) -> Tuple[bool, str]:
+        """Start localizing `class_name` ("" stops); forgets the previous estimate."""
+        self.reset()
+        self.target = (class_name or "").strip()
+        if not self.target:
+            return True, "idle"
+        if self.target not in self.class_names:
+            return False, "unknown class '%s' (model classes: %s)" % (
+                self.target, ", ".join(self.class_names))
+        self.log.info("localizing class '%s' (target_tracking %s)", self.target,
+                      self.config.target_tracking)
+        return True, "localizing '%s'" % self.target
+
+    @property
+    def estimate(self):
+        """Last good point (camera optical frame, m) or None."""
+        return None if self._good is None else self._good.point.copy()
+
+    def update(self, detections, depth, geometry, stamp, hand=None) -> Localization:
+        cfg = self.config
+        if not self.target:
+            return Localization(IDLE, "no class requested", target_tracking=cfg.target_tracking)
+        if self.target not in self.class_names:
+            return Localization(UNKNOWN_CLASS, "unknown class '%s' (model classes: %s)" % (
+                self.target, ", ".join(self.class_names)), self.target,
+                target_tracking=cfg.target_tracking)
+        mask = hand_mask(geometry, hand, depth.shape) if hand else None
+        if cfg.target_tracking:
+            res = self._update_tracking(detections, depth, geometry, stamp, hand, mask)
+        else:
+            res = self._update_locking(detections, depth, geometry, stamp, hand, mask)
+        res.target_tracking = cfg.target_tracking
+        return res
+
+    # ------------------------------------------------------------------ tracking off
+    def _update_locking(self, detections, depth, geometry, stamp, hand, mask):
+        cfg = self.config
+        if self._locked:
+            return self._repeat(LOCKED, "point locked when the hand approached (target_tracking "
+                                "off)", stamp, mask)
+        if self._good is not None and hand and self._hand_distance(hand, self._good.point) < \
+                cfg.approach_distance:
+            self._locked = True
+            return self._repeat(LOCKED, "hand within %.2f m: point locked (target_tracking off)"
+                                % cfg.approach_distance, stamp, mask)
+        res, est = measure(detections, depth, geometry, self.target, cfg)
+        self._flag_occlusion(res, mask)
+        if est is not None:
+            est.stamp = stamp
+            self._good = est
+        return res
+
+    # ------------------------------------------------------------------ tracking on
+    def _update_tracking(self, detections, depth, geometry, stamp, hand, mask):
+        cfg = self.config
+        res, est = measure(detections, depth, geometry, self.target, cfg, exclude=mask)
+        self._flag_occlusion(res, mask)
+        good = self._good
+        if est is not None:
+            est.stamp = stamp
+            occluded = res.occluded_fraction > cfg.occlusion_limit
+            if good is None:                       # first estimate: take it (flags say occluded)
+                self._accept(est)
+                return res
+            if occluded:
+                self._outliers = []
+                return self._repeat(HELD, "hand covers %.0f %% of the box centre (limit %.0f %%): "
+                                    "holding" % (100 * res.occluded_fraction,
+                                                 100 * cfg.occlusion_limit), stamp, mask, res)
+            jump = float(np.linalg.norm(est.point - good.point))
+            if jump <= cfg.gate_distance:
+                self._accept(est)
+                return res
+            self._outliers.append(est)
+            pts = np.array([o.point for o in self._outliers[-cfg.reacquire_frames:]])
+            if (len(pts) >= cfg.reacquire_frames
+                    and np.all(np.linalg.norm(pts - np.median(pts, 0), axis=1) <= cfg.gate_distance)):
+                self._accept(est)
+                res.message = "re-acquired '%s' %.3f m from the held point" % (self.target, jump)
+                return res
+            return self._repeat(HELD, "new point %.3f m from the last good one (gate %.3f m): "
+                                "holding" % (jump, cfg.gate_distance), stamp, mask, res)
+        # nothing measured in this image
+        if good is not None:
+            near = hand is not None and len(hand) > 0 and (
+                self._hand_distance(hand, good.point) < cfg.approach_distance
+                or self._box_fraction(mask, good.box) > 0.0)
+            age = stamp - good.stamp
+            if near or age <= cfg.hold_timeout:
+                why = "hand near the object" if near else "unseen for %.1f s" % age
+                return self._repeat(HELD, "%s (%s): holding" % (res.message, why), stamp, mask, res)
+        return res
+
+    # ------------------------------------------------------------------ helpers
+    def _accept(self, est):
+        self._good = est
+        self._outliers = []
+
+    def _repeat(self, status, message, stamp, mask, current=None):
+        g = self._good
+        res = Localization(status, message, self.target, g.score, g.box.copy(), g.point.copy(),
+                           g.depth, g.depth_pixels, held=True, point_age=max(0.0, stamp - g.stamp))
+        if current is not None:
+            res.hand_occluding, res.occluded_fraction = current.hand_occluding, current.occluded_fraction
+        else:
+            self._flag_occlusion(res, mask)
+        return res
+
+    def _flag_occlusion(self, res, mask):
+        if mask is not None and res.box is not None:
+            res.occluded_fraction = self._box_fraction(mask, res.box)
+            res.hand_occluding = res.occluded_fraction > 0.0
+
+    def _box_fraction(self, mask, box):
+        if mask is None or box is None:
+            return 0.0
+        rows, cols = central_region(box, self.config.central_fraction, mask.shape)
+        region = mask[rows, cols]
+        return float(region.mean()) if region.size else 0.0
+
+    @staticmethod
+    def _hand_distance(hand, point):
+        return min(float(np.linalg.norm(s.centre - point)) for s in hand)
