@@ -37,6 +37,14 @@ class StampRecorder:
         """Median interval between stamps (s): robust to a dropped message."""
         return float(np.median(np.diff(self.stamps)))
 
+    def bins(self, period):
+        """(filled, duplicated, total) period-long bins of sim time over the recording. A topic
+        published once per period fills each bin exactly once; a message this busy subscriber
+        drops leaves a bin empty, a faster topic puts two in one."""
+        k = np.floor(np.array(self.stamps) / period + 1e-6).astype(int)
+        counts = np.bincount(k - k[0])
+        return int(np.count_nonzero(counts)), int(np.count_nonzero(counts > 1)), len(counts)
+
     def stop(self):
         self.sub.unregister()
 
@@ -56,7 +64,10 @@ class TestSimBridge(unittest.TestCase):
         for r in rec.values():
             r.stop()
         self.assertAlmostEqual(rec["clock"].step(), 1.0 / 240.0, delta=1e-5)   # every physics step
-        self.assertAlmostEqual(rec["joints"].rate(), 100.0, delta=5.0)
+        filled, duplicated, total = rec["joints"].bins(0.01)        # 100 Hz
+        self.assertEqual(duplicated, 0)
+        # A loaded CI machine can make this subscriber miss some; a 50 or 75 Hz publisher still fails.
+        self.assertGreater(filled, 0.8 * total, "joint states in %d of %d 10 ms bins" % (filled, total))
         rec.update({name: StampRecorder(topic, t) for name, topic, t in (
             ("rgb", "camera/rgb/image_raw", Image), ("depth", "camera/depth_registered/image_raw", Image),
             ("info", "camera/rgb/camera_info", CameraInfo))})

@@ -1,5 +1,8 @@
 """bench_perception: accuracy and speed of the perception cores on rendered images, one JSON object.
 
+Object detector and localizer: the detector_* and localizer keys of
+vs_grasping.bench.detector_bench.measure_detector (documented there), merged in.
+
 Hand tracker (vs_grasping.perception.hand_tracker with config/hand_tracker.yaml) over a fixed set
 of pregrasp-like views (`pregrasp_views`): the hand horizontal, 8 cm behind each of the 9 grid
 positions and 7 cm above the table, approaching along base x or turned 35 deg to the left (as a
@@ -308,8 +311,10 @@ def hand_tracker_figures(repeats=3):
 
 
 def measure(repeats=3, threads=1):
+    from vs_grasping.bench.detector_bench import measure_detector
+    result = measure_detector()
     cv2.setNumThreads(threads)
-    result = hand_tracker_figures(repeats)
+    result.update(hand_tracker_figures(repeats))
     return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in result.items()}
 
 
