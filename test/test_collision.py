@@ -7,7 +7,6 @@ from vs_grasping.planning.collision import (ArmCollisionChecker, BatchFk, Collis
                                             collision_shapes, segment_distance, shape_distance,
                                             shape_spheres)
 from vs_grasping.planning.kinematics import ArmKinematics
-from vs_grasping.robot_model import load_robot_urdf
 from vs_grasping.sim.poses import load_named_poses
 from vs_grasping.sim.simulator import SimConfig, Simulator
 
@@ -15,16 +14,6 @@ POSES = load_named_poses()
 RES = 0.015
 BOX_HALF = (0.04, 0.06, 0.10)
 BOX_CENTRE = (0.45, -0.30, 0.84)
-
-
-@pytest.fixture(scope="module")
-def urdf():
-    return load_robot_urdf()
-
-
-@pytest.fixture(scope="module")
-def kin(urdf):
-    return ArmKinematics(urdf, tip="hand_tool")
 
 
 def solid_voxels(lo, hi, res=RES):

@@ -20,8 +20,6 @@ from vs_grasping.perception.hand_tracker import (HandTracker, HandTrackerConfig,
                                                  rotation_distance)
 from vs_grasping.perception.tag_bundle import TagBundle, square_corners
 from vs_grasping.perception.tag_detector import TagDetector
-from vs_grasping.planning.kinematics import ArmKinematics
-from vs_grasping.robot_model import load_robot_urdf
 from vs_grasping.sim.poses import load_named_poses
 from vs_grasping.sim.simulator import SimConfig, Simulator
 from vs_grasping.sim.tag_textures import tag_image
@@ -30,16 +28,6 @@ from vs_grasping.sim.tag_textures import tag_image
 # (-140, -20, 100 deg) that show two tags at once on the turned approach.
 ROLLS_DEG = range(-170, 190, 30)
 
-
-
-@pytest.fixture(scope="module")
-def urdf():
-    return load_robot_urdf()
-
-
-@pytest.fixture(scope="module")
-def kin(urdf):
-    return ArmKinematics(urdf, root="base_link", tip="hand_tool")
 
 
 @pytest.fixture(scope="module")

@@ -80,11 +80,6 @@ def pose_close(a, b, tol=1e-9):
 
 # --- fixtures ---------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
-def urdf():
-    return load_robot_urdf()
-
-
-@pytest.fixture(scope="module")
 def arm(urdf):
     """The whole chain base_link -> hand_tool."""
     return ArmKinematics(urdf)

@@ -6,25 +6,13 @@ import numpy as np
 import pytest
 
 from vs_grasping.planning.collision import ArmCollisionChecker
-from vs_grasping.planning.kinematics import ArmKinematics
 from vs_grasping.planning.motion_planner import (PLANNING_FAILED, SUCCESS, JointSpacePlanner,
                                                  PlannerConfig, time_path)
-from vs_grasping.robot_model import load_robot_urdf
 from vs_grasping.sim.objects import TableSpec
 from vs_grasping.sim.poses import load_named_poses
 
 POSES = load_named_poses()
 RES = 0.015
-
-
-@pytest.fixture(scope="module")
-def urdf():
-    return load_robot_urdf()
-
-
-@pytest.fixture(scope="module")
-def kin(urdf):
-    return ArmKinematics(urdf, tip="hand_tool")
 
 
 def table_and_box():

@@ -13,7 +13,6 @@ from vs_grasping.planning.collision import ArmCollisionChecker
 from vs_grasping.planning.kinematics import ArmKinematics
 from vs_grasping.planning.motion_planner import JointSpacePlanner, PlannerConfig
 from vs_grasping.planning.pregrasp import PregraspConfig, PregraspSelector
-from vs_grasping.robot_model import load_robot_urdf
 from vs_grasping.sim.objects import OBJECTS
 from vs_grasping.sim.poses import load_named_poses
 from vs_grasping.sim.simulator import SimConfig, Simulator
@@ -22,11 +21,6 @@ POSES = load_named_poses()
 BOX_HALF = (0.04, 0.05, 0.09)          # m
 BOX_CENTRE = (0.44, -0.27, 0.74 + 0.09)  # m, base_link: on the table between arm and object
 SWEEP = (-0.6, -0.3, 0.0, 0.3)         # rad, head pans of the sweep
-
-
-@pytest.fixture(scope="module")
-def urdf():
-    return load_robot_urdf()
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,6 @@ import pytest
 from vs_grasping.planning.collision import ArmCollisionChecker
 from vs_grasping.planning.pregrasp import (NO_PREGRASP, SUCCESS, HeadModel, PregraspConfig,
                                            PregraspSelector, hand_pose)
-from vs_grasping.robot_model import load_robot_urdf
 from vs_grasping.sim.camera import CameraIntrinsics
 from vs_grasping.sim.objects import OBJECTS, TableSpec
 from vs_grasping.sim.poses import load_named_poses
@@ -16,11 +15,6 @@ from vs_grasping.sim.simulator import SimConfig
 POSES = load_named_poses()
 GRID = [(x, y) for x in (-0.125, 0.0, 0.125) for y in (0.0, 0.10, 0.20)]
 RES = 0.015
-
-
-@pytest.fixture(scope="module")
-def urdf():
-    return load_robot_urdf()
 
 
 @pytest.fixture(scope="module")

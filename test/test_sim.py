@@ -5,8 +5,6 @@ import cv2
 import numpy as np
 import pytest
 
-from vs_grasping.planning.kinematics import ArmKinematics
-from vs_grasping.robot_model import load_robot_urdf
 from vs_grasping.sim.objects import OBJECTS
 from vs_grasping.sim.poses import load_named_poses
 from vs_grasping.sim.simulator import ARM_JOINTS, SimConfig, Simulator
@@ -16,16 +14,6 @@ from vs_grasping.sim.trajectory import JointTrajectory
 POSES = load_named_poses()
 # Hand horizontal, approaching along +x of base_link, fingers closing along base y.
 HORIZONTAL_GRASP = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-
-
-@pytest.fixture(scope="module")
-def urdf():
-    return load_robot_urdf()
-
-
-@pytest.fixture(scope="module")
-def kin(urdf):
-    return ArmKinematics(urdf, root="base_link", tip="hand_tool")
 
 
 @pytest.fixture(scope="module")
