@@ -10,19 +10,13 @@ import os
 import sys
 import time
 
-import numpy as np
 import rospy
 from sensor_msgs.msg import Image
 from std_msgs.msg import Float64
 
 from vs_grasping.nodes.manipulation import KinovaManipulation
+from vs_grasping.perception.image_codec import rgb_from_msg
 from vs_grasping.srv import ResetSim, SpawnObject
-
-
-def image_to_numpy(msg):
-    channels = 3 if msg.encoding == "rgb8" else 1
-    dtype = np.uint8 if msg.encoding == "rgb8" else np.float32
-    return np.frombuffer(msg.data, dtype=dtype).reshape(msg.height, msg.width, channels)
 
 
 def main():
@@ -59,7 +53,7 @@ def main():
     rospy.loginfo("demo: head sweep done")
 
     msg = rospy.wait_for_message("camera/rgb/image_raw", Image, timeout=10.0)
-    rgb = image_to_numpy(msg)
+    rgb = rgb_from_msg(msg)
     import cv2
     path = os.path.join(out_dir, "head_camera.png")
     cv2.imwrite(path, cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))

@@ -35,6 +35,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from vs_grasping.msg import HandTracking
 from vs_grasping.nodes.conversions import matrix_to_pose
 from vs_grasping.perception.hand_tracker import HandTracker, HandTrackerConfig, TrackingStatus
+from vs_grasping.perception.image_codec import depth_from_msg, mono_from_msg, rgb_from_msg
 from vs_grasping.perception.tag_bundle import TagBundle
 
 NODE_NS = "marker_tracker"
@@ -84,30 +85,19 @@ class MarkerTrackerParams:
 
 
 def image_to_numpy(msg):
-    """HxWx3 uint8 RGB or HxW uint8 / float32 (m) array of a sensor_msgs/Image; ValueError for
-    encodings the tracker does not take."""
+    """HxWx3 uint8 RGB, HxW uint8 (mono8) or HxW float32 m depth of a sensor_msgs/Image
+    (16UC1 zeros, i.e. no reading, become NaN); ValueError for encodings the tracker does not take."""
     enc = msg.encoding.lower()
-    layouts = {"rgb8": (np.uint8, 3), "bgr8": (np.uint8, 3), "mono8": (np.uint8, 1),
-               "32fc1": (np.float32, 1), "16uc1": (np.uint16, 1)}
-    if enc not in layouts:
+    if enc == "mono8":
+        return mono_from_msg(msg)
+    if enc in ("32fc1", "16uc1"):
+        depth = depth_from_msg(msg)
+        if enc == "16uc1":
+            depth[depth == 0] = np.nan
+        return depth
+    if enc not in ("rgb8", "bgr8"):
         raise ValueError("unsupported image encoding %r" % msg.encoding)
-    dtype, channels = layouts[enc]
-    dtype = np.dtype(dtype).newbyteorder(">" if msg.is_bigendian else "<")
-    itemsize = dtype.itemsize * channels
-    if msg.step < msg.width * itemsize or len(msg.data) < msg.step * msg.height:
-        raise ValueError("image %dx%d %s: step %d / %d bytes do not fit"
-                         % (msg.width, msg.height, msg.encoding, msg.step, len(msg.data)))
-    rows = np.frombuffer(msg.data, dtype=np.uint8, count=msg.step * msg.height).reshape(
-        msg.height, msg.step)[:, :msg.width * itemsize]
-    a = rows.copy().view(dtype).reshape(msg.height, msg.width, channels)
-    a = a.astype(dtype.newbyteorder("="), copy=False)
-    if enc == "bgr8":
-        a = a[:, :, ::-1]
-    if enc == "16uc1":
-        out = a[:, :, 0].astype(np.float32) / 1000.0     # mm -> m, 0 = invalid
-        out[out == 0] = np.nan
-        return out
-    return a if channels == 3 else a[:, :, 0]
+    return rgb_from_msg(msg)
 
 
 def load_bundle(params, robot_description=None):

@@ -28,6 +28,7 @@ from std_srvs.srv import SetBool, SetBoolResponse
 from visualization_msgs.msg import Marker, MarkerArray
 
 from vs_grasping.mapping.octomap_core import OctomapCore
+from vs_grasping.perception.image_codec import depth_from_msg
 from vs_grasping.msg import PlanningStatus
 from vs_grasping.geometry import position_quaternion_to_matrix
 from vs_grasping.planning.params import load_params
@@ -44,13 +45,6 @@ def transform_to_matrix(tf_msg):
     """4x4 matrix of a geometry_msgs/TransformStamped (m)."""
     t, r = tf_msg.transform.translation, tf_msg.transform.rotation
     return position_quaternion_to_matrix([t.x, t.y, t.z], [r.x, r.y, r.z, r.w])
-
-
-def depth_image(msg):
-    if msg.encoding != "32FC1":
-        raise ValueError("depth encoding %s (expected 32FC1, m)" % msg.encoding)
-    row = np.frombuffer(msg.data, dtype=np.float32 if not msg.is_bigendian else ">f4")
-    return row.reshape(msg.height, msg.step // 4)[:, :msg.width]
 
 
 class OctomapBuilderNode:
@@ -103,7 +97,7 @@ class OctomapBuilderNode:
             rospy.logwarn_throttle(5.0, "octomap_builder: skipping a depth frame: %s" % e)
             return
         try:
-            depth = depth_image(msg)
+            depth = depth_from_msg(msg)
         except ValueError as e:
             rospy.logerr_throttle(5.0, "octomap_builder: %s" % e)
             return

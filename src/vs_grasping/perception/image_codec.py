@@ -1,7 +1,7 @@
 """sensor_msgs/Image <-> numpy without cv_bridge (ROS-free: any object with the Image fields).
 
-rgb_from_msg: rgb8, bgr8, rgba8, bgra8 -> HxWx3 uint8 RGB. depth_from_msg: 32FC1 (m) or 16UC1 /
-mono16 (mm) -> HxW float32 m (0 and NaN stay invalid). Row padding (`step`) and byte order
+rgb_from_msg: rgb8, bgr8, rgba8, bgra8 -> HxWx3 uint8 RGB. mono_from_msg: mono8 -> HxW uint8.
+depth_from_msg: 32FC1 (m) or 16UC1 / mono16 (mm) -> HxW float32 m (0 and NaN stay invalid). Row padding (`step`) and byte order
 (`is_bigendian`) are honoured; anything else raises ValueError naming the encoding.
 """
 import numpy as np
@@ -11,7 +11,7 @@ _COLOUR_CHANNELS = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4}
 
 def _rows(msg, row_bytes):
     if msg.step < row_bytes or len(msg.data) < msg.step * msg.height:
-        raise ValueError("image data too short: %d bytes for %dx%d, step %d"
+        raise ValueError("image data too short (step and size do not fit): %d bytes for %dx%d, step %d"
                          % (len(msg.data), msg.width, msg.height, msg.step))
     return np.frombuffer(msg.data, np.uint8, count=msg.step * msg.height).reshape(
         msg.height, msg.step)[:, :row_bytes]
@@ -25,6 +25,12 @@ def rgb_from_msg(msg):
     img = _rows(msg, msg.width * ch).reshape(msg.height, msg.width, ch)
     img = img[:, :, 2::-1] if enc.startswith("bgr") else img[:, :, :3]
     return np.ascontiguousarray(img)
+
+
+def mono_from_msg(msg):
+    if msg.encoding.lower() != "mono8":
+        raise ValueError("unsupported grey encoding '%s' (mono8)" % msg.encoding)
+    return np.ascontiguousarray(_rows(msg, msg.width))
 
 
 def depth_from_msg(msg):
