@@ -122,3 +122,16 @@ def test_no_pregrasp_when_the_map_blocks_every_approach(urdf):
     assert choice.code == NO_PREGRASP
     assert choice.rejections.get("collision", 0) > 0
     assert "collision" in choice.message
+
+
+def test_excluded_candidates_are_not_chosen_again(selector):
+    """The pipeline's next-candidate recovery: each retry excludes the approaches tried."""
+    g = object_point(selector, "water_bottle", 0.0, 0.10)
+    tried = []
+    for _ in range(3):
+        choice = selector.select(g, half_depth=0.03, exclude=tried)
+        assert choice.success, choice.message
+        assert all(not np.allclose(choice.candidate.approach, t) for t in tried)
+        tried.append(choice.candidate.approach)
+    assert choice.rejections["excluded"] >= 2
+    assert len({tuple(np.round(t, 6)) for t in tried}) == 3

@@ -90,8 +90,8 @@ class PregraspPlannerNode:
     def run(self, req, feedback=None, preempted=lambda: False):
         """Returns a dict of the reply fields (status code + message always set)."""
         out = {"code": PlanningStatus.SUCCESS, "message": "", "rule": "", "pregrasp": None,
-               "grasp": None, "q_pregrasp": [], "head_pan": 0.0, "tag": -1,
-               "planning_time": 0.0, "trajectory_duration": 0.0, "final_error": 0.0}
+               "grasp": None, "approach": [], "q_pregrasp": [], "head_pan": 0.0,
+               "tag": -1, "planning_time": 0.0, "trajectory_duration": 0.0, "final_error": 0.0}
 
         def fail(code, message):
             out.update(code=code, message=message)
@@ -136,10 +136,16 @@ class PregraspPlannerNode:
         self.checker.set_obstacles(occ, reply.resolution)
 
         say("choosing", "choosing a pregrasp among the candidates")
-        choice = self.selector.select(g, half_depth=half_depth)
+        flat = list(req.exclude_approaches)
+        if len(flat) % 3:
+            return fail(PlanningStatus.INVALID_REQUEST, "exclude_approaches needs (yaw, pitch, "
+                        "roll) triplets, got %d values" % len(flat))
+        exclude = [flat[i:i + 3] for i in range(0, len(flat), 3)]
+        choice = self.selector.select(g, half_depth=half_depth, exclude=exclude)
         if not choice.success:
             return fail(PlanningStatus.NO_PREGRASP, choice.message)
         out.update(rule=choice.rule, pregrasp=choice.pregrasp_pose, grasp=choice.grasp_pose,
+                   approach=list(choice.candidate.approach),
                    q_pregrasp=list(choice.q_pregrasp), head_pan=choice.head_pan, tag=choice.tag)
         if preempted():
             return fail(PlanningStatus.PREEMPTED, "preempted before planning")
@@ -185,7 +191,7 @@ class PregraspPlannerNode:
     def _locked(self, req, **kw):
         if not self.busy.acquire(blocking=False):
             return {"code": PlanningStatus.INVALID_REQUEST, "message": "busy with another request",
-                    "rule": "", "pregrasp": None, "grasp": None, "q_pregrasp": [],
+                    "rule": "", "pregrasp": None, "grasp": None, "approach": [], "q_pregrasp": [],
                     "head_pan": 0.0, "tag": -1, "planning_time": 0.0,
                     "trajectory_duration": 0.0, "final_error": 0.0}
         try:
@@ -207,8 +213,8 @@ class PregraspPlannerNode:
         return PlanPregraspResponse(
             status=PlanningStatus(code=r["code"], message=r["message"]), rule=r["rule"],
             pregrasp=self._pose(r["pregrasp"]), grasp=self._pose(r["grasp"]),
-            q_pregrasp=r["q_pregrasp"], head_pan=r["head_pan"], tag=r["tag"],
-            planning_time=r["planning_time"], trajectory_duration=r["trajectory_duration"],
+            approach=r["approach"], q_pregrasp=r["q_pregrasp"], head_pan=r["head_pan"],
+            tag=r["tag"], planning_time=r["planning_time"], trajectory_duration=r["trajectory_duration"],
             final_error=r["final_error"])
 
     def on_action(self, goal):
@@ -218,7 +224,8 @@ class PregraspPlannerNode:
         r = self._locked(goal, feedback=feedback, preempted=self.action.is_preempt_requested)
         result = PlanAndExecutePregraspResult(
             status=PlanningStatus(code=r["code"], message=r["message"]), rule=r["rule"],
-            pregrasp=self._pose(r["pregrasp"]), q_pregrasp=r["q_pregrasp"],
+            pregrasp=self._pose(r["pregrasp"]), grasp=self._pose(r["grasp"]),
+            approach=r["approach"], q_pregrasp=r["q_pregrasp"],
             head_pan=r["head_pan"], tag=r["tag"], planning_time=r["planning_time"],
             trajectory_duration=r["trajectory_duration"], final_error=r["final_error"])
         if r["code"] == PlanningStatus.PREEMPTED:

@@ -102,6 +102,11 @@ class Candidate:
     deviation: float
     is_reference: bool
 
+    @property
+    def approach(self):
+        """(yaw offset, pitch, roll), rad: the candidate's identity (see select's exclude)."""
+        return (self.yaw, self.pitch, self.roll)
+
 
 @dataclass
 class PregraspChoice:
@@ -266,10 +271,11 @@ class PregraspSelector:
         return (q_pre, q), ""
 
     # --- choice ----------------------------------------------------------------------------------
-    def select(self, object_point, half_depth=0.03, head_pan=None):
+    def select(self, object_point, half_depth=0.03, head_pan=None, exclude=()):
         """Choose the pregrasp for the object point g (base_link, m); half_depth (m) moves the
         final grasp beyond g along the approach. head_pan: the pan the pipeline will use (None:
-        head_pan_for(g)). Returns a PregraspChoice (never raises for unreachable objects)."""
+        head_pan_for(g)). exclude: (yaw offset, pitch, roll) triplets (rad) of candidates not to
+        choose (tried already). Returns a PregraspChoice (never raises for unreachable objects)."""
         g = np.asarray(object_point, dtype=float).reshape(3)
         if not np.all(np.isfinite(g)):
             return PregraspChoice(NO_PREGRASP, "object point is not finite")
@@ -279,7 +285,11 @@ class PregraspSelector:
         rejections = {}
         evaluated = 0
         level, level_best = None, None
+        excluded = [np.asarray(e, float) for e in exclude]
         for cand in self.candidates(g):
+            if any(np.allclose(cand.approach, e, atol=1e-6) for e in excluded):
+                rejections["excluded"] = rejections.get("excluded", 0) + 1
+                continue
             if level is not None and cand.deviation != level:
                 if level_best is not None:
                     break
