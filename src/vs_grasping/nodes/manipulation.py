@@ -3,11 +3,14 @@
     from vs_grasping.nodes.manipulation import KinovaManipulation
     arm = KinovaManipulation()          # inside an initialised rospy node
     arm.go_to_pose("resting"); arm.close_gripper(); arm.move_eef_relative(0, 0, 0.05)
+    reply = arm.grasp_object("bottle")  # the whole pipeline (grasp_manager's /grasp_object)
 
 Talks to the arm driver's interfaces (the real Kinova driver or pybullet_bridge): `/joint_states`,
 action `arm/follow_joint_trajectory`, action `arm/finger_positions`. Forward and inverse
 kinematics use `robot_description`, i.e. the model the stack believes. Every motion call returns
-an `Outcome` (success, code, message) instead of raising.
+an `Outcome` (success, code, message) instead of raising. Motion calls take an optional
+`preempted` callable: polled while waiting; when it returns True the goal is cancelled (the
+driver stops the arm) and the Outcome is PREEMPTED.
 
 Named poses come from config/arm_poses.yaml (rad). `go_to_pose` moves in joint space, taking the
 short way round on continuous joints; collision-aware planning is the pregrasp planner's job.
@@ -36,6 +39,7 @@ class Outcome:
     success: bool
     code: int          # vs_grasping/SimStatus code of the driver's reply (or INVALID_REQUEST)
     message: str
+    positions: tuple = ()   # finger goals: closure reached per finger, 0 open .. 100 closed
 
 
 def shortest_goal(q_now, q_goal, continuous):
@@ -87,23 +91,43 @@ class KinovaManipulation:
             rospy.sleep(0.01)
 
     # ------------------------------------------------------------------ fingers
-    def set_fingers(self, finger1, finger2, finger3):
-        """Finger goals, 0 open .. 100 closed; STALLED on an object counts as success."""
+    def _wait(self, client, limit, preempted):
+        """None when the goal finished, else an Outcome (timed out / preempted; goal cancelled)."""
+        deadline = rospy.get_time() + limit
+        while not client.wait_for_result(rospy.Duration(0.05)):
+            if preempted is not None and preempted():
+                client.cancel_goal()
+                return Outcome(False, SimStatus.PREEMPTED, "preempted")
+            if rospy.get_time() > deadline or rospy.is_shutdown():
+                client.cancel_goal()
+                return Outcome(False, SimStatus.PREEMPTED, "goal timed out after %.1f s" % limit)
+        return None
+
+    def set_fingers(self, finger1, finger2, finger3, preempted=None):
+        """Finger goals, 0 open .. 100 closed; STALLED on an object counts as success. The
+        Outcome's positions are the closures reached."""
         self.finger_client.send_goal(SetFingerPositionsGoal(positions=[finger1, finger2, finger3]))
-        if not self.finger_client.wait_for_result(rospy.Duration(self.timeout)):
-            self.finger_client.cancel_goal()
-            return Outcome(False, SimStatus.PREEMPTED, "finger goal timed out")
-        st = self.finger_client.get_result().status
-        return Outcome(st.code in (SimStatus.SUCCESS, SimStatus.STALLED), st.code, st.message)
+        failed = self._wait(self.finger_client, self.timeout, preempted)
+        if failed is not None:
+            return failed
+        result = self.finger_client.get_result()
+        st = result.status
+        return Outcome(st.code in (SimStatus.SUCCESS, SimStatus.STALLED), st.code, st.message,
+                       tuple(result.positions))
 
-    def open_gripper(self):
-        return self.set_fingers(0, 0, 0)
+    def open_gripper(self, preempted=None):
+        return self.set_fingers(0, 0, 0, preempted)
 
-    def close_gripper(self):
-        return self.set_fingers(100, 100, 100)
+    def close_gripper(self, preempted=None):
+        return self.set_fingers(100, 100, 100, preempted)
+
+    def stop(self):
+        """Cancel the running trajectory and finger goals (the driver holds the arm)."""
+        self.traj_client.cancel_all_goals()
+        self.finger_client.cancel_all_goals()
 
     # ------------------------------------------------------------------ arm
-    def execute(self, trajectory: JointTrajectory, goal_tolerance=0.0):
+    def execute(self, trajectory: JointTrajectory, goal_tolerance=0.0, preempted=None):
         """Send a joint trajectory (ARM_JOINTS order) and wait for the driver's result."""
         msg = JointTrajectoryMsg(joint_names=list(ARM_JOINTS))
         for t, q, v in zip(trajectory.times, trajectory.positions, trajectory.velocities):
@@ -111,34 +135,33 @@ class KinovaManipulation:
                                                    time_from_start=rospy.Duration(float(t))))
         self.traj_client.send_goal(FollowJointTrajectoryGoal(trajectory=msg,
                                                              goal_tolerance=goal_tolerance))
-        limit = rospy.Duration(trajectory.duration + self.timeout)
-        if not self.traj_client.wait_for_result(limit):
-            self.traj_client.cancel_goal()
-            return Outcome(False, SimStatus.PREEMPTED, "trajectory timed out")
+        failed = self._wait(self.traj_client, trajectory.duration + self.timeout, preempted)
+        if failed is not None:
+            return failed
         st = self.traj_client.get_result().status
         return Outcome(st.code == SimStatus.SUCCESS, st.code, st.message)
 
-    def go_to_joints(self, q_goal):
+    def go_to_joints(self, q_goal, preempted=None):
         q_now = self.joint_positions()
         q_goal = shortest_goal(q_now, q_goal, self.continuous)
         if not self.kin.within_limits(q_goal):
             return Outcome(False, SimStatus.INVALID_REQUEST, "goal outside the joint limits")
         traj = JointTrajectory.linear(q_now, q_goal, self.kin.max_velocity * self.speed_fraction)
-        return self.execute(traj)
+        return self.execute(traj, preempted=preempted)
 
-    def go_to_pose(self, name):
+    def go_to_pose(self, name, preempted=None):
         """Move to a named pose of config/arm_poses.yaml (e.g. 'resting')."""
         if name not in self.poses:
             return Outcome(False, SimStatus.INVALID_REQUEST, "unknown pose '%s' (known: %s)"
                            % (name, ", ".join(self.poses)))
-        return self.go_to_joints(self.poses[name])
+        return self.go_to_joints(self.poses[name], preempted)
 
     def get_eef_pose(self):
         """4x4 pose of j2s6s300_end_effector in base_link (m), by forward kinematics of the
         believed model at the current joint positions."""
         return self.kin.fk(self.joint_positions())
 
-    def move_eef_relative(self, x, y, z, steps_per_cm=1.0):
+    def move_eef_relative(self, x, y, z, steps_per_cm=1.0, preempted=None):
         """Translate the end effector by (x, y, z) m in base_link, orientation kept, along a
         straight line (IK at waypoints, each seeded by the previous one)."""
         q = self.joint_positions()
@@ -160,4 +183,13 @@ class KinovaManipulation:
         vmax = self.kin.max_velocity * self.speed_fraction
         seg = [max(0.05, np.max(np.abs(b - a) / vmax)) for a, b in zip(waypoints, waypoints[1:])]
         times = np.concatenate([[0.0], np.cumsum(seg)]) * 1.5
-        return self.execute(JointTrajectory(times, np.array(waypoints)))
+        return self.execute(JointTrajectory(times, np.array(waypoints)), preempted=preempted)
+
+    # ------------------------------------------------------------------ the pipeline
+    def grasp_object(self, object_class, timeout=300.0):
+        """Grasp one object of `object_class` with the whole pipeline (grasp_manager's
+        /grasp_object service). Returns its vs_grasping/GraspObjectResponse (success, code,
+        message, final_error, duration, ...)."""
+        from vs_grasping.srv import GraspObject
+        rospy.wait_for_service("grasp_object", timeout=timeout)
+        return rospy.ServiceProxy("grasp_object", GraspObject)(object_class=object_class)

@@ -140,6 +140,8 @@ class ObjectLocalizerNode:
                       "target_tracking %s", params.model_path(), ", ".join(self.detector.class_names),
                       self.detector.input_hw[1], self.detector.input_hw[0], params.threads,
                       params.target_tracking)
+        # the grasp pipeline answers UNKNOWN_CLASS from this without waiting for an image
+        rospy.set_param("~class_names", list(self.detector.class_names))
         self.lock = threading.Lock()
         self.cv = threading.Condition(self.lock)
         self.rgb, self.depth = {}, {}          # stamp (ns) -> msg, the last few of each

@@ -1,0 +1,53 @@
+# grasp_manager parameters (private; loaded by launch/grasp_stack.launch). Read once at start and
+# validated (vs_grasping.executive.grasp_states.GraspConfig): an unknown key or a value out of
+# range stops the node with a message naming it. Angles in rad, distances in m, times in s of ROS
+# time (= sim time in simulation).
+
+# --- sweep and aim (reference Algorithm 1: sweep_head, turn_head_to_object)
+sweep_pans: [-0.6, -0.2, 0.2]   # rad, head pans of the mapping sweep (the table spans about -0.5..0.3)
+sweep_dwell: 0.7                # s at each pan, after head_settle: the OctoMap integrates depth meanwhile
+head_settle: 0.4                # s after the head reached a pan before images count
+observe_frames: 5               # detections averaged (median) for g after aiming at the object
+observe_timeout: 2.0            # s to collect them; fewer are used if that is all there is
+head_pan_offset: -0.15          # rad, head aimed this much right of the object so the wrist tags stay in view
+
+# --- final approach
+visual_feedback: true           # false = the reference's open-loop baseline (no servo: the hand goes to the grasp point through the believed kinematics)
+use_rotation: true              # servo the hand orientation to the chosen approach as well (6-DoF PBVS); false = translation only (reference eq. 5.2)
+stopping_distance: 0.01         # m, servo success when |h - g| is below (the reference's 1 cm)
+servo_timeout: 20.0             # s per servo run, then SERVO_TIMEOUT (-> next candidate)
+
+# --- recoveries
+tag_timeout: 1.5                # s to see the wrist tags after reaching the pregrasp or re-aiming
+reaim_offsets: [0.15, -0.15, 0.3]  # rad, head pans tried around the believed hand when the tags are not seen
+max_reaims: 3                   # head re-aims per request
+max_candidates: 4               # pregrasp approaches tried per request (next-candidate recovery)
+max_regrasps: 1                 # retries from a pregrasp after a grasp that was not verified
+back_off: 0.08                  # m, hand retreat along the approach before a retry
+
+# --- grasp and verification
+lift_height: 0.06               # m, lift of the lift-and-lower verification (the benchmark's success needs > 0.02)
+lift_hold: 0.5                  # s held up before the fingers are checked
+empty_closure: 95.0             # finger closure 0..100: every finger at or beyond this = closed on nothing
+retreat: 0.10                   # m, retreat along the approach after releasing, before going to rest
+resting_pose: resting           # named pose of config/arm_poses.yaml at the end
+
+# --- per-state timeouts, s (a state past its timeout ends the request with its failure code)
+state_timeouts:
+  SWEEP_HEAD: 30.0
+  TURN_HEAD_TO_OBJECT: 15.0
+  MOVE_TO_PREGRASP: 90.0
+  CHECK_TAGS: 20.0
+  VISUAL_SERVO: 60.0
+  OPEN_LOOP_APPROACH: 60.0
+  CLOSE_GRIPPER: 20.0
+  LIFT_AND_LOWER: 60.0
+  OPEN_GRIPPER: 20.0
+  RETREAT: 60.0
+  GO_TO_RESTING: 90.0
+
+# --- node
+log_dir: ~/.ros/vs_grasping/episodes   # episode logs (CSV) and plots (PNG); "" = none
+log_rate: 20.0                  # Hz, episode log samples
+arm_speed_fraction: 0.8         # fraction of the joint speed limits for the arm motions of the pipeline
+action_timeout: 60.0            # s, wait for the actions of the other nodes at start-up, and slack on each motion

@@ -1,0 +1,41 @@
+<!--
+  The grasp stack without a robot (for the real robot, or inside sim_grasp.launch):
+  object_localizer (detector + depth -> g), marker_tracker (wrist tags -> h), octomap_builder +
+  pregrasp_planner (planning.launch), servo_node (servo.launch, goal = grasp_manager/servo_target)
+  and grasp_manager (/grasp_object service, /grasp action, grasp_manager/state).
+  Needs: robot_description, /joint_states + tf (robot_state_publisher), the RGB-D camera topics,
+  the arm's interfaces (arm/follow_joint_trajectory, arm/finger_positions,
+  arm/joint_velocity_command) and head/pan_command.
+  Usage: roslaunch vs_grasping grasp_stack.launch [visual_feedback:=false] [target_tracking:=true]
+         rosservice call /grasp_object "object_class: 'bottle'"
+-->
+<launch>
+  <arg name="target_tracking" default="false" doc="keep measuring g while the hand approaches (false: lock g near the hand, as the reference)"/>
+  <arg name="stopping_distance" default="0.01" doc="m, servo success threshold |h - g|"/>
+  <arg name="servo_gain" default="" doc="servo gain k, 1/s; empty = config/servo.yaml's"/>
+  <arg name="visual_feedback" default="true" doc="false = the reference's open-loop baseline (no servo)"/>
+  <arg name="use_rotation" default="true" doc="servo the hand orientation too (6-DoF PBVS)"/>
+  <arg name="log_dir" default="~/.ros/vs_grasping/episodes" doc="episode logs and plots; empty = none"/>
+  <arg name="grasp_config" default="$(find vs_grasping)/config/grasp.yaml" doc="grasp_manager parameters"/>
+  <arg name="output" default="screen" doc="screen | log, for the perception and servo nodes"/>
+
+  <include file="$(find vs_grasping)/launch/object_localizer.launch">
+    <arg name="target_tracking" value="$(arg target_tracking)"/>
+  </include>
+  <include file="$(find vs_grasping)/launch/marker_tracker.launch"/>
+  <include file="$(find vs_grasping)/launch/planning.launch"/>
+  <include file="$(find vs_grasping)/launch/servo.launch">
+    <arg name="target_topic" value="grasp_manager/servo_target"/>
+    <arg name="servo_gain" value="$(arg servo_gain)"/>
+    <arg name="stopping_distance" value="$(arg stopping_distance)"/>
+    <arg name="output" value="$(arg output)"/>
+  </include>
+
+  <node name="grasp_manager" pkg="vs_grasping" type="grasp_manager" output="screen" required="true">
+    <rosparam command="load" file="$(arg grasp_config)"/>
+    <param name="visual_feedback" value="$(arg visual_feedback)"/>
+    <param name="use_rotation" value="$(arg use_rotation)"/>
+    <param name="stopping_distance" value="$(arg stopping_distance)"/>
+    <param name="log_dir" value="$(arg log_dir)"/>
+  </node>
+</launch>

@@ -1,0 +1,44 @@
+<!--
+  The simulated robot (sim.launch) plus the whole grasp stack (grasp_stack.launch); optionally a
+  scene from a scenario YAML placed on the table at start (its first trial and distractors).
+  Calibration errors go into the model the stack believes (robot_description), never into the
+  simulated truth.
+  Usage: roslaunch vs_grasping sim_grasp.launch [scenario:=$(rospack find vs_grasping)/config/scenarios/smoke.yaml]
+                   [arm_mount_error:="0 -0.08 0 0 0 0"] [visual_feedback:=false] [gui:=true] [rviz:=true]
+         rosservice call /grasp_object "object_class: 'bottle'"
+-->
+<launch>
+  <arg name="gui" default="false" doc="open the PyBullet window"/>
+  <arg name="rviz" default="false" doc="start RViz"/>
+  <arg name="scenario" default="" doc="scenario YAML whose first trial (+ distractors) is placed at start; empty = empty table"/>
+  <arg name="target_tracking" default="false" doc="keep measuring g while the hand approaches"/>
+  <arg name="stopping_distance" default="0.01" doc="m, servo success threshold"/>
+  <arg name="servo_gain" default="" doc="servo gain k, 1/s; empty = config/servo.yaml's"/>
+  <arg name="arm_mount_error" default="0 0 0 0 0 0" doc="'x y z roll pitch yaw' (m, rad) added to the believed arm mount"/>
+  <arg name="camera_mount_error" default="0 0 0 0 0 0" doc="'x y z roll pitch yaw' (m, rad) added to the believed camera mount"/>
+  <arg name="visual_feedback" default="true" doc="false = the reference's open-loop baseline"/>
+  <arg name="use_rotation" default="true" doc="servo the hand orientation too"/>
+  <arg name="real_time_factor" default="1.0" doc="sim time per wall time; 0 = as fast as possible"/>
+  <arg name="log_dir" default="~/.ros/vs_grasping/episodes" doc="episode logs and plots; empty = none"/>
+  <arg name="output" default="screen" doc="screen | log, for the perception and servo nodes"/>
+
+  <include file="$(find vs_grasping)/launch/sim.launch">
+    <arg name="gui" value="$(arg gui)"/>
+    <arg name="rviz" value="$(arg rviz)"/>
+    <arg name="arm_mount_error" value="$(arg arm_mount_error)"/>
+    <arg name="camera_mount_error" value="$(arg camera_mount_error)"/>
+    <arg name="real_time_factor" value="$(arg real_time_factor)"/>
+  </include>
+  <include file="$(find vs_grasping)/launch/grasp_stack.launch">
+    <arg name="target_tracking" value="$(arg target_tracking)"/>
+    <arg name="stopping_distance" value="$(arg stopping_distance)"/>
+    <arg name="servo_gain" value="$(arg servo_gain)"/>
+    <arg name="visual_feedback" value="$(arg visual_feedback)"/>
+    <arg name="use_rotation" value="$(arg use_rotation)"/>
+    <arg name="log_dir" value="$(arg log_dir)"/>
+    <arg name="output" value="$(arg output)"/>
+  </include>
+  <node if="$(eval scenario != '')" name="scene_loader" pkg="vs_grasping" type="scene_loader" output="screen">
+    <param name="scenario" value="$(arg scenario)"/>
+  </node>
+</launch>

@@ -1,0 +1,585 @@
+"""The grasp pipeline as a state machine (ROS-free): the reference Algorithm 1 plus recoveries.
+
+    START_LOCALIZER -> SWEEP_HEAD -> TURN_HEAD_TO_OBJECT -> MOVE_TO_PREGRASP -> CHECK_TAGS
+    -> VISUAL_SERVO (or OPEN_LOOP_APPROACH, the reference's baseline) -> CLOSE_GRIPPER
+    -> LIFT_AND_LOWER -> OPEN_GRIPPER -> RETREAT -> GO_TO_RESTING
+
+Recoveries (each logged in userdata 'recoveries' and counted in the result):
+  - wrist tags not seen at the pregrasp, or lost while servoing: re-aim the head (CHECK_TAGS
+    tries the pans in `reaim_offsets` around the believed hand), then the next pregrasp
+    candidate (BACK_OFF -> MOVE_TO_PREGRASP with the tried approaches excluded);
+  - the servo stuck at a joint limit / singularity, or out of time: the next candidate;
+  - a path or its execution failing: the next candidate;
+  - the grasp not verified (fingers closed on nothing, object dropped in the lift): open, back
+    off, re-measure the object and retry from a pregrasp, `max_regrasps` times.
+When a recovery runs out of candidates the result carries the code of the failure that started
+it (e.g. MARKER_LOST), not NO_PREGRASP.
+
+The robot is reached only through the injected `robot` object (see `GraspRobot` for the calls
+and their units); the ROS implementation is vs_grasping.nodes.grasp_robot.RosGraspRobot, the
+tests use a fake. Frames: base_link (believed model) unless a name says camera; m, rad, s.
+"""
+import math
+from dataclasses import dataclass, field, fields
+from typing import Optional, Sequence
+
+import numpy as np
+
+from vs_grasping.executive.state_machine import Preempted, State, StateMachine
+
+# GraspObject codes (srv/GraspObject.srv; the first ten failures are ServoStatus's too)
+SUCCESS = 0
+UNKNOWN_CLASS = -1
+NOT_DETECTED = -2
+NO_PREGRASP = -3
+PLANNING_FAILED = -4
+MARKER_LOST = -5
+SERVO_TIMEOUT = -6
+KINEMATIC_LIMIT = -7
+GRASP_FAILED = -8
+BUSY = -9
+PREEMPTED = -10
+ABORTED = -14
+CODE_NAMES = {SUCCESS: "SUCCESS", UNKNOWN_CLASS: "UNKNOWN_CLASS", NOT_DETECTED: "NOT_DETECTED",
+              NO_PREGRASP: "NO_PREGRASP", PLANNING_FAILED: "PLANNING_FAILED",
+              MARKER_LOST: "MARKER_LOST", SERVO_TIMEOUT: "SERVO_TIMEOUT",
+              KINEMATIC_LIMIT: "KINEMATIC_LIMIT", GRASP_FAILED: "GRASP_FAILED", BUSY: "BUSY",
+              PREEMPTED: "PREEMPTED", ABORTED: "ABORTED"}
+
+# machine outcomes -> codes
+OUTCOME_CODES = {"succeeded": SUCCESS, "unknown_class": UNKNOWN_CLASS,
+                 "not_detected": NOT_DETECTED, "no_pregrasp": NO_PREGRASP,
+                 "planning_failed": PLANNING_FAILED, "marker_lost": MARKER_LOST,
+                 "servo_timeout": SERVO_TIMEOUT, "kinematic_limit": KINEMATIC_LIMIT,
+                 "grasp_failed": GRASP_FAILED, "preempted": PREEMPTED, "aborted": ABORTED,
+                 "recovery_exhausted": ABORTED}      # the code is the failure that began it
+
+# the codes of the collaborators' replies that the states interpret
+PLAN_SUCCESS, PLAN_NO_PREGRASP, PLAN_PLANNING_FAILED, PLAN_EXECUTION_FAILED, PLAN_PREEMPTED = \
+    0, -3, -4, -5, -6                                          # vs_grasping/PlanningStatus
+SERVO_SUCCESS, SERVO_MARKER_LOST, SERVO_TIMEOUT_CODE, SERVO_KINEMATIC_LIMIT, \
+    SERVO_PREEMPTED, SERVO_NO_TARGET = 0, -5, -6, -7, -10, -11  # vs_grasping/ServoStatus
+
+
+@dataclass
+class GraspConfig:
+    """Parameters of the pipeline (config/grasp.yaml documents each; units in the names)."""
+    sweep_pans: Sequence[float] = (-0.6, -0.2, 0.2)   # rad, head pans of the mapping sweep
+    sweep_dwell: float = 0.7              # s at each pan (the map integrates depth meanwhile)
+    head_settle: float = 0.4              # s after a head command before measuring
+    observe_frames: int = 5               # detections averaged for g at the aimed pan
+    observe_timeout: float = 2.0          # s to collect them
+    head_pan_offset: float = -0.15        # rad, head aimed right of the object (wrist in view)
+    visual_feedback: bool = True          # False: the reference's open-loop baseline
+    use_rotation: bool = True             # servo the hand orientation too (6-DoF PBVS)
+    stopping_distance: float = 0.01       # m, servo success threshold |h - g|
+    servo_timeout: float = 20.0           # s per servo run
+    tag_timeout: float = 1.5              # s to see the wrist tags after a motion / re-aim
+    reaim_offsets: Sequence[float] = (0.15, -0.15, 0.3)   # rad, pans tried around the hand
+    max_candidates: int = 4               # pregrasp approaches tried per request
+    max_reaims: int = 3                   # head re-aims per request
+    max_regrasps: int = 1                 # retries after a grasp that was not verified
+    lift_height: float = 0.06             # m, lift of the verification
+    lift_hold: float = 0.5                # s held up before checking and lowering
+    empty_closure: float = 95.0           # finger closure (0..100) reached by all fingers = empty
+    back_off: float = 0.08                # m, retreat along the approach before a retry
+    retreat: float = 0.10                 # m, retreat along the approach after releasing
+    resting_pose: str = "resting"         # named arm pose at the end
+    state_timeouts: dict = field(default_factory=lambda: {
+        "SWEEP_HEAD": 30.0, "TURN_HEAD_TO_OBJECT": 15.0, "MOVE_TO_PREGRASP": 90.0,
+        "CHECK_TAGS": 20.0, "VISUAL_SERVO": 60.0, "OPEN_LOOP_APPROACH": 60.0,
+        "CLOSE_GRIPPER": 20.0, "LIFT_AND_LOWER": 60.0, "OPEN_GRIPPER": 20.0, "RETREAT": 60.0,
+        "GO_TO_RESTING": 90.0, "BACK_OFF": 60.0, "OPEN_FOR_RETRY": 20.0,
+        "RETRY_BACK_OFF": 60.0})        # s per state
+
+    @classmethod
+    def from_dict(cls, d):
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError("unknown grasp parameter(s): %s (known: %s)"
+                             % (", ".join(unknown), ", ".join(sorted(known))))
+        cfg = cls(**{k: v for k, v in d.items() if k != "state_timeouts"})
+        if "state_timeouts" in d:
+            timeouts = dict(cls().state_timeouts)
+            for k, v in dict(d["state_timeouts"]).items():
+                if k not in timeouts:
+                    raise ValueError("state_timeouts.%s: no such state (known: %s)"
+                                     % (k, ", ".join(sorted(timeouts))))
+                timeouts[k] = float(v)
+            cfg.state_timeouts = timeouts
+        return cfg.validate()
+
+    def validate(self):
+        def check(name, ok, what):
+            if not ok:
+                raise ValueError("%s = %r: must be %s" % (name, getattr(self, name), what))
+        check("sweep_pans", len(self.sweep_pans) > 0 and all(abs(p) <= 1.5 for p in self.sweep_pans),
+              "a non-empty list of pans within +-1.5 rad")
+        check("sweep_dwell", 0.0 < self.sweep_dwell <= 10.0, "in (0, 10] s")
+        check("head_settle", 0.0 <= self.head_settle <= 5.0, "in [0, 5] s")
+        check("observe_frames", 1 <= int(self.observe_frames) <= 100, "in [1, 100]")
+        check("observe_timeout", 0.0 < self.observe_timeout <= 30.0, "in (0, 30] s")
+        check("head_pan_offset", abs(self.head_pan_offset) <= 1.0, "within +-1 rad")
+        check("stopping_distance", 0.0 < self.stopping_distance <= 0.05, "in (0, 0.05] m")
+        check("servo_timeout", 0.0 < self.servo_timeout <= 300.0, "in (0, 300] s")
+        check("tag_timeout", 0.0 < self.tag_timeout <= 30.0, "in (0, 30] s")
+        check("max_candidates", 1 <= int(self.max_candidates) <= 20, "in [1, 20]")
+        check("max_reaims", 0 <= int(self.max_reaims) <= 10, "in [0, 10]")
+        check("max_regrasps", 0 <= int(self.max_regrasps) <= 5, "in [0, 5]")
+        check("lift_height", 0.02 < self.lift_height <= 0.2, "in (0.02, 0.2] m")
+        check("lift_hold", 0.0 <= self.lift_hold <= 10.0, "in [0, 10] s")
+        check("empty_closure", 50.0 <= self.empty_closure <= 100.0, "in [50, 100]")
+        check("back_off", 0.0 <= self.back_off <= 0.3, "in [0, 0.3] m")
+        check("retreat", 0.0 <= self.retreat <= 0.3, "in [0, 0.3] m")
+        for k, v in self.state_timeouts.items():
+            if not 0.0 < float(v) <= 600.0:
+                raise ValueError("state_timeouts.%s = %r: must be in (0, 600] s" % (k, v))
+        return self
+
+
+@dataclass
+class Observation:
+    """A measured object point: g in base_link (m), how many detections were averaged."""
+    point: np.ndarray
+    count: int
+
+
+@dataclass
+class PregraspOutcome:
+    """Reply of GraspRobot.move_to_pregrasp. code: PlanningStatus value."""
+    code: int
+    message: str
+    approach: tuple = ()                       # rad, (yaw offset, pitch, roll) of the candidate
+    grasp_pose: Optional[np.ndarray] = None    # 4x4 hand_tool pose at the grasp, base_link
+    head_pan: float = 0.0                      # rad, the pan the tags were checked with
+
+
+@dataclass
+class ServoOutcome:
+    """Reply of GraspRobot.visual_servo. code: ServoStatus value."""
+    code: int
+    code_name: str
+    message: str
+    final_error: float                         # m, |h - g| last measured
+    duration: float                            # s
+
+
+@dataclass
+class MotionOutcome:
+    success: bool
+    message: str
+    positions: tuple = ()                      # fingers: closure reached, 0..100 each
+
+
+class GraspRobot:
+    """What the states need from the robot (the ROS implementation: nodes/grasp_robot.py).
+
+    Blocking calls take the state's ctx and must call ctx.check_preempt() while they wait (it
+    raises Preempted; the call then stops what it started and re-raises)."""
+
+    def known_classes(self): raise NotImplementedError
+    def start_localizer(self, object_class): raise NotImplementedError
+    def stop_localizer(self): raise NotImplementedError
+    def start_mapping(self): raise NotImplementedError          # clears, then integrates depth
+    def stop_mapping(self): raise NotImplementedError
+    def turn_head(self, pan, ctx): raise NotImplementedError    # rad; returns when commanded
+    def head_pan_towards(self, point, offset): raise NotImplementedError   # rad, clipped
+    def detections_since(self, t):                               # [Observation] seen since t
+        raise NotImplementedError
+    def observe_target(self, ctx, frames, timeout): raise NotImplementedError  # Observation|None
+    def move_to_pregrasp(self, target, object_class, exclude, ctx, feedback):
+        raise NotImplementedError                                # -> PregraspOutcome
+    def wait_for_hand(self, ctx, timeout): raise NotImplementedError   # bool: tags seen
+    def believed_hand_position(self): raise NotImplementedError        # base_link, m
+    def set_servo_goal_offset(self, offset): raise NotImplementedError # base_link m or None
+    def visual_servo(self, ctx, stopping_distance, timeout, desired_orientation, feedback):
+        raise NotImplementedError                                # -> ServoOutcome
+    def measured_error(self): raise NotImplementedError          # m, last |h - g| or NaN
+    def move_hand_to(self, position, ctx): raise NotImplementedError   # -> MotionOutcome
+    def move_hand_relative(self, offset, ctx): raise NotImplementedError   # -> MotionOutcome
+    def set_fingers(self, closure, ctx): raise NotImplementedError     # -> MotionOutcome
+    def go_to_named_pose(self, name, ctx): raise NotImplementedError   # -> MotionOutcome
+    def stop_arm(self): raise NotImplementedError
+
+
+def new_userdata(object_class):
+    """The blackboard one request starts with."""
+    return {"object_class": object_class, "target": None, "detections": [],
+            "approach": None, "grasp_pose": None, "head_pan": 0.0, "excluded": [],
+            "recoveries": [], "reaims": 0, "regrasps": 0, "pending_code": None,
+            "final_error": float("nan"), "servo_time": 0.0, "code": ABORTED, "message": "",
+            "servo_error": float("nan"), "substate": ""}
+
+
+_COMMON = ("preempted", "aborted")
+
+
+class GraspState(State):
+    """A pipeline state: the robot, the config, and helpers for failures and recoveries."""
+    name = ""
+    input_keys = tuple(new_userdata("").keys())
+    output_keys = input_keys
+
+    def __init__(self, robot: GraspRobot, config: GraspConfig):
+        super().__init__(outcomes=tuple(self.outcomes) + _COMMON,
+                         timeout=config.state_timeouts.get(self.name))
+        self.robot, self.cfg = robot, config
+
+    @staticmethod
+    def fail(ud, code, message):
+        ud["code"], ud["message"] = code, message
+
+    @staticmethod
+    def recover(ud, ctx, cause, action, code=None):
+        line = "%s: %s -> %s" % (ctx.state_name, cause, action)
+        ud["recoveries"] = list(ud["recoveries"]) + [line]
+        if code is not None and ud["pending_code"] is None:
+            ud["pending_code"] = code
+        ctx.log.warning("recovery %d: %s", len(ud["recoveries"]), line)
+
+    def approach_axis(self, ud):
+        return np.asarray(ud["grasp_pose"])[:3, 2]
+
+
+class StartLocalizer(GraspState):
+    name, outcomes = "START_LOCALIZER", ("started", "unknown_class")
+
+    def execute(self, ud, ctx):
+        known = list(self.robot.known_classes())
+        if ud["object_class"] not in known:
+            self.fail(ud, UNKNOWN_CLASS, "unknown object class '%s' (the detector knows: %s)"
+                      % (ud["object_class"], ", ".join(known)))
+            return "unknown_class"
+        self.robot.start_localizer(ud["object_class"])
+        return "started"
+
+
+class SweepHead(GraspState):
+    """Pan the head over sweep_pans while the map integrates depth; collect detections."""
+    name, outcomes = "SWEEP_HEAD", ("detected", "not_detected")
+
+    def execute(self, ud, ctx):
+        self.robot.start_mapping()
+        t0 = ctx.now()
+        try:
+            for pan in self.cfg.sweep_pans:
+                self.robot.turn_head(pan, ctx)
+                ctx.sleep(self.cfg.head_settle + self.cfg.sweep_dwell)
+        finally:
+            self.robot.stop_mapping()
+        seen = self.robot.detections_since(t0)
+        if not seen:
+            self.fail(ud, NOT_DETECTED, "no '%s' detected during the head sweep (pans %s rad)"
+                      % (ud["object_class"], ", ".join("%+.2f" % p for p in self.cfg.sweep_pans)))
+            return "not_detected"
+        points = np.array([o.point for o in seen])
+        ud["detections"] = len(seen)
+        ud["target"] = np.median(points, axis=0)             # robust to a stray box
+        ctx.log.info("sweep: %d detections, g = (%.3f, %.3f, %.3f) m", len(seen), *ud["target"])
+        return "detected"
+
+
+class TurnHeadToObject(GraspState):
+    """Aim the head at g (offset so the wrist tags stay in view) and re-measure g there."""
+    name, outcomes = "TURN_HEAD_TO_OBJECT", ("aimed", "not_detected")
+
+    def execute(self, ud, ctx):
+        pan = self.robot.head_pan_towards(ud["target"], self.cfg.head_pan_offset)
+        self.robot.turn_head(pan, ctx)
+        ud["head_pan"] = pan
+        ctx.sleep(self.cfg.head_settle)
+        obs = self.robot.observe_target(ctx, self.cfg.observe_frames, self.cfg.observe_timeout)
+        if obs is None:
+            if ud["regrasps"] > 0:   # a retry after a failed grasp: the object may have gone
+                self.fail(ud, GRASP_FAILED, "object no longer seen after the failed grasp")
+                return "not_detected"
+            ctx.log.warning("object not re-measured at pan %+.2f rad; using the sweep's g", pan)
+            return "aimed"
+        ud["target"] = obs.point
+        ctx.log.info("g = (%.3f, %.3f, %.3f) m from %d detections at pan %+.2f rad",
+                     *obs.point, obs.count, pan)
+        return "aimed"
+
+
+class MoveToPregrasp(GraspState):
+    """Choose a pregrasp (skipping tried approaches), plan and move there."""
+    name = "MOVE_TO_PREGRASP"
+    outcomes = ("reached", "no_pregrasp", "planning_failed", "exhausted")
+
+    def execute(self, ud, ctx):
+        while True:
+            if len(ud["excluded"]) >= self.cfg.max_candidates:
+                return self._exhausted(ud, "tried %d pregrasp candidates" % len(ud["excluded"]))
+
+            def feedback(sub, message):
+                ud["substate"] = sub
+            out = self.robot.move_to_pregrasp(ud["target"], ud["object_class"],
+                                              list(ud["excluded"]), ctx, feedback)
+            ud["substate"] = ""
+            if out.code == PLAN_PREEMPTED:
+                raise Preempted()
+            if out.code == PLAN_SUCCESS:
+                ud["approach"], ud["grasp_pose"] = tuple(out.approach), out.grasp_pose
+                ud["head_pan"] = out.head_pan
+                ud["excluded"] = list(ud["excluded"]) + [tuple(out.approach)]
+                return "reached"
+            if out.code == PLAN_NO_PREGRASP:
+                if ud["excluded"]:
+                    return self._exhausted(ud, out.message)
+                self.fail(ud, NO_PREGRASP, out.message)
+                return "no_pregrasp"
+            if out.code in (PLAN_PLANNING_FAILED, PLAN_EXECUTION_FAILED) and out.approach:
+                # this approach is unusable from here: the next candidate
+                ud["excluded"] = list(ud["excluded"]) + [tuple(out.approach)]
+                self.recover(ud, ctx, out.message, "next pregrasp candidate", PLANNING_FAILED)
+                continue
+            self.fail(ud, PLANNING_FAILED, out.message)
+            return "planning_failed"
+
+    def _exhausted(self, ud, why):
+        code = ud["pending_code"] if ud["pending_code"] is not None else NO_PREGRASP
+        self.fail(ud, code, "%s after recoveries (%s): %s" % (
+            CODE_NAMES[code], "; ".join(ud["recoveries"]) or "none", why))
+        return "exhausted"
+
+
+class CheckTags(GraspState):
+    """The wrist tags must be in view before the servo; re-aim the head if they are not."""
+    name, outcomes = "CHECK_TAGS", ("visible", "next_candidate")
+
+    def execute(self, ud, ctx):
+        self.robot.turn_head(ud["head_pan"], ctx)
+        if self.robot.wait_for_hand(ctx, self.cfg.tag_timeout):
+            return "visible"
+        base = self.robot.head_pan_towards(self.robot.believed_hand_position(), 0.0)
+        for offset in self.cfg.reaim_offsets:
+            if ud["reaims"] >= self.cfg.max_reaims:
+                break
+            pan = base + offset
+            ud["reaims"] += 1
+            self.recover(ud, ctx, "wrist tags not in view", "re-aim the head to %+.2f rad" % pan,
+                         MARKER_LOST)
+            self.robot.turn_head(pan, ctx)
+            if self.robot.wait_for_hand(ctx, self.cfg.tag_timeout):
+                ud["head_pan"] = pan
+                return "visible"
+        self.recover(ud, ctx, "wrist tags not in view", "next pregrasp candidate", MARKER_LOST)
+        return "next_candidate"
+
+
+class VisualServo(GraspState):
+    """PBVS to the grasp point: g moved by the half-depth along the approach."""
+    name = "VISUAL_SERVO"
+    outcomes = ("reached", "marker_lost", "next_candidate", "servo_timeout", "kinematic_limit")
+
+    def execute(self, ud, ctx):
+        grasp = np.asarray(ud["grasp_pose"])
+        self.robot.set_servo_goal_offset(grasp[:3, 3] - np.asarray(ud["target"]))
+        orientation = grasp[:3, :3] if self.cfg.use_rotation else None
+
+        def feedback(error):
+            ud["servo_error"] = error
+        out = self.robot.visual_servo(ctx, self.cfg.stopping_distance, self.cfg.servo_timeout,
+                                      orientation, feedback)
+        ud["servo_time"] = ud["servo_time"] + out.duration
+        ud["servo_error"] = float("nan")
+        if math.isfinite(out.final_error):
+            ud["final_error"] = out.final_error
+        if out.code == SERVO_SUCCESS:
+            return "reached"
+        if out.code == SERVO_PREEMPTED:
+            raise Preempted()
+        if out.code in (SERVO_MARKER_LOST, SERVO_NO_TARGET) and ud["reaims"] < self.cfg.max_reaims:
+            self.recover(ud, ctx, "servo: %s" % out.message, "check the tags again", MARKER_LOST)
+            return "marker_lost"
+        code = {SERVO_MARKER_LOST: MARKER_LOST, SERVO_NO_TARGET: MARKER_LOST,
+                SERVO_TIMEOUT_CODE: SERVO_TIMEOUT,
+                SERVO_KINEMATIC_LIMIT: KINEMATIC_LIMIT}.get(out.code, ABORTED)
+        if code in (KINEMATIC_LIMIT, SERVO_TIMEOUT) and \
+                len(ud["excluded"]) < self.cfg.max_candidates:
+            self.recover(ud, ctx, "servo %s: %s" % (out.code_name, out.message),
+                         "back off, next pregrasp candidate", code)
+            return "next_candidate"
+        self.fail(ud, code, "servo %s: %s" % (out.code_name, out.message))
+        return {MARKER_LOST: "marker_lost", SERVO_TIMEOUT: "servo_timeout",
+                KINEMATIC_LIMIT: "kinematic_limit"}.get(code, "aborted")
+
+
+class OpenLoopApproach(GraspState):
+    """The reference's baseline: the hand to the grasp point through the believed kinematics."""
+    name, outcomes = "OPEN_LOOP_APPROACH", ("reached", "kinematic_limit")
+
+    def execute(self, ud, ctx):
+        out = self.robot.move_hand_to(np.asarray(ud["grasp_pose"])[:3, 3], ctx)
+        error = self.robot.measured_error()       # camera-measured, for the report only
+        if math.isfinite(error):
+            ud["final_error"] = error
+        if not out.success:
+            self.fail(ud, KINEMATIC_LIMIT, "open-loop approach: %s" % out.message)
+            return "kinematic_limit"
+        return "reached"
+
+
+class CloseGripper(GraspState):
+    name, outcomes = "CLOSE_GRIPPER", ("holding", "empty", "grasp_failed")
+
+    def execute(self, ud, ctx):
+        out = self.robot.set_fingers(100.0, ctx)
+        if not out.success:
+            self.fail(ud, ABORTED, "closing the fingers: %s" % out.message)
+            return "aborted"
+        if _empty(out.positions, self.cfg.empty_closure):
+            return _regrasp_or_fail(self, ud, ctx, "fingers closed on nothing (%s)"
+                                    % _fmt(out.positions))
+        return "holding"
+
+
+class LiftAndLower(GraspState):
+    """Lift, check the fingers still hold something, lower it back."""
+    name, outcomes = "LIFT_AND_LOWER", ("verified", "empty", "grasp_failed")
+
+    def execute(self, ud, ctx):
+        up = self.robot.move_hand_relative(np.array([0.0, 0.0, self.cfg.lift_height]), ctx)
+        if not up.success:
+            self.fail(ud, ABORTED, "lift: %s" % up.message)
+            return "aborted"
+        ctx.sleep(self.cfg.lift_hold)
+        check = self.robot.set_fingers(100.0, ctx)            # re-squeeze: reports the closure
+        held = check.success and not _empty(check.positions, self.cfg.empty_closure)
+        down = self.robot.move_hand_relative(np.array([0.0, 0.0, -self.cfg.lift_height]), ctx)
+        if not held:
+            return _regrasp_or_fail(self, ud, ctx, "object dropped during the lift (%s)"
+                                    % _fmt(check.positions))
+        if not down.success:
+            self.fail(ud, ABORTED, "lower: %s" % down.message)
+            return "aborted"
+        return "verified"
+
+
+class SetFingers(GraspState):
+    """Open the fingers (after the verification, or to retry)."""
+    outcomes = ("opened",)
+
+    def __init__(self, robot, config, name):
+        self.name = name
+        super().__init__(robot, config)
+
+    def execute(self, ud, ctx):
+        out = self.robot.set_fingers(0.0, ctx)
+        if not out.success:
+            self.fail(ud, ABORTED, "opening the fingers: %s" % out.message)
+            return "aborted"
+        return "opened"
+
+
+class BackOff(GraspState):
+    """Move the hand back along the approach (before a retry or after releasing)."""
+    outcomes = ("done",)
+
+    def __init__(self, robot, config, name, distance):
+        self.name = name
+        super().__init__(robot, config)
+        self.distance = distance
+
+    def execute(self, ud, ctx):
+        if ud["grasp_pose"] is not None and self.distance > 0:
+            out = self.robot.move_hand_relative(-self.distance * self.approach_axis(ud), ctx)
+            if not out.success:     # not fatal: the planner plans from wherever the arm is
+                ctx.log.warning("back-off along the approach failed: %s", out.message)
+        return "done"
+
+
+class GoToResting(GraspState):
+    name, outcomes = "GO_TO_RESTING", ("done",)
+
+    def execute(self, ud, ctx):
+        out = self.robot.go_to_named_pose(self.cfg.resting_pose, ctx)
+        if not out.success:
+            self.fail(ud, ABORTED, "going to '%s': %s" % (self.cfg.resting_pose, out.message))
+            return "aborted"
+        self.fail(ud, SUCCESS, "grasped and verified the %s%s" % (
+            ud["object_class"], " after %d recoveries" % len(ud["recoveries"])
+            if ud["recoveries"] else ""))
+        return "done"
+
+
+def _empty(positions, threshold):
+    return len(positions) > 0 and min(positions) >= threshold
+
+
+def _fmt(positions):
+    return "closure " + "/".join("%.0f" % p for p in positions)
+
+
+def _regrasp_or_fail(state, ud, ctx, why):
+    if ud["regrasps"] < state.cfg.max_regrasps:
+        ud["regrasps"] += 1
+        ud["excluded"] = []              # the object may have moved: every approach again
+        state.recover(ud, ctx, why, "open, back off, re-measure, retry from a pregrasp",
+                      GRASP_FAILED)
+        return "empty"
+    state.fail(ud, GRASP_FAILED, why + ("; %d retry(ies) used" % ud["regrasps"]
+                                       if ud["regrasps"] else ""))
+    return "grasp_failed"
+
+
+MACHINE_OUTCOMES = tuple(OUTCOME_CODES)
+
+
+def build_grasp_machine(robot: GraspRobot, config: GraspConfig, clock, sleep, logger=None):
+    """The pipeline's StateMachine (run it with new_userdata(object_class))."""
+    c = config
+    sm = StateMachine(outcomes=MACHINE_OUTCOMES, input_keys=GraspState.input_keys,
+                      output_keys=GraspState.output_keys, clock=clock, sleep=sleep,
+                      logger=logger)
+    common = {"preempted": "preempted", "aborted": "aborted"}
+    approach = "VISUAL_SERVO" if c.visual_feedback else "OPEN_LOOP_APPROACH"
+    sm.add("START_LOCALIZER", StartLocalizer(robot, c),
+           dict(common, started="SWEEP_HEAD", unknown_class="unknown_class"))
+    sm.add("SWEEP_HEAD", SweepHead(robot, c),
+           dict(common, detected="TURN_HEAD_TO_OBJECT", not_detected="not_detected"))
+    sm.add("TURN_HEAD_TO_OBJECT", TurnHeadToObject(robot, c),
+           dict(common, aimed="MOVE_TO_PREGRASP", not_detected="grasp_failed"))
+    sm.add("MOVE_TO_PREGRASP", MoveToPregrasp(robot, c),
+           dict(common, reached="CHECK_TAGS", no_pregrasp="no_pregrasp",
+                planning_failed="planning_failed", exhausted="recovery_exhausted"))
+    sm.add("CHECK_TAGS", CheckTags(robot, c),
+           dict(common, visible=approach, next_candidate="BACK_OFF"))
+    sm.add("BACK_OFF", BackOff(robot, c, "BACK_OFF", c.back_off),
+           dict(common, done="MOVE_TO_PREGRASP"))
+    sm.add("VISUAL_SERVO", VisualServo(robot, c),
+           dict(common, reached="CLOSE_GRIPPER", marker_lost="CHECK_TAGS",
+                next_candidate="BACK_OFF", servo_timeout="servo_timeout",
+                kinematic_limit="kinematic_limit"))
+    sm.add("OPEN_LOOP_APPROACH", OpenLoopApproach(robot, c),
+           dict(common, reached="CLOSE_GRIPPER", kinematic_limit="kinematic_limit"))
+    sm.add("CLOSE_GRIPPER", CloseGripper(robot, c),
+           dict(common, holding="LIFT_AND_LOWER", empty="OPEN_FOR_RETRY",
+                grasp_failed="grasp_failed"))
+    sm.add("LIFT_AND_LOWER", LiftAndLower(robot, c),
+           dict(common, verified="OPEN_GRIPPER", empty="OPEN_FOR_RETRY",
+                grasp_failed="grasp_failed"))
+    sm.add("OPEN_FOR_RETRY", SetFingers(robot, c, "OPEN_FOR_RETRY"),
+           dict(common, opened="RETRY_BACK_OFF"))
+    sm.add("RETRY_BACK_OFF", BackOff(robot, c, "RETRY_BACK_OFF", c.back_off),
+           dict(common, done="TURN_HEAD_TO_OBJECT"))
+    sm.add("OPEN_GRIPPER", SetFingers(robot, c, "OPEN_GRIPPER"),
+           dict(common, opened="RETREAT"))
+    sm.add("RETREAT", BackOff(robot, c, "RETREAT", c.retreat), dict(common, done="GO_TO_RESTING"))
+    sm.add("GO_TO_RESTING", GoToResting(robot, c), dict(common, done="succeeded"))
+    return sm
+
+
+def result_code(outcome, ud):
+    """(code, message) of a finished machine run: the outcome's code unless a state set a more
+    specific one (e.g. MARKER_LOST when the recoveries ran out of candidates)."""
+    if outcome == "preempted":
+        return PREEMPTED, ud.get("message") or "cancelled"
+    if outcome == "succeeded":
+        return SUCCESS, ud.get("message", "")
+    code = ud.get("code", ABORTED)
+    if code == SUCCESS or code is None:
+        code = OUTCOME_CODES.get(outcome, ABORTED)
+    message = ud.get("message") or ud.get("error") or outcome
+    return code, message
