@@ -1,0 +1,369 @@
+"""`rosrun vs_grasping benchmark`: run a grasping scenario on the simulated robot, score it.
+
+  rosrun vs_grasping benchmark --scenario FILE|NAME --out DIR [--workers N]
+
+FILE is a scenario YAML (`vs_grasping.bench.benchmark`); a bare NAME such as `erl_grasping` is
+looked up in the package's config/scenarios/. Each worker is a subprocess
+(`benchmark_worker`) with its own ROS master (port --base-port + k, skipping ports in use), its
+own simulator and grasp stack; trials that share a stack configuration (mount errors, visual
+feedback, target tracking, stopping distance, servo gain) run on one launched stack. Workers
+take the next trial with their current configuration first, so stacks restart rarely.
+
+Outputs in DIR: results.json (DESIGN.md schema + extra keys), trials.jsonl (one line per
+finished trial, appended at once), summary.md (the reference's two tables with 95% Wilson
+intervals, failure codes, errors and times), grid_heatmap.png, scenario.yaml (the input),
+trials/<index>_<object>_<x>_<y>/ (episode log, plot, ground_truth.csv) and workers/<name>/
+(roscore, stack and worker logs). Results are ordered by trial index whatever the number of
+workers; each trial's seed depends only on the scenario seed and its index.
+
+Rerunning with the same --out resumes: finished trials are kept and skipped (--retry-aborted
+also reruns the ones the harness aborted). Ctrl-C stops the workers; finished trials stay.
+A worker or stack that dies marks its trial ABORTED (code -14, message "benchmark: ...") and is
+restarted. Exit status: 0 when every planned trial has a result, 1 otherwise, 2 for a bad
+scenario or arguments, 130 after Ctrl-C.
+"""
+import argparse
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+from vs_grasping.bench import benchmark as bm
+
+PACKAGE_ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
+SCENARIO_DIR = os.path.join(PACKAGE_ROOT, "config", "scenarios")
+MAX_START_FAILURES = 3         # consecutive stack start failures before the run gives up
+
+
+def resolve_scenario(name):
+    """A path as given, else config/scenarios/NAME(.yaml) of the package."""
+    if os.path.exists(name):
+        return name
+    for cand in (os.path.join(SCENARIO_DIR, name), os.path.join(SCENARIO_DIR, name + ".yaml")):
+        if os.path.exists(cand):
+            return cand
+    raise ValueError("scenario %r: no such file (built-in: %s)" % (
+        name, ", ".join(sorted(f[:-5] for f in os.listdir(SCENARIO_DIR) if f.endswith(".yaml")))
+        if os.path.isdir(SCENARIO_DIR) else "none"))
+
+
+def parse_indices(spec, n):
+    """'0-4,9' -> {0, 1, 2, 3, 4, 9}; ValueError for indices outside [0, n)."""
+    out = set()
+    for part in spec.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        a, _, b = part.partition("-")
+        lo, hi = int(a), int(b) if b else int(a)
+        if not 0 <= lo <= hi < n:
+            raise ValueError("--trials: %r is outside 0-%d" % (part, n - 1))
+        out.update(range(lo, hi + 1))
+    return out
+
+
+def port_free(port):
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+            return True
+        except OSError:
+            return False
+
+
+class Ports:
+    """Hands out master ports from `base`, never the same twice in a run, skipping busy ones."""
+
+    def __init__(self, base):
+        self.next, self.lock = base, threading.Lock()
+
+    def take(self):
+        with self.lock:
+            while not port_free(self.next) or not port_free(self.next + 1):
+                self.next += 1
+            port, self.next = self.next, self.next + 1
+            return port
+
+
+class Scheduler:
+    """Pending trials; a worker prefers the lowest-index trial of its current stack config."""
+
+    def __init__(self, trials):
+        self.pending = list(trials)
+        self.lock = threading.Lock()
+
+    def claim(self, stack):
+        with self.lock:
+            if not self.pending:
+                return None
+            same = [t for t in self.pending if t.stack == stack]
+            t = same[0] if same else self.pending[0]
+            self.pending.remove(t)
+            return t
+
+
+class WorkerProcess:
+    """One `benchmark_worker` subprocess and its JSON-lines pipes."""
+
+    def __init__(self, name, port, out, argv, worker_args):
+        self.name, self.port = name, port
+        wdir = os.path.join(out, "workers", name)
+        os.makedirs(wdir, exist_ok=True)
+        env = dict(os.environ, ROS_MASTER_URI="http://localhost:%d" % port,
+                   ROS_HOME=os.path.join(wdir, "ros_home"), ROS_HOSTNAME="localhost")
+        env.pop("ROS_IP", None)
+        self.log = open(os.path.join(wdir, "worker.log"), "a")
+        self.proc = subprocess.Popen(
+            argv + ["--port", str(port), "--out", out, "--name", name, "--work-dir", wdir]
+            + worker_args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.log,
+            env=env, text=True, bufsize=1, start_new_session=True)
+        self.stack = None               # StackConfig of the last trial sent
+
+    def alive(self):
+        return self.proc.poll() is None
+
+    def send(self, msg):
+        self.proc.stdin.write(json.dumps(msg) + "\n")
+        self.proc.stdin.flush()
+
+    def receive(self, kind):
+        """Next message of type `kind`; None at EOF (the worker died)."""
+        for line in self.proc.stdout:
+            try:
+                msg = json.loads(line)
+            except ValueError:
+                continue
+            if msg.get("type") == kind:
+                return msg
+        return None
+
+    def stop(self, grace=40.0):
+        if self.alive():
+            try:
+                self.send({"cmd": "quit"})
+            except (BrokenPipeError, OSError, ValueError):
+                pass
+            try:
+                os.killpg(self.proc.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+            try:
+                self.proc.wait(grace)
+            except subprocess.TimeoutExpired:
+                try:
+                    os.killpg(self.proc.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                self.proc.wait(5)
+        self.log.close()
+
+
+class Run:
+    def __init__(self, scenario, store, n_workers, base_port, worker_argv, worker_args, say):
+        self.scenario, self.store, self.say = scenario, store, say
+        self.n_workers, self.ports = n_workers, Ports(base_port)
+        self.worker_argv, self.worker_args = worker_argv, worker_args
+        self.lock = threading.Lock()
+        self.stop = threading.Event()
+        self.start_failures = 0
+        self.gave_up = None
+        self.workers = {}
+        self.done = 0
+
+    def _new_worker(self, name):
+        w = WorkerProcess(name, self.ports.take(), self.store.out_dir, self.worker_argv,
+                          self.worker_args)
+        with self.lock:
+            self.workers[name] = w
+        if w.receive("ready") is None:
+            w.stop(5)
+            raise RuntimeError("worker %s did not start; see %s" % (name, w.log.name))
+        return w
+
+    def worker_loop(self, name, sched):
+        w = None
+        try:
+            while not self.stop.is_set():
+                trial = sched.claim(w.stack if w else None)
+                if trial is None:
+                    break
+                if w is None or not w.alive():
+                    w = self._new_worker(name)
+                w.stack = trial.stack
+                try:
+                    w.send({"cmd": "trial", "trial": trial.to_dict()})
+                    msg = w.receive("result")
+                except (BrokenPipeError, OSError):
+                    msg = None
+                if msg is None:
+                    if self.stop.is_set():
+                        break                            # interrupted: the trial is not kept
+                    code = w.proc.wait()
+                    raw = {"abort": "worker %s died (exit code %s); see %s"
+                           % (name, code, w.log.name), "worker": name}
+                    w.stop(1)
+                    w = None
+                else:
+                    raw = msg["raw"]
+                result = bm.make_result(trial, raw)
+                with self.lock:
+                    self.start_failures = (self.start_failures + 1
+                                           if raw.get("stack_start_failed") else 0)
+                    if self.start_failures >= MAX_START_FAILURES:
+                        self.gave_up = ("the grasp stack failed to start %d times in a row (%s)"
+                                        % (self.start_failures, raw.get("abort")))
+                        self.stop.set()
+                        break                            # not recorded: rerun resumes it
+                    self.store.record(result)
+                    self.done += 1
+                    self.say(_progress(result, self.done, self.total))
+        except Exception as e:                           # noqa: BLE001: report, stop the run
+            self.gave_up = "worker %s: %s" % (name, e)
+            self.stop.set()
+        finally:
+            if w is not None:
+                w.stop()
+
+    def execute(self, trials):
+        self.total = len(trials)
+        sched = Scheduler(trials)
+        n = max(1, min(self.n_workers, len(trials)))
+        threads = [threading.Thread(target=self.worker_loop, args=("w%d" % k, sched),
+                                    daemon=True) for k in range(n)]
+        for t in threads:
+            t.start()
+        try:
+            while any(t.is_alive() for t in threads):
+                for t in threads:
+                    t.join(0.5)
+        except KeyboardInterrupt:
+            self.say("interrupted: stopping the workers (finished trials are kept)")
+            self.stop.set()
+            with self.lock:
+                workers = list(self.workers.values())
+            for w in workers:
+                if w.alive():
+                    try:
+                        os.killpg(w.proc.pid, signal.SIGTERM)
+                    except ProcessLookupError:
+                        pass
+            for t in threads:
+                t.join(60)
+            raise
+
+
+def _progress(r, done, total):
+    fe = r["final_error"]
+    return ("[%d/%d] #%03d %s (%.3f, %.3f)%s: %s %s, lift %.0f mm, final error %s, episode %s s"
+            " sim, %.0f s wall (%s)" % (
+                done, total, r["index"], r["object"], r["position"][0], r["position"][1],
+                "" if r["visual_feedback"] else " open-loop",
+                "OK  " if r["success"] else "FAIL", r["code_name"], 1e3 * r["lift_height"],
+                "n/a" if fe is None else "%.1f mm" % (1e3 * fe),
+                "n/a" if r["episode_time"] is None else "%.1f" % r["episode_time"],
+                r["wall_time"], r["worker"])
+            + ("" if r["success"] or not r["message"] else " -- " + r["message"]))
+
+
+def main(argv=None, worker_argv=None):
+    """Command line entry point. `worker_argv` replaces the worker command (tests)."""
+    ap = argparse.ArgumentParser(prog="benchmark", description=__doc__.split("\n")[0],
+                                 epilog="Outputs and resume: see the module docstring.")
+    ap.add_argument("--scenario", required=True, help="scenario YAML, or a built-in name")
+    ap.add_argument("--out", required=True, help="output folder (reuse it to resume)")
+    ap.add_argument("--workers", type=int, default=1,
+                    help="parallel workers, each its own master + simulator (default 1)")
+    ap.add_argument("--base-port", type=int, default=11711,
+                    help="first ROS master port of the workers (default 11711)")
+    ap.add_argument("--trials", help="only these trial indices, e.g. '0-4,9'")
+    ap.add_argument("--retry-aborted", action="store_true",
+                    help="also rerun finished trials that the harness aborted")
+    ap.add_argument("--launch", default="sim_grasp.launch",
+                    help="launch file of vs_grasping (or an absolute path) for the stack")
+    ap.add_argument("--launch-arg", action="append", default=[], metavar="NAME:=VALUE",
+                    help="extra argument for the launch file (repeatable)")
+    ap.add_argument("--real-time-factor", type=float, default=0.0,
+                    help="simulator real-time factor (default 0 = as fast as possible)")
+    ap.add_argument("--startup-timeout", type=float, default=300.0,
+                    help="s wall for a stack to come up (default 300)")
+    ap.add_argument("--dry-run", action="store_true",
+                    help="validate and list the trials, run nothing")
+    args = ap.parse_args(argv)
+    say = lambda m: print(m, flush=True)
+    if args.workers < 1:
+        ap.error("--workers must be >= 1")
+    try:
+        path = resolve_scenario(args.scenario)
+        scenario = bm.load_scenario(path)
+        subset = parse_indices(args.trials, len(scenario.trials)) if args.trials else None
+    except ValueError as e:
+        print("benchmark: %s" % e, file=sys.stderr)
+        return 2
+    if args.dry_run:
+        for t in scenario.trials:
+            say("#%03d %-10s %-12s %-6s (%.3f, %.3f) yaw %.3f  %s" % (
+                t.index, t.group, t.object, t.class_name, t.position[0], t.position[1], t.yaw,
+                " ".join(t.stack.launch_args())))
+        return 0
+    out = os.path.abspath(args.out)
+    store = bm.ResultStore(out, scenario, args.retry_aborted, logger=say)
+    pending = [t for t in store.pending() if subset is None or t.index in subset]
+    say("benchmark %s: %d trials, %d finished before, %d to run with %d worker(s) -> %s"
+        % (scenario.name, len(scenario.trials), len(store.results), len(pending),
+           min(args.workers, max(1, len(pending))), out))
+    previous = store.previous_runs()
+    worker_args = ["--launch", args.launch, "--real-time-factor", str(args.real_time_factor),
+                   "--startup-timeout", str(args.startup_timeout)]
+    for a in args.launch_arg:
+        worker_args += ["--launch-arg", a]
+    run = Run(scenario, store, args.workers, args.base_port,
+              worker_argv or [sys.executable, "-m", "vs_grasping.bench.benchmark_worker"],
+              worker_args, say)
+    t0 = time.monotonic()
+    started = time.strftime("%Y-%m-%dT%H:%M:%S")
+    interrupted = False
+    try:
+        if pending:
+            run.execute(pending)
+    except KeyboardInterrupt:
+        interrupted = True
+    wall = time.monotonic() - t0
+    runs = previous + [{"started": started, "wall_time_s": round(wall, 1),
+                        "workers": min(args.workers, max(1, len(pending))),
+                        "trials_run": run.done, "interrupted": interrupted}]
+    doc = store.write_outputs(run_info=_run_info(runs, store))
+    s = doc["summary"]
+    if s["n_trials"]:
+        say("%s: %d/%d successful (%.1f%%), 3 cm: %.1f%%; median final error %s; mean episode "
+            "%s s sim; wall %.0f s, real-time factor %.2f -> %s" % (
+                scenario.name, s["n_success"], s["n_trials"], 100 * s["success_rate"],
+                100 * s["success_rate_3cm"],
+                "n/a" if s["median_final_error_m"] is None else
+                "%.1f mm" % (1e3 * s["median_final_error_m"]),
+                "n/a" if s["mean_episode_time_s"] is None else "%.1f" % s["mean_episode_time_s"],
+                s["wall_time_s"], s["real_time_factor"] or 0.0,
+                os.path.join(out, bm.RESULTS_FILE)))
+    if run.gave_up:
+        print("benchmark: stopped: %s" % run.gave_up, file=sys.stderr)
+    if interrupted:
+        return 130
+    return 0 if doc["complete"] else 1
+
+
+def _run_info(runs, store):
+    wall = sum(r["wall_time_s"] for r in runs)
+    sim = sum(r["sim_time"] for r in store.results.values())
+    trial_wall = sum(r["wall_time"] for r in store.results.values())
+    return {"runs": runs, "wall_time_s": wall, "workers": runs[-1]["workers"],
+            "sim_time_s": sim,
+            "real_time_factor": sim / wall if wall > 0 else None,
+            "trial_real_time_factor": sim / trial_wall if trial_wall > 0 else None,
+            "cpu_count": os.cpu_count()}
+
+
+if __name__ == "__main__":
+    sys.exit(main())

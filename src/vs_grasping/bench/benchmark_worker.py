@@ -1,0 +1,346 @@
+"""One benchmark worker: its own ROS master, its own simulated robot + grasp stack, trials in turn.
+
+Started by the runner (`benchmark_runner`) as a subprocess, with ROS_MASTER_URI and ROS_HOME
+set for this worker; rospy can init once per process with one master, hence one process per
+worker. It starts `roscore -p PORT` (which outlives stack restarts, so this process stays
+registered), then launches the grasp stack (`sim_grasp.launch` with the trial's stack
+configuration, `real_time_factor:=0`, episode logs into WORKDIR/episodes) and relaunches it when
+a trial needs another configuration or the stack died.
+
+Protocol, one JSON object per line: the runner writes `{"cmd": "trial", "trial": {...}}` (a
+`benchmark.Trial` as dict) or `{"cmd": "quit"}` on stdin; the worker answers
+`{"type": "result", "index": i, "raw": {...}}` (raw measurements for `benchmark.make_result`)
+on the protocol stream (the original stdout; everything else printed goes to stderr).
+
+A trial (scoring reads ground truth, like a motion-capture referee; the stack never does):
+sim/reset(remove_objects) -> spawn the target (+ distractors) -> settle `settle_time` s of sim
+time -> record the initial ground truth -> /grasp_object(class) while a thread polls
+sim/get_ground_truth at ~20 Hz for the object's height -> lift height -> copy the episode log and
+plot named in the reply into DIR/trials/<index>_<object>_<x>_<y>/.
+
+Usage (normally only through the runner):
+  python -m vs_grasping.bench.benchmark_worker --port 11711 --out DIR --name w0
+"""
+import argparse
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from vs_grasping.bench.benchmark import (Trial, center_height, lift_height,
+                                         write_ground_truth_csv)
+
+SERVICES = ("sim/reset", "sim/spawn_object", "sim/get_ground_truth", "/grasp_object")
+POLL_PERIOD = 0.05          # s wall, ground-truth polling during a grasp (~20 Hz)
+
+
+def _log(msg):
+    sys.stderr.write("[worker %s] %s\n" % (time.strftime("%H:%M:%S"), msg))
+    sys.stderr.flush()
+
+
+class Aborted(Exception):
+    """The trial cannot be scored (stack died, timeout, simulator refused a request)."""
+
+
+def _stop_group(proc, grace=15.0):
+    """SIGINT the process group of `proc` (roslaunch shuts its nodes down), SIGKILL after
+    `grace` s."""
+    if proc is None or proc.poll() is not None:
+        return
+    try:
+        os.killpg(proc.pid, signal.SIGINT)
+        proc.wait(grace)
+    except subprocess.TimeoutExpired:
+        pass
+    except ProcessLookupError:
+        return
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    try:
+        proc.wait(5.0)
+    except subprocess.TimeoutExpired:
+        pass
+
+
+class Worker:
+    def __init__(self, args):
+        self.args = args
+        self.work_dir = os.path.abspath(args.work_dir)
+        self.out = os.path.abspath(args.out)
+        self.episodes = os.path.join(self.work_dir, "episodes")
+        os.makedirs(self.episodes, exist_ok=True)
+        self.master = None
+        self.stack = None
+        self.stack_config = None
+        self.stack_log = None
+        self.n_launches = 0
+        self.parent = os.getppid()
+
+    # ------------------------------------------------------------------ processes
+    def start_master(self):
+        log = open(os.path.join(self.work_dir, "roscore.log"), "a")
+        self.master = subprocess.Popen(["roscore", "-p", str(self.args.port)], stdout=log,
+                                       stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                       start_new_session=True)
+        import rosgraph
+        t0 = time.monotonic()
+        while not rosgraph.is_master_online():
+            if self.master.poll() is not None or time.monotonic() - t0 > 60:
+                raise RuntimeError("roscore -p %d did not start (see %s)"
+                                   % (self.args.port, log.name))
+            time.sleep(0.2)
+        import rospy
+        # Before any launch sets /use_sim_time: this process keeps wall time (it needs none).
+        rospy.init_node("benchmark_worker_%s" % self.args.name, anonymous=False,
+                        disable_signals=True)
+        from vs_grasping.srv import GetGroundTruth, ResetSim, SpawnObject, GraspObject
+        self.rospy = rospy
+        self.srv_types = dict(reset=ResetSim, spawn=SpawnObject, truth=GetGroundTruth,
+                              grasp=GraspObject)
+
+    def stack_alive(self):
+        return self.stack is not None and self.stack.poll() is None
+
+    def stop_stack(self):
+        if self.stack is not None:
+            _stop_group(self.stack)
+            _log("stack stopped (exit code %s)" % self.stack.returncode)
+        self.stack, self.stack_config = None, None
+
+    def ensure_stack(self, trial):
+        """A running stack with the trial's configuration (relaunched if needed)."""
+        if self.stack_alive() and self.stack_config == trial.stack:
+            return False
+        self.stop_stack()
+        self.n_launches += 1
+        self.stack_log = os.path.join(self.work_dir, "stack_%02d.log" % self.n_launches)
+        if os.path.isabs(self.args.launch):
+            cmd = ["roslaunch", self.args.launch]
+        else:
+            cmd = ["roslaunch", "vs_grasping", self.args.launch]
+        cmd += trial.stack.launch_args() + ["log_dir:=%s" % self.episodes,
+                                           "real_time_factor:=%g" % self.args.real_time_factor]
+        cmd += self.args.launch_arg
+        _log("launching: %s" % " ".join(cmd))
+        with open(self.stack_log, "w") as log:
+            self.stack = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
+                                          stdin=subprocess.DEVNULL, start_new_session=True)
+        self.stack_config = trial.stack
+        t0 = time.monotonic()
+        for name in SERVICES:
+            while True:
+                if not self.stack_alive():
+                    code = self.stack.returncode
+                    self.stack, self.stack_config = None, None
+                    raise Aborted("the grasp stack exited (code %s) while starting; see %s"
+                                  % (code, self.stack_log))
+                if time.monotonic() - t0 > self.args.startup_timeout:
+                    self.stop_stack()
+                    raise Aborted("the grasp stack did not offer %s within %.0f s; see %s"
+                                  % (name, self.args.startup_timeout, self.stack_log))
+                try:
+                    self.rospy.wait_for_service(name, timeout=1.0)
+                    break
+                except self.rospy.ROSException:
+                    pass
+        self.proxies = {k: self.rospy.ServiceProxy(n, self.srv_types[k]) for k, n in
+                        (("reset", "sim/reset"), ("spawn", "sim/spawn_object"),
+                         ("truth", "sim/get_ground_truth"), ("grasp", "/grasp_object"))}
+        _log("stack up in %.1f s" % (time.monotonic() - t0))
+        return True
+
+    def shutdown(self):
+        self.stop_stack()
+        _stop_group(self.master, grace=10.0)
+
+    # ------------------------------------------------------------------ a trial
+    def _call(self, name, **kw):
+        try:
+            return self.proxies[name](**kw)
+        except (self.rospy.ServiceException, self.rospy.ROSException, OSError) as e:
+            raise Aborted("%s call failed: %s%s" % (name, e, "" if self.stack_alive() else
+                                                    " (the grasp stack died; see %s)"
+                                                    % self.stack_log))
+
+    def _truth(self, proxy, name, object_id):
+        gt = proxy(names=[name])
+        if gt.status.code != 0:
+            raise Aborted("sim/get_ground_truth: %s" % gt.status.message)
+        p, q = gt.object_poses[0].position, gt.object_poses[0].orientation
+        return (gt.sim_time, p.x, p.y, p.z,
+                center_height((p.x, p.y, p.z), (q.x, q.y, q.z, q.w), object_id))
+
+    def run_trial(self, trial: Trial) -> dict:
+        wall0 = time.monotonic()
+        raw = {"worker": self.args.name, "abort": None, "grasp": None}
+        try:
+            raw["stack_launched"] = self.ensure_stack(trial)
+        except Aborted as e:
+            raw.update(abort=str(e), stack_start_failed=True,
+                       wall_time=time.monotonic() - wall0)
+            return raw
+        try:
+            self._run(trial, raw)
+        except Aborted as e:
+            raw["abort"] = str(e)
+        if raw["abort"] and self.stack_alive() and raw.get("timed_out"):
+            self.stop_stack()
+        raw["wall_time"] = time.monotonic() - wall0
+        return raw
+
+    def _run(self, trial, raw):
+        r = self._call("reset", arm_pose="", arm_positions=[], remove_objects=True)
+        if r.status.code != 0:
+            raise Aborted("sim/reset: %s" % r.status.message)
+        target = trial.object
+        placements = [(trial.object, target, trial.position, trial.yaw)] + [
+            (d.object, "distractor%d_%s" % (i, d.object), d.position, d.yaw)
+            for i, d in enumerate(trial.distractors)]
+        for oid, name, (x, y), yaw in placements:
+            r = self._call("spawn", object_id=oid, name=name, x=x, y=y, yaw=yaw)
+            if r.status.code != 0:
+                raise Aborted("sim/spawn_object %s at (%.3f, %.3f): %s"
+                              % (oid, x, y, r.status.message))
+        truth = self.proxies["truth"]
+        try:
+            s0 = self._truth(truth, target, trial.object)
+            t_settle = time.monotonic()
+            while True:                                     # settle in sim time
+                s = self._truth(truth, target, trial.object)
+                if s[0] >= s0[0] + trial.settle_time:
+                    break
+                if time.monotonic() - t_settle > 120.0 or not self.stack_alive():
+                    raise Aborted("the simulator did not advance %.1f s of sim time"
+                                  % trial.settle_time)
+                time.sleep(0.02)
+        except (self.rospy.ServiceException, self.rospy.ROSException, OSError) as e:
+            raise Aborted("sim/get_ground_truth failed: %s" % e)
+        sim_start, z0 = s0[0], s[4]
+        raw["initial_position"] = list(s[1:4])
+        samples = [s]
+        stop = threading.Event()
+
+        def poll():
+            proxy = self.rospy.ServiceProxy("sim/get_ground_truth", self.srv_types["truth"])
+            while not stop.is_set():
+                try:
+                    samples.append(self._truth(proxy, target, trial.object))
+                except Exception:                           # the stack died: the main loop sees it
+                    pass
+                stop.wait(POLL_PERIOD)
+
+        reply = {}
+
+        def grasp():
+            try:
+                reply["response"] = self.proxies["grasp"](object_class=trial.class_name)
+            except Exception as e:                          # noqa: BLE001 (reported as abort)
+                reply["error"] = e
+
+        poller = threading.Thread(target=poll, daemon=True)
+        caller = threading.Thread(target=grasp, daemon=True)
+        poller.start()
+        caller.start()
+        t_call = time.monotonic()
+        while caller.is_alive():
+            caller.join(0.2)
+            if not self.stack_alive():
+                caller.join(2.0)
+                if caller.is_alive() or "error" in reply:
+                    stop.set()
+                    raise Aborted("the grasp stack died during the grasp (exit code %s); see %s"
+                                  % (self.stack.returncode if self.stack else "?",
+                                     self.stack_log))
+            if time.monotonic() - t_call > trial.trial_timeout:
+                stop.set()
+                raw["timed_out"] = True
+                raise Aborted("no reply from /grasp_object within %.0f s (wall); the stack is "
+                              "restarted" % trial.trial_timeout)
+            if os.getppid() != self.parent:
+                raise SystemExit("runner gone")
+        stop.set()
+        poller.join(2.0)
+        if "error" in reply:
+            raise Aborted("/grasp_object failed: %s%s" % (reply["error"], "" if self.stack_alive()
+                                                         else " (the grasp stack died)"))
+        try:
+            samples.append(self._truth(truth, target, trial.object))
+        except Exception:                                   # noqa: BLE001
+            pass
+        resp = reply["response"]
+        raw["grasp"] = {"success": bool(resp.success), "code": int(resp.code),
+                        "code_name": resp.code_name, "message": resp.message,
+                        "final_error": float(resp.final_error), "duration": float(resp.duration),
+                        "servo_time": float(resp.servo_time), "recoveries": int(resp.recoveries),
+                        "recovery_log": list(resp.recovery_log)}
+        raw["lift_height"] = lift_height([x[4] for x in samples], z0)
+        raw["sim_time"] = samples[-1][0] - sim_start
+        raw["n_ground_truth_samples"] = len(samples)
+        raw["final_position"] = list(samples[-1][1:4])
+        trial_dir = os.path.join(self.out, "trials", trial.dirname)
+        os.makedirs(trial_dir, exist_ok=True)
+        gt_path = os.path.join(trial_dir, "ground_truth.csv")
+        write_ground_truth_csv(gt_path, samples)
+        raw["ground_truth"] = os.path.relpath(gt_path, self.out)
+        for key, src in (("log", resp.log), ("plot", resp.plot)):
+            raw[key] = ""
+            if src and os.path.isfile(src):
+                dst = os.path.join(trial_dir, os.path.basename(src))
+                shutil.copyfile(src, dst)
+                raw[key] = os.path.relpath(dst, self.out)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--port", type=int, required=True, help="this worker's ROS master port")
+    ap.add_argument("--out", required=True, help="the run's output folder (trial files)")
+    ap.add_argument("--name", default="w0", help="worker name (logs, node name)")
+    ap.add_argument("--work-dir", help="this worker's folder (default OUT/workers/NAME)")
+    ap.add_argument("--launch", default="sim_grasp.launch",
+                    help="launch file of vs_grasping, or an absolute path")
+    ap.add_argument("--launch-arg", action="append", default=[], metavar="NAME:=VALUE",
+                    help="extra launch argument (repeatable)")
+    ap.add_argument("--real-time-factor", type=float, default=0.0,
+                    help="sim s per wall s for the simulator (0 = as fast as possible)")
+    ap.add_argument("--startup-timeout", type=float, default=300.0,
+                    help="s wall for the stack to offer its services")
+    args = ap.parse_args(argv)
+    args.work_dir = args.work_dir or os.path.join(args.out, "workers", args.name)
+    os.makedirs(args.work_dir, exist_ok=True)
+
+    # The protocol gets the real stdout; anything else printed (PyBullet, rospy) goes to stderr.
+    proto = os.fdopen(os.dup(1), "w", buffering=1)
+    os.dup2(2, 1)
+    sys.stdout = sys.stderr
+
+    def on_term(signum, _frame):
+        raise SystemExit(128 + signum)
+    signal.signal(signal.SIGTERM, on_term)
+    signal.signal(signal.SIGINT, on_term)
+
+    w = Worker(args)
+    try:
+        w.start_master()
+        proto.write(json.dumps({"type": "ready", "port": args.port}) + "\n")
+        for line in sys.stdin:
+            msg = json.loads(line)
+            if msg.get("cmd") == "quit":
+                break
+            trial = Trial.from_dict(msg["trial"])
+            _log("trial %d: %s at (%.3f, %.3f)" % (trial.index, trial.object, *trial.position))
+            raw = w.run_trial(trial)
+            proto.write(json.dumps({"type": "result", "index": trial.index, "raw": raw}) + "\n")
+    finally:
+        w.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

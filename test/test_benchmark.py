@@ -1,0 +1,440 @@
+"""Benchmark core and runner without a ROS master (vs_grasping.bench.benchmark, _runner).
+
+The runner tests replace the ROS worker by this file run as a fake worker (`--fake-worker`):
+same JSON-lines protocol, synthetic measurements derived from the trial seed, so parallel and
+serial runs, resume and a dying worker can be checked in seconds.
+"""
+import copy
+import json
+import math
+import os
+import sys
+
+import pytest
+import yaml
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+SCENARIOS = os.path.join(HERE, "..", "config", "scenarios")
+ORIGIN = (0.50, -0.10)          # m, base_link xy of the grid origin (SimConfig.grid_origin)
+
+GRID = {"objects": ["water_bottle", "tall_mug", "coffee_cup", "espresso_cup", "orange"],
+        "x": [-0.125, 0.0, 0.125], "y": [0.0, 0.10, 0.20]}
+
+
+def _bm():
+    from vs_grasping.bench import benchmark
+    return benchmark
+
+
+def parse(data):
+    return _bm().parse_scenario(data, "test", origin=ORIGIN)
+
+
+def error_of(data):
+    with pytest.raises(ValueError) as e:
+        parse(data)
+    return str(e.value)
+
+
+def fake_raw(trial, worker="w0"):
+    """Synthetic worker measurements: lift and outcome from the trial seed."""
+    lifted = trial.seed % 4 != 0
+    return {"worker": worker, "abort": None, "lift_height": 0.06 if lifted else 0.004,
+            "grasp": {"success": lifted, "code": 0 if lifted else -8,
+                      "code_name": "SUCCESS" if lifted else "GRASP_FAILED", "message": "fake",
+                      "final_error": 0.001 * (trial.seed % 7), "duration": 20.0 + trial.seed % 5,
+                      "servo_time": 3.0, "recoveries": trial.seed % 2, "recovery_log": []},
+            "sim_time": 21.0, "wall_time": 0.01, "log": "", "plot": ""}
+
+
+# ------------------------------------------------------------------------------ validation
+def test_shipped_scenarios_load_with_the_planned_trials():
+    bm = _bm()
+    erl = bm.load_scenario(os.path.join(SCENARIOS, "erl_grasping.yaml"), ORIGIN)
+    assert len(erl.trials) == 45
+    assert {t.position for t in erl.trials} == {(x, y) for x in GRID["x"] for y in GRID["y"]}
+    assert [t.object for t in erl.trials[::9]] == GRID["objects"]
+    tol = bm.load_scenario(os.path.join(SCENARIOS, "tolerance_8cm.yaml"), ORIGIN)
+    assert tol.groups == ["open_loop", "visual_servo", "grid"]
+    assert len(tol.trials) == 3 + 3 + 45
+    assert all(t.stack.arm_mount_error == (0.0, -0.08, 0.0, 0.0, 0.0, 0.0) for t in tol.trials)
+    assert [t.stack.visual_feedback for t in tol.trials[:6]] == [False] * 3 + [True] * 3
+    assert [t.object for t in tol.trials[:3]] == ["water_bottle", "tall_mug", "orange"]
+    assert len({t.stack for t in tol.trials}) == 2          # two stacks for the whole scenario
+    smoke = bm.load_scenario(os.path.join(SCENARIOS, "smoke.yaml"), ORIGIN)
+    assert len(smoke.trials) == 3 and len({t.stack for t in smoke.trials}) == 1
+
+
+@pytest.mark.parametrize("data, expected", [
+    ({"trials": [{"object": "water_bottle", "position": [0, 0.1]},
+                 {"object": "mug", "position": [0, 0.1]}]},
+     "trials[1].object: unknown object 'mug' (known: water_bottle, tall_mug"),
+    ({"trials": [{"object": "orange", "class": "cup", "position": [0, 0.1]}]},
+     "trials[0].class: 'cup' does not match object 'orange' (class 'orange')"),
+    ({"trials": [{"object": "orange", "position": [0, 0.9]}]},
+     "trials[0].position: (0.000, 0.900) m is off the table"),
+    ({"trials": [{"object": "orange", "position": [0.7, 0.1]}]},
+     "trials[0].position: (0.700, 0.100) m is off the table"),
+    ({"trials": [{"object": "orange", "positon": [0, 0.1]}]},
+     "trials[0].positon: unknown field 'positon'"),
+    ({"trials": [{"object": "orange", "position": [0, "near"]}]},
+     "trials[0].position: expected [x, y] in m"),
+    ({"trials": [{"object": "orange", "position": [0, 0.1], "visual_feedback": "yes"}]},
+     "trials[0].visual_feedback: expected true or false"),
+    ({"trials": [{"object": "orange", "position": [0, 0.1], "arm_mount_error": "0 -0.08"}]},
+     "trials[0].arm_mount_error: expected 6 finite numbers"),
+    ({"repetitions": 1.5, "trials": [{"object": "orange", "position": [0, 0.1]}]},
+     "repetitions: expected an integer"),
+    ({"sucess_lift": 0.02, "trials": [{"object": "orange", "position": [0, 0.1]}]},
+     "sucess_lift: unknown field 'sucess_lift'"),
+    ({"table_height": 0.8, "trials": [{"object": "orange", "position": [0, 0.1]}]},
+     "table_height: 0.800 m, but the simulated table is 0.740 m high"),
+    ({"grid": dict(GRID, objects=["water_bottle", "cup"])},
+     "grid.objects[1]: unknown object 'cup'"),
+    ({"grid": dict(GRID, z=[0.0])}, "grid.z: unknown field 'z'"),
+    ({"grid": GRID, "trials": [{"object": "orange", "position": [0, 0.1]}]},
+     "scenario: give exactly one of 'trials' or 'grid'"),
+    ({"groups": [{"name": "a", "grid": GRID}, {"name": "b", "visual_feedbak": False,
+                                                "grid": GRID}]},
+     "groups[1].visual_feedbak: unknown field"),
+    ({"groups": [{"name": "a", "trials": [{"object": "orange", "position": [0, 0.1],
+                                           "yaw": "north"}]}]},
+     "groups[0].trials[0].yaw: expected a number (rad) or 'random'"),
+    ({"distractors": [{"object": "orange", "position": [0.0, 0.12]}],
+      "trials": [{"object": "water_bottle", "position": [0, 0.1]}]},
+     "trials[0].distractors[0].position: overlaps the target"),
+    ({"distractors": [{"object": "tall_mug", "position": [0.3, 0.3]}],
+      "trials": [{"object": "coffee_cup", "position": [0, 0.1]}]},
+     "trials[0].distractors[0].object: tall_mug has the target's class 'cup'"),
+    ({"distractors": [{"object": "tall_mug", "position": [0.3, 2.0]}],
+      "trials": [{"object": "orange", "position": [0, 0.1]}]},
+     "distractors[0].position: (0.300, 2.000) m is off the table"),
+])
+def test_bad_scenarios_are_refused_naming_the_field(data, expected):
+    assert expected in error_of(data)
+
+
+def test_load_scenario_reports_bad_yaml(tmp_path):
+    p = tmp_path / "bad.yaml"
+    p.write_text("trials: [ {object: orange\n")
+    with pytest.raises(ValueError, match="not valid YAML"):
+        _bm().load_scenario(str(p), ORIGIN)
+
+
+def test_table_limits_match_the_simulator_spawn_rule():
+    # water bottle: 6.5 cm wide -> 4.25 cm margin; table x 0.36..1.16 m, y -0.70..0.50 m (base)
+    x0, x1, y0, y1 = _bm().table_limits("water_bottle", ORIGIN)
+    assert (x0, x1) == pytest.approx((-0.6 + 0.0425, 0.6 - 0.0425))
+    assert (y0, y1) == pytest.approx((0.36 + 0.0425 - 0.5, 1.16 - 0.0425 - 0.5))
+
+
+# ------------------------------------------------------------------------------ expansion
+def test_expansion_is_ordered_deterministic_and_seeds_depend_on_index():
+    data = {"seed": 5, "repetitions": 2, "grid": GRID}
+    a, b = parse(data), parse(copy.deepcopy(data))
+    assert len(a.trials) == 90
+    assert [t.to_dict() for t in a.trials] == [t.to_dict() for t in b.trials]
+    assert [t.index for t in a.trials] == list(range(90))
+    assert [t.repetition for t in a.trials[:4]] == [0, 1, 0, 1]
+    assert len({t.seed for t in a.trials}) == 90
+    assert a.trials[7].seed == _bm().trial_seed(5, 7)
+    c = parse(dict(data, seed=6))
+    assert [t.seed for t in c.trials] != [t.seed for t in a.trials]
+    # positions: object-major, then near row first, x left to right... (x from -0.125)
+    assert [t.position for t in a.trials[:6:2]] == [(-0.125, 0.0), (0.0, 0.0), (0.125, 0.0)]
+
+
+def test_random_yaw_and_jitter_come_from_the_trial_seed():
+    data = {"seed": 2, "yaw": "random", "position_jitter": 0.01,
+            "trials": [{"object": "orange", "position": [0, 0.1]}] * 3}
+    a, b = parse(data), parse(copy.deepcopy(data))
+    assert [t.yaw for t in a.trials] == [t.yaw for t in b.trials]
+    assert len({t.yaw for t in a.trials}) == 3
+    assert all(-math.pi <= t.yaw < math.pi for t in a.trials)
+    assert all(abs(t.position[0]) <= 0.01 and abs(t.position[1] - 0.1) <= 0.01
+               for t in a.trials)
+
+
+def test_overrides_inherit_scenario_then_group_then_trial():
+    s = parse({"arm_mount_error": "0 -0.08 0 0 0 0", "visual_feedback": True,
+               "groups": [{"name": "g", "visual_feedback": False, "trials": [
+                   {"object": "orange", "position": [0, 0.1]},
+                   {"object": "orange", "position": [0, 0.1], "visual_feedback": True,
+                    "arm_mount_error": [0, 0, 0, 0, 0, 0], "class": "orange"}]}]})
+    t0, t1 = s.trials
+    assert (t0.stack.visual_feedback, t0.stack.arm_mount_error[1]) == (False, -0.08)
+    assert (t1.stack.visual_feedback, t1.stack.arm_mount_error) == (True, (0.0,) * 6)
+    assert t0.group == "g" and t0.class_name == "orange"
+    assert "visual_feedback:=false" in t0.stack.launch_args()
+    assert "arm_mount_error:=0 -0.08 0 0 0 0" in t0.stack.launch_args()
+
+
+def test_trial_round_trips_through_json():
+    bm = _bm()
+    t = parse({"distractors": [{"object": "orange", "position": [0.3, 0.3], "yaw": 0.5}],
+               "trials": [{"object": "tall_mug", "position": [0, 0.1]}]}).trials[0]
+    t2 = bm.Trial.from_dict(json.loads(json.dumps(t.to_dict())))
+    assert t2 == t and t2.key() == t.key()
+    assert t.dirname == "000_tall_mug_0.000_0.100"
+
+
+# ------------------------------------------------------------------------------ scoring
+def test_lift_height_and_success_criteria():
+    bm = _bm()
+    assert bm.lift_height([0.80, 0.801, 0.84, 0.83, 0.80], 0.80) == pytest.approx(0.04)
+    assert bm.lift_height([0.79, float("nan"), 0.78], 0.80) == 0.0
+    assert bm.is_lifted(0.025, 0.02) and not bm.is_lifted(0.025, bm.ERL_LIFT)
+    assert not bm.is_lifted(0.02, 0.02)                 # "more than 2 cm"
+
+
+def test_center_height_drops_when_the_object_tips_over():
+    bm = _bm()
+    h = 0.21                                             # water bottle
+    assert bm.center_height((0, 0, 0.74), (0, 0, 0, 1), "water_bottle") == pytest.approx(
+        0.74 + h / 2)
+    s = math.sin(math.pi / 4)                            # lying on its side: axis horizontal
+    assert bm.center_height((0, 0, 0.74 + 0.0325), (s, 0, 0, s), "water_bottle") == \
+        pytest.approx(0.74 + 0.0325)
+
+
+@pytest.mark.parametrize("k, n, lo, hi", [
+    (8, 10, 0.4902, 0.9433), (37, 45, 0.6867, 0.9071), (0, 3, 0.0, 0.5615),
+    (3, 3, 0.4385, 1.0), (5, 10, 0.2366, 0.7634), (1, 9, 0.0199, 0.4350)])
+def test_wilson_interval_known_values(k, n, lo, hi):
+    got = _bm().wilson_interval(k, n)
+    assert got == pytest.approx((lo, hi), abs=1e-4)
+    assert _bm().wilson_interval(0, 0) == (0.0, 1.0)
+
+
+def test_make_result_has_the_design_schema_and_decides_success_by_lift():
+    bm = _bm()
+    t = parse({"trials": [{"object": "orange", "position": [0, 0.1]}]}).trials[0]
+    raw = fake_raw(t)
+    raw["grasp"].update(success=True, code=0, code_name="SUCCESS", final_error=float("nan"))
+    raw["lift_height"] = 0.01                           # the manager claims success; it was not
+    r = bm.make_result(t, raw)
+    assert set(bm.RESULT_KEYS) <= set(r)
+    assert (r["success"], r["reported_success"], r["final_error"]) == (False, True, None)
+    ab = bm.make_result(t, {"abort": "the grasp stack died", "worker": "w1"})
+    assert (ab["success"], ab["code"], ab["code_name"]) == (False, bm.ABORTED, "ABORTED")
+    assert ab["message"] == "benchmark: the grasp stack died" and ab["aborted_by_benchmark"]
+
+
+# ------------------------------------------------------------------------------ summary
+def _grid_results(successes):
+    """45 erl trials, `successes(trial)` -> bool."""
+    bm = _bm()
+    out = []
+    for t in parse({"grid": GRID}).trials:
+        raw = fake_raw(t)
+        ok = successes(t)
+        raw["lift_height"] = 0.05 if ok else 0.0
+        raw["grasp"].update(success=ok, code=0 if ok else -7,
+                            code_name="SUCCESS" if ok else "KINEMATIC_LIMIT")
+        out.append(bm.make_result(t, raw))
+    return out
+
+
+def test_summary_tables_by_position_and_object():
+    bm = _bm()
+    # the reference's result pattern: far row fails for espresso cup and orange, plus 2 more
+    fail = lambda t: ((t.object in ("espresso_cup", "orange") and t.position[1] == 0.2)
+                      or (t.object == "tall_mug" and t.position == (-0.125, 0.0))
+                      or (t.object == "water_bottle" and t.position == (0.0, 0.0)))
+    results = _grid_results(lambda t: not fail(t))
+    s = bm.summarize(results)
+    assert (s["n_trials"], s["n_success"]) == (45, 37)
+    assert s["success_rate"] == pytest.approx(37 / 45)
+    assert s["success_rate_ci95"] == pytest.approx([0.6867, 0.9071], abs=1e-4)
+    assert list(s["by_position"]) == ["%.3f,%.3f" % (x, y) for y in GRID["y"] for x in GRID["x"]]
+    assert s["by_position"]["0.000,0.200"]["success_rate"] == pytest.approx(0.6)
+    assert s["by_position"]["-0.125,0.000"]["successes"] == 4
+    assert s["by_position"]["0.125,0.000"]["success_rate"] == 1.0
+    assert s["by_object"]["espresso_cup"]["success_rate"] == pytest.approx(6 / 9)
+    assert s["by_object"]["coffee_cup"]["class"] == "cup"
+    assert s["failure_codes"] == {"KINEMATIC_LIMIT": 8}
+    assert s["outcome_codes"] == {"SUCCESS": 37, "KINEMATIC_LIMIT": 8}
+    md = bm.summary_markdown("erl", s, {"wall_time_s": 100.0, "workers": 2,
+                                        "real_time_factor": 0.9})
+    assert "| y (m) \\ x (m) | -0.125 | 0.000 | 0.125 |" in md
+    rows = [l for l in md.splitlines() if l.startswith("| 0.200 |")]
+    assert rows and rows[0].count("60.0% (3/5)") == 3
+    assert "| water_bottle | tall_mug | coffee_cup | espresso_cup | orange |" in md
+    assert "66.7% (6/9)" in md and "82.2%" in md
+
+
+def test_summary_groups_and_failure_codes():
+    bm = _bm()
+    s = parse({"groups": [{"name": "open_loop", "visual_feedback": False,
+                           "trials": [{"object": "orange", "position": [0, 0.1]}] * 2},
+                          {"name": "vs", "trials": [{"object": "orange", "position": [0, 0.1]}]}]})
+    results = []
+    for t in s.trials:
+        raw = fake_raw(t)
+        ok = t.stack.visual_feedback
+        raw["lift_height"] = 0.05 if ok else 0.0
+        raw["grasp"].update(code=0 if ok else -8, code_name="SUCCESS" if ok else "GRASP_FAILED")
+        results.append(bm.make_result(t, raw))
+    summ = bm.summarize(results)
+    assert summ["by_group"]["open_loop"]["success_rate"] == 0.0
+    assert summ["by_group"]["vs"]["success_rate"] == 1.0
+    assert summ["failure_codes"] == {"GRASP_FAILED": 2}
+    assert "by_group" not in summ["by_group"]["vs"]
+    md = bm.summary_markdown("tol", summ, {})
+    assert "## Group `open_loop`" in md and "| GRASP_FAILED | 2 |" in md
+
+
+def test_heatmap_png_is_written(tmp_path):
+    bm = _bm()
+    s = bm.summarize(_grid_results(lambda t: t.position[1] < 0.2))
+    path = bm.write_heatmap(s, str(tmp_path / "heat.png"))
+    with open(path, "rb") as f:
+        assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+    assert os.path.getsize(path) > 5000
+
+
+# ------------------------------------------------------------------------------ store / resume
+def test_store_writes_schema_and_resume_skips_finished_trials(tmp_path):
+    bm = _bm()
+    scen = parse({"trials": [{"object": o, "position": [0, 0.1]} for o in
+                             ("water_bottle", "tall_mug", "orange")]})
+    store = bm.ResultStore(str(tmp_path), scen)
+    assert [t.index for t in store.pending()] == [0, 1, 2]
+    for t in (scen.trials[2], scen.trials[0]):                  # finish out of order
+        store.record(bm.make_result(t, fake_raw(t)))
+    doc = json.loads((tmp_path / "results.json").read_text())
+    assert set(doc) >= {"scenario", "trials", "summary"}
+    assert [r["index"] for r in doc["trials"]] == [0, 2]         # ordered by index
+    for r in doc["trials"]:
+        assert set(bm.RESULT_KEYS) <= set(r)
+        assert isinstance(r["success"], bool) and isinstance(r["code"], int)
+        assert isinstance(r["position"], list) and len(r["position"]) == 2
+    assert {"success_rate", "by_position", "by_object", "success_rate_3cm"} <= set(doc["summary"])
+    assert (tmp_path / "summary.md").exists() and (tmp_path / "grid_heatmap.png").exists()
+    assert not doc["complete"]
+
+    # "interrupted" here; a trial line cut short by the kill is ignored and its trial redone
+    with open(tmp_path / "trials.jsonl", "a") as f:
+        f.write('{"index": 1, "key": "trunc')
+    again = bm.ResultStore(str(tmp_path), scen)
+    assert [t.index for t in again.pending()] == [1]
+    assert sorted(again.results) == [0, 2]
+    # an edited scenario: trials whose definition changed are run again
+    scen2 = parse({"trials": [{"object": o, "position": [0, 0.1]} for o in
+                              ("water_bottle", "tall_mug", "coffee_cup")]})
+    assert [t.index for t in bm.ResultStore(str(tmp_path), scen2).pending()] == [1, 2]
+
+
+def test_retry_aborted_reruns_only_harness_aborts(tmp_path):
+    bm = _bm()
+    scen = parse({"trials": [{"object": "orange", "position": [0, 0.1]}] * 2})
+    store = bm.ResultStore(str(tmp_path), scen)
+    store.record(bm.make_result(scen.trials[0], {"abort": "stack died", "worker": "w0"}))
+    store.record(bm.make_result(scen.trials[1], fake_raw(scen.trials[1])))
+    assert bm.ResultStore(str(tmp_path), scen).pending() == []
+    assert [t.index for t in bm.ResultStore(str(tmp_path), scen, retry_aborted=True).pending()] \
+        == [0]
+
+
+# ------------------------------------------------------------------------------ runner
+def _write_scenario(tmp_path, n_objects=6):
+    objects = ["water_bottle", "tall_mug", "coffee_cup", "espresso_cup", "orange", "tall_mug"]
+    data = {"seed": 4, "groups": [
+        {"name": "a", "visual_feedback": False,
+         "trials": [{"object": o, "position": [0.0, 0.1]} for o in objects[:n_objects // 2]]},
+        {"name": "b", "trials": [{"object": o, "position": [0.125, 0.2]}
+                                 for o in objects[n_objects // 2:n_objects]]}]}
+    p = tmp_path / "scen.yaml"
+    p.write_text(yaml.safe_dump(data))
+    return str(p)
+
+
+def _run(scenario, out, workers=1, env=None, extra=()):
+    from vs_grasping.bench import benchmark_runner
+    old = dict(os.environ)
+    os.environ.update(env or {})
+    try:
+        return benchmark_runner.main(
+            ["--scenario", scenario, "--out", str(out), "--workers", str(workers),
+             "--base-port", "23811"] + list(extra),
+            worker_argv=[sys.executable, os.path.abspath(__file__), "--fake-worker"])
+    finally:
+        os.environ.clear()
+        os.environ.update(old)
+
+
+def _content(doc):
+    drop = ("wall_time", "worker")
+    return [{k: v for k, v in r.items() if k not in drop} for r in doc["trials"]]
+
+
+def test_runner_parallel_results_equal_serial(tmp_path):
+    scen = _write_scenario(tmp_path)
+    assert _run(scen, tmp_path / "serial", 1) == 0
+    assert _run(scen, tmp_path / "par", 3) == 0
+    a = json.loads((tmp_path / "serial" / "results.json").read_text())
+    b = json.loads((tmp_path / "par" / "results.json").read_text())
+    assert len(a["trials"]) == 6 and a["complete"]
+    assert _content(a) == _content(b)
+    assert len({r["worker"] for r in b["trials"]}) > 1
+    assert b["summary"]["workers"] == 3 and b["summary"]["wall_time_s"] > 0
+    assert (tmp_path / "par" / "summary.md").exists()
+
+
+def test_runner_resumes_and_marks_a_dead_worker_aborted(tmp_path):
+    scen = _write_scenario(tmp_path)
+    out = tmp_path / "run"
+    # the worker dies on trial 2: that trial is ABORTED, the others still run
+    assert _run(scen, out, 1, env={"FAKE_DIE_ON": "2"}) == 0
+    doc = json.loads((out / "results.json").read_text())
+    assert [r["index"] for r in doc["trials"]] == list(range(6))
+    r2 = doc["trials"][2]
+    assert r2["code_name"] == "ABORTED" and "worker w0 died" in r2["message"]
+    assert [r["code_name"] for r in doc["trials"]].count("ABORTED") == 1
+    # rerun: nothing left (the fake records every trial it runs in FAKE_LOG)
+    log = tmp_path / "ran.txt"
+    assert _run(scen, out, 2, env={"FAKE_LOG": str(log)}) == 0
+    assert not log.exists()
+    # --retry-aborted reruns exactly the aborted one
+    assert _run(scen, out, 2, env={"FAKE_LOG": str(log)}, extra=["--retry-aborted"]) == 0
+    assert log.read_text().split() == ["2"]
+    doc = json.loads((out / "results.json").read_text())
+    assert doc["trials"][2]["code_name"] != "ABORTED"
+    assert len(doc["summary"]["runs"]) == 3
+
+
+def test_runner_refuses_a_bad_scenario(tmp_path, capsys):
+    p = tmp_path / "bad.yaml"
+    p.write_text("trials:\n  - {object: mug, position: [0, 0.1]}\n")
+    assert _run(str(p), tmp_path / "out") == 2
+    assert "trials[0].object: unknown object 'mug'" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------------ fake worker
+def _fake_worker(argv):
+    """The worker protocol without ROS (see benchmark_worker): answers each trial at once."""
+    import argparse
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--name")
+    args, _ = ap.parse_known_args(argv)
+    bm = _bm()
+    out = sys.stdout
+    out.write(json.dumps({"type": "ready"}) + "\n")
+    out.flush()
+    for line in sys.stdin:
+        msg = json.loads(line)
+        if msg["cmd"] == "quit":
+            break
+        t = bm.Trial.from_dict(msg["trial"])
+        if os.environ.get("FAKE_LOG"):
+            with open(os.environ["FAKE_LOG"], "a") as f:
+                f.write("%d\n" % t.index)
+        if str(t.index) == os.environ.get("FAKE_DIE_ON"):
+            os._exit(3)
+        out.write(json.dumps({"type": "result", "index": t.index,
+                              "raw": fake_raw(t, args.name)}) + "\n")
+        out.flush()
+
+
+if __name__ == "__main__" and "--fake-worker" in sys.argv:
+    _fake_worker(sys.argv[1:])
