@@ -30,6 +30,7 @@ import subprocess
 import sys
 import threading
 import time
+import traceback
 
 from vs_grasping.bench.benchmark import (Trial, center_height, lift_height,
                                          write_ground_truth_csv)
@@ -161,11 +162,11 @@ class Worker:
         _stop_group(self.master, grace=10.0)
 
     # ------------------------------------------------------------------ a trial
-    def _call(self, name, **kw):
+    def _call(self, which, **kw):
         try:
-            return self.proxies[name](**kw)
+            return self.proxies[which](**kw)
         except (self.rospy.ServiceException, self.rospy.ROSException, OSError) as e:
-            raise Aborted("%s call failed: %s%s" % (name, e, "" if self.stack_alive() else
+            raise Aborted("%s call failed: %s%s" % (which, e, "" if self.stack_alive() else
                                                     " (the grasp stack died; see %s)"
                                                     % self.stack_log))
 
@@ -190,6 +191,9 @@ class Worker:
             self._run(trial, raw)
         except Aborted as e:
             raw["abort"] = str(e)
+        except Exception as e:                              # noqa: BLE001: keep the worker up
+            _log("trial %d: internal error\n%s" % (trial.index, traceback.format_exc()))
+            raw["abort"] = "internal error in the worker: %r" % e
         if raw["abort"] and self.stack_alive() and raw.get("timed_out"):
             self.stop_stack()
         raw["wall_time"] = time.monotonic() - wall0
