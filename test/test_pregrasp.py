@@ -82,8 +82,13 @@ def test_all_45_benchmark_placements_get_a_visible_reachable_pregrasp(selector):
             assert kin.within_limits(choice.q_grasp, selector.config.limit_margin - 1e-9)
             assert selector.tag_visibility(choice.q_pregrasp, choice.head_pan, g)[0] >= 0
             assert selector.checker.is_valid(choice.q_pregrasp)
-            dist = np.linalg.norm(choice.pregrasp_pose[:3, 3] - g)
-            assert dist == pytest.approx(selector.config.standoff)
+            # the final grasp centres the object between the fingers; the pregrasp is the
+            # standoff before its near side along the approach
+            go = SimConfig().grid_origin
+            centre = np.array([go[0] + gy, go[1] + gx, TableSpec().height + spec.height / 2])
+            assert np.linalg.norm(choice.grasp_pose[:3, 3] - centre) < 0.005
+            dist = np.linalg.norm(choice.pregrasp_pose[:3, 3] - choice.grasp_pose[:3, 3])
+            assert dist == pytest.approx(selector.config.standoff + spec.width / 2)
             rules[choice.rule] = rules.get(choice.rule, 0) + 1
     print("pregrasp rules over 45 placements:", rules)
     assert sum(rules.values()) == 45
@@ -112,12 +117,13 @@ def test_no_pregrasp_when_the_map_blocks_every_approach(urdf):
     rng = np.random.default_rng(2)
     d = rng.normal(size=(20000, 3))
     d /= np.linalg.norm(d, axis=1)[:, None]
-    shell = g + 0.09 * d
-    shell = shell[shell[:, 0] < g[0] + 0.03]
     checker = ArmCollisionChecker(urdf)
-    checker.set_obstacles(shell, RES)
     sel = PregraspSelector(urdf, CameraIntrinsics(), PregraspConfig(), checker=checker,
                            seeds=[POSES["ready"]])
+    centre = sel.object_centre(g, 0.0325)
+    shell = centre + 0.12 * d          # every pregrasp (11 cm from the centre) lies inside
+    shell = shell[shell[:, 0] < centre[0] + 0.03]
+    checker.set_obstacles(shell, RES)
     choice = sel.select(g, half_depth=0.0325)
     assert choice.code == NO_PREGRASP
     assert choice.rejections.get("collision", 0) > 0

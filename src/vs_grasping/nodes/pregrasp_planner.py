@@ -128,9 +128,7 @@ class PregraspPlannerNode:
         if reply.status.code != PlanningStatus.SUCCESS:
             return fail(PlanningStatus.NO_MAP, reply.status.message)
         occ = np.array([[q.x, q.y, q.z] for q in reply.occupied]).reshape(-1, 3)
-        cam_xy = self.selector.head.camera_pose(0.0)[:2, 3]
-        away = (g[:2] - cam_xy) / max(np.linalg.norm(g[:2] - cam_xy), 1e-9)
-        centre = g + np.r_[away * half_depth, 0.0]
+        centre = self.selector.object_centre(g, half_depth)
         if len(occ):
             occ = occ[np.linalg.norm(occ - centre, axis=1) >= radius]
         self.checker.set_obstacles(occ, reply.resolution)
@@ -155,6 +153,8 @@ class PregraspPlannerNode:
             q0 = self.arm.joint_positions()
         except RuntimeError as e:
             return fail(PlanningStatus.EXECUTION_FAILED, str(e))
+        if len(occ) and not self.checker.is_valid(q0):
+            occ = self._clear_around_arm(q0, occ, reply.resolution)
         plan = self.planner.plan(q0, choice.q_pregrasp)
         out["planning_time"] = plan.planning_time
         if not plan.success:
@@ -187,6 +187,22 @@ class PregraspPlannerNode:
         out["message"] = "%s; executed %s, arrived within %.4f rad" % (choice.message,
                                                                       plan.message, err)
         return out
+
+    def _clear_around_arm(self, q0, occ, resolution):
+        """Voxels where the arm is now cannot block it (stale, or a surface it touches after a
+        grasp attempt): leave them out so the plan can start; the path away is still checked
+        against everything else."""
+        from scipy.spatial import cKDTree
+        centres = self.checker.sphere_centres(np.asarray(q0, float)[None])[0]
+        reach = float(np.max(self.checker.radii)) + resolution + self.params.collision.margin
+        dist, _ = cKDTree(centres).query(occ, k=1)
+        keep = dist > reach + 0.02
+        rospy.logwarn("pregrasp_planner: the start configuration is in collision with the map; "
+                      "ignoring the %d voxels within %.3f m of the arm", int(np.sum(~keep)),
+                      reach + 0.02)
+        occ = occ[keep]
+        self.checker.set_obstacles(occ, resolution)
+        return occ
 
     def _locked(self, req, **kw):
         if not self.busy.acquire(blocking=False):

@@ -10,8 +10,11 @@ from the horizontal):  a = (cos(theta) cos(psi), cos(theta) sin(psi), -sin(theta
 Hand axes: z = a; x0 = normalise(up x a) (horizontal), y0 = z x x0; roll phi about z turns
 x = cos(phi) x0 + sin(phi) y0. Roll 0 is the reference's horizontal grasp (fingers close
 horizontally); roll pi closes along the same axis with the thumb on the other side.
-Pregrasp position = g - standoff * a; final grasp position = g + half_depth * a (the servo's
-goal: the object centred between the fingers).
+The object's centre c is g moved by half_depth along the camera's horizontal line of sight
+(g is the visible surface, the centre lies behind it as seen from the camera, whatever the
+approach). Final grasp position = c (the servo's goal: the object centred between the fingers);
+pregrasp position = c - (half_depth + standoff) * a, i.e. `standoff` before the object's near
+side along the approach.
 
 Reference rule (thesis sec. 5.4): object point height above the table > height_threshold (4 cm)
 -> horizontal wrist (psi 0, theta 0), else the raised angled wrist (psi 0, theta angled_pitch);
@@ -28,7 +31,8 @@ cosine + 0.5 x normalised joint-limit clearance). A candidate qualifies when
   (b) at least one wrist tag faces the camera (cos of the angle between its z axis and the
       direction to the camera >= min_tag_cos) and projects inside the image with `fov_margin`
       px to spare, with the head aimed as the pipeline aims it (`head_pan_for`), and the object
-      point is in the image too,
+      point is in the image too; and so at every approach point up to the final grasp (the
+      servo must see the wrist all the way in: the reference's main failure),
   (c) the pregrasp configuration is collision-free (an ArmCollisionChecker holding the map with
       the target's neighbourhood excluded).
 Head aim: pan = atan2 of the object point seen from the pan axis + head_pan_offset (default
@@ -248,7 +252,8 @@ class PregraspSelector:
                            time_budget=cfg.ik_time_budget, max_restarts=restarts, rng=self._rng)
 
     def _reach(self, pre_pose, grasp_pose):
-        """(q_pre, q_grasp) or (None, reason)."""
+        """((q_pre, q_grasp, [q along the approach, q_pre first, q_grasp last]), "") or
+        (None, reason)."""
         cfg = self.config
         res = None
         for seed in self.seeds:
@@ -259,6 +264,7 @@ class PregraspSelector:
             return None, "ik_pregrasp"
         q_pre = res.q
         q = q_pre
+        path = [q_pre]
         for s in np.linspace(0.0, 1.0, cfg.path_checks + 2)[1:]:
             pose = pre_pose.copy()
             pose[:3, 3] = (1 - s) * pre_pose[:3, 3] + s * grasp_pose[:3, 3]
@@ -268,7 +274,16 @@ class PregraspSelector:
             if np.max(np.abs(step.q - q)) > cfg.max_joint_step:
                 return None, "grasp_branch_jump"
             q = step.q
-        return (q_pre, q), ""
+            path.append(q)
+        return (q_pre, q, path), ""
+
+    def object_centre(self, object_point, half_depth):
+        """The object's centre (base_link, m): the surface point g moved by half_depth along the
+        horizontal line of sight to it (from the head's pan axis, next to the camera)."""
+        g = np.asarray(object_point, dtype=float)
+        sight = g[:2] - self.head.pan_axis_xy
+        sight /= max(np.linalg.norm(sight), 1e-9)
+        return g + half_depth * np.r_[sight, 0.0]
 
     # --- choice ----------------------------------------------------------------------------------
     def select(self, object_point, half_depth=0.03, head_pan=None, exclude=()):
@@ -282,6 +297,7 @@ class PregraspSelector:
         cfg = self.config
         pan = self.head.pan_towards(g, cfg.head_pan_offset) if head_pan is None else head_pan
         family, _ = self.reference(g)
+        centre = self.object_centre(g, half_depth)
         rejections = {}
         evaluated = 0
         level, level_best = None, None
@@ -298,17 +314,24 @@ class PregraspSelector:
             pre = hand_pose(g, cand.yaw, cand.pitch, cand.roll)
             a = pre[:3, 2]
             grasp = pre.copy()
-            pre[:3, 3] = g - cfg.standoff * a
-            grasp[:3, 3] = g + half_depth * a
+            pre[:3, 3] = centre - (half_depth + cfg.standoff) * a
+            grasp[:3, 3] = centre
             reach, why = self._reach(pre, grasp)
             if reach is None:
                 rejections[why] = rejections.get(why, 0) + 1
                 continue
-            q_pre, q_grasp = reach
+            q_pre, q_grasp, path = reach
             tag, cos = self.tag_visibility(q_pre, pan, g)
             if tag < 0:
                 rejections["tag_not_visible"] = rejections.get("tag_not_visible", 0) + 1
                 continue
+            # the servo needs the wrist in view all the way in, not only at the pregrasp
+            along = [self.tag_visibility(qa, pan)[1] for qa in path[1:]]
+            if min(along) < cfg.min_tag_cos:
+                rejections["tag_lost_on_approach"] = \
+                    rejections.get("tag_lost_on_approach", 0) + 1
+                continue
+            cos = min([cos] + along)
             if self.checker is not None and not self.checker.is_valid(q_pre):
                 rejections["collision"] = rejections.get("collision", 0) + 1
                 continue

@@ -1,0 +1,344 @@
+"""The grasp pipeline's state machine against a fake robot (no ROS master, no simulator):
+the order of Algorithm 1, each failure's code, and every recovery."""
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from vs_grasping.executive import grasp_states as gs
+from vs_grasping.executive.grasp_states import (GraspConfig, GraspRobot, MotionOutcome,
+                                                Observation, PregraspOutcome, ServoOutcome,
+                                                build_grasp_machine, new_userdata, result_code)
+from vs_grasping.executive.state_machine import Preempted
+
+G = np.array([0.60, -0.10, 0.82])               # m, base_link: the object point
+
+
+class FakeClock:
+    def __init__(self):
+        self.t = 0.0
+
+    def now(self):
+        return self.t
+
+    def sleep(self, dt):
+        self.t += max(dt, 1e-3)
+
+
+class FakeRobot(GraspRobot):
+    """Scriptable robot: each list is consumed one entry per call (the last entry repeats)."""
+
+    def __init__(self, clock, seen_at=(0.2, -0.3), hand_visible=(True,), servo=("SUCCESS",),
+                 closures=((60.0, 55.0, 55.0),), plan=("ok",), classes=("bottle", "cup")):
+        self.clock, self.classes = clock, classes
+        self.seen_at = list(seen_at)              # pans (rad) where the object is detected
+        self.hand_visible, self.servo, self.closures = list(hand_visible), list(servo), \
+            list(closures)
+        self.plan = list(plan)
+        self.calls = []
+        self.pan = 0.0
+        self.detections = []
+        self.mapping = False
+        self.offset = None
+
+    @staticmethod
+    def _next(queue):
+        return queue.pop(0) if len(queue) > 1 else queue[0]
+
+    def known_classes(self):
+        return list(self.classes)
+
+    def start_localizer(self, object_class):
+        self.calls.append(("start_localizer", object_class))
+
+    def stop_localizer(self):
+        self.calls.append(("stop_localizer",))
+
+    def start_mapping(self):
+        self.mapping = True
+        self.calls.append(("start_mapping",))
+
+    def stop_mapping(self):
+        self.mapping = False
+        self.calls.append(("stop_mapping",))
+
+    def turn_head(self, pan, ctx):
+        self.pan = pan
+        self.calls.append(("turn_head", round(pan, 3)))
+        if any(abs(pan - p) < 0.45 for p in self.seen_at):
+            self.detections.append((self.clock.now(), G + 0.001))
+
+    def head_pan_towards(self, point, offset):
+        return float(np.arctan2(point[1], point[0]) + offset)
+
+    def detections_since(self, t):
+        return [Observation(p, 1) for ts, p in self.detections if ts >= t]
+
+    def observe_target(self, ctx, frames, timeout):
+        if any(abs(self.pan - p) < 0.45 for p in self.seen_at):
+            return Observation(G.copy(), frames)
+        return None
+
+    def move_to_pregrasp(self, target, object_class, exclude, ctx, feedback):
+        ctx.check_preempt()
+        n = len(exclude)
+        approach = (0.2 * n, 0.0, 0.0)
+        self.calls.append(("move_to_pregrasp", tuple(map(tuple, exclude))))
+        feedback("planning", "")
+        kind = self._next(self.plan)
+        if kind == "none":
+            return PregraspOutcome(gs.PLAN_NO_PREGRASP, "no pregrasp qualifies")
+        if kind == "plan_fail":
+            return PregraspOutcome(gs.PLAN_PLANNING_FAILED, "RRT-Connect timed out", approach)
+        grasp = np.eye(4)
+        grasp[:3, 3] = target + [0.03, 0.0, 0.0]
+        return PregraspOutcome(gs.PLAN_SUCCESS, "reached", approach, grasp, -0.2)
+
+    def wait_for_hand(self, ctx, timeout):
+        self.calls.append(("wait_for_hand", round(self.pan, 3)))
+        return self._next(self.hand_visible)
+
+    def believed_hand_position(self):
+        return G - [0.08, 0.0, 0.0]
+
+    def set_servo_goal_offset(self, offset):
+        self.offset = offset
+
+    def visual_servo(self, ctx, stopping_distance, timeout, desired_orientation, feedback):
+        self.calls.append(("visual_servo", desired_orientation is not None))
+        kind = self._next(self.servo)
+        if kind == "SLOW":                          # long enough for a preemption to arrive
+            for _ in range(2000):
+                if ctx.preempt_requested():
+                    return ServoOutcome(gs.SERVO_PREEMPTED, "PREEMPTED", "cancelled", 0.05, 1.0)
+                time.sleep(0.001)
+            kind = "SUCCESS"
+        feedback(0.02)
+        codes = {"SUCCESS": gs.SERVO_SUCCESS, "MARKER_LOST": gs.SERVO_MARKER_LOST,
+                 "KINEMATIC_LIMIT": gs.SERVO_KINEMATIC_LIMIT, "TIMEOUT": gs.SERVO_TIMEOUT_CODE}
+        error = 0.006 if kind == "SUCCESS" else 0.05
+        return ServoOutcome(codes[kind], kind, kind.lower(), error, 1.5)
+
+    def measured_error(self):
+        return 0.081
+
+    def move_hand_to(self, position, ctx):
+        self.calls.append(("move_hand_to", tuple(np.round(position, 3))))
+        return MotionOutcome(True, "")
+
+    def move_hand_relative(self, offset, ctx):
+        self.calls.append(("move_hand_relative", tuple(np.round(offset, 3))))
+        return MotionOutcome(True, "")
+
+    def set_fingers(self, closure, ctx):
+        self.calls.append(("set_fingers", closure))
+        if closure == 0.0:
+            return MotionOutcome(True, "", (0.0, 0.0, 0.0))
+        return MotionOutcome(True, "", tuple(self._next(self.closures)))
+
+    def go_to_named_pose(self, name, ctx):
+        self.calls.append(("go_to_named_pose", name))
+        return MotionOutcome(True, "")
+
+    def stop_arm(self):
+        self.calls.append(("stop_arm",))
+
+    def names(self):
+        return [c[0] for c in self.calls]
+
+
+def run(robot, clock, object_class="bottle", **config):
+    cfg = GraspConfig(**config).validate()
+    sm = build_grasp_machine(robot, cfg, clock=clock.now, sleep=clock.sleep)
+    states = []
+    sm.set_transition_callback(lambda a, o, b, ud: states.append(b))
+    ud = new_userdata(object_class)
+    outcome = sm.execute(ud)
+    code, message = result_code(outcome, ud)
+    return code, message, ud, states
+
+
+@pytest.fixture
+def clock():
+    return FakeClock()
+
+
+def test_happy_path_follows_algorithm_1(clock):
+    robot = FakeRobot(clock)
+    code, message, ud, states = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    assert states == ["START_LOCALIZER", "SWEEP_HEAD", "TURN_HEAD_TO_OBJECT", "MOVE_TO_PREGRASP",
+                      "CHECK_TAGS", "VISUAL_SERVO", "CLOSE_GRIPPER", "LIFT_AND_LOWER",
+                      "OPEN_GRIPPER", "RETREAT", "GO_TO_RESTING", "succeeded"]
+    assert ud["recoveries"] == []
+    assert ud["final_error"] == pytest.approx(0.006)
+    assert ud["servo_time"] == pytest.approx(1.5)
+    # the head swept every pan with the map on, and the map was off before the arm moved
+    sweep = robot.calls[:robot.names().index("stop_mapping")]
+    pans = [c[1] for c in sweep if c[0] == "turn_head"]
+    assert pans == [round(p, 3) for p in GraspConfig().sweep_pans]
+    assert robot.names().index("stop_mapping") < robot.names().index("move_to_pregrasp")
+    # servo goal = grasp point: g moved by the grasp pose's offset; the rotation is servoed
+    np.testing.assert_allclose(robot.offset, [0.03, 0.0, 0.0], atol=1e-3)
+    assert ("visual_servo", True) in robot.calls
+    lifts = [c[1] for c in robot.calls if c[0] == "move_hand_relative"]
+    assert lifts[0][2] == pytest.approx(0.06) and lifts[1][2] == pytest.approx(-0.06)
+    assert robot.calls[-1] == ("go_to_named_pose", "resting")
+
+
+def test_unknown_class_answers_at_once(clock):
+    robot = FakeRobot(clock)
+    code, message, _, states = run(robot, clock, object_class="banana")
+    assert code == gs.UNKNOWN_CLASS
+    assert "banana" in message and "bottle" in message
+    assert states == ["START_LOCALIZER", "unknown_class"]
+    assert robot.calls == []
+
+
+def test_absent_object_answers_not_detected_after_the_whole_sweep(clock):
+    robot = FakeRobot(clock, seen_at=(5.0,))
+    code, message, _, states = run(robot, clock)
+    assert code == gs.NOT_DETECTED, message
+    assert states[-1] == "not_detected"
+    assert sum(1 for c in robot.calls if c[0] == "turn_head") == len(GraspConfig().sweep_pans)
+    assert not robot.mapping
+    assert "move_to_pregrasp" not in robot.names()
+
+
+def test_tags_out_of_view_recovered_by_re_aiming_the_head(clock):
+    robot = FakeRobot(clock, hand_visible=(False, True))
+    code, message, ud, _ = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    assert len(ud["recoveries"]) == 1 and "re-aim" in ud["recoveries"][0]
+    assert robot.names().count("move_to_pregrasp") == 1
+
+
+def test_tags_never_visible_tries_each_candidate_then_marker_lost(clock):
+    robot = FakeRobot(clock, hand_visible=(False,))
+    code, message, ud, _ = run(robot, clock, max_candidates=3, max_reaims=2)
+    assert code == gs.MARKER_LOST, message            # not NO_PREGRASP: say what went wrong
+    excludes = [c[1] for c in robot.calls if c[0] == "move_to_pregrasp"]
+    assert [len(e) for e in excludes] == [0, 1, 2]    # each retry excludes the tried approaches
+    assert sum("re-aim" in r for r in ud["recoveries"]) == 2
+    assert sum("next pregrasp candidate" in r for r in ud["recoveries"]) == 3
+    assert "visual_servo" not in robot.names()
+
+
+def test_servo_at_a_kinematic_limit_backs_off_and_takes_the_next_candidate(clock):
+    robot = FakeRobot(clock, servo=("KINEMATIC_LIMIT", "SUCCESS"))
+    code, message, ud, states = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    assert states.count("MOVE_TO_PREGRASP") == 2 and "BACK_OFF" in states
+    assert len(ud["recoveries"]) == 1 and "KINEMATIC_LIMIT" in ud["recoveries"][0]
+    back = [c[1] for c in robot.calls if c[0] == "move_hand_relative"][0]
+    assert back[2] == pytest.approx(-GraspConfig().back_off)    # along -approach (z here)
+    assert ud["servo_time"] == pytest.approx(3.0)
+
+
+def test_servo_limits_on_every_candidate_end_kinematic_limit(clock):
+    robot = FakeRobot(clock, servo=("KINEMATIC_LIMIT",))
+    code, message, ud, _ = run(robot, clock, max_candidates=2)
+    assert code == gs.KINEMATIC_LIMIT, message
+    assert robot.names().count("visual_servo") == 2
+
+
+def test_marker_lost_while_servoing_re_checks_the_tags(clock):
+    robot = FakeRobot(clock, servo=("MARKER_LOST", "SUCCESS"))
+    code, message, ud, states = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    assert states.count("CHECK_TAGS") == 2 and states.count("VISUAL_SERVO") == 2
+
+
+def test_planning_failure_moves_on_to_the_next_candidate(clock):
+    robot = FakeRobot(clock, plan=("plan_fail", "ok"))
+    code, message, ud, _ = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    assert len(ud["recoveries"]) == 1 and "RRT-Connect" in ud["recoveries"][0]
+
+
+def test_no_pregrasp_at_all(clock):
+    robot = FakeRobot(clock, plan=("none",))
+    code, message, _, _ = run(robot, clock)
+    assert code == gs.NO_PREGRASP and "qualifies" in message
+
+
+def test_empty_fingers_retry_once_from_a_pregrasp(clock):
+    robot = FakeRobot(clock, closures=((100.0, 99.0, 99.5), (60.0, 55.0, 55.0)))
+    code, message, ud, states = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    assert "OPEN_FOR_RETRY" in states and "RETRY_BACK_OFF" in states
+    assert states.count("TURN_HEAD_TO_OBJECT") == 2           # g re-measured before the retry
+    assert len(ud["recoveries"]) == 1 and "nothing" in ud["recoveries"][0]
+
+
+def test_empty_fingers_twice_is_grasp_failed(clock):
+    robot = FakeRobot(clock, closures=((100.0, 100.0, 100.0),))
+    code, message, ud, _ = run(robot, clock, max_regrasps=1)
+    assert code == gs.GRASP_FAILED, message
+    assert robot.names().count("visual_servo") == 2
+
+
+def test_object_dropped_in_the_lift_is_retried(clock):
+    # closures: close (held), re-squeeze up (dropped), close again (held), re-squeeze (held)
+    robot = FakeRobot(clock, closures=((60.0, 55.0, 55.0), (100.0, 99.0, 99.0),
+                                       (60.0, 55.0, 55.0)))
+    code, message, ud, states = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    assert states.count("LIFT_AND_LOWER") == 2 and "dropped" in ud["recoveries"][0]
+
+
+def test_open_loop_baseline_goes_to_the_believed_grasp_point(clock):
+    robot = FakeRobot(clock)
+    code, message, ud, states = run(robot, clock, visual_feedback=False)
+    assert code == gs.SUCCESS, message
+    assert "VISUAL_SERVO" not in states and "OPEN_LOOP_APPROACH" in states
+    target = [c[1] for c in robot.calls if c[0] == "move_hand_to"][0]
+    np.testing.assert_allclose(target, G + [0.03, 0.0, 0.0], atol=1e-3)
+    assert ud["final_error"] == pytest.approx(0.081)            # camera-measured, reported
+    assert ud["servo_time"] == 0.0
+
+
+def test_translation_only_servo_when_rotation_is_off(clock):
+    robot = FakeRobot(clock)
+    run(robot, clock, use_rotation=False)
+    assert ("visual_servo", False) in robot.calls
+
+
+def test_preemption_during_the_servo_ends_preempted(clock):
+    robot = FakeRobot(clock, servo=("SLOW",))
+    cfg = GraspConfig()
+    sm = build_grasp_machine(robot, cfg, clock=clock.now, sleep=clock.sleep)
+    states = []
+    sm.set_transition_callback(lambda a, o, b, ud: states.append(b))
+    ud = new_userdata("bottle")
+    result = {}
+    worker = threading.Thread(target=lambda: result.update(outcome=sm.execute(ud)))
+    worker.start()
+    deadline = time.monotonic() + 10.0
+    while "VISUAL_SERVO" not in states and time.monotonic() < deadline:
+        time.sleep(0.001)
+    sm.request_preempt()
+    worker.join(10.0)
+    assert result["outcome"] == "preempted"
+    assert result_code(result["outcome"], ud)[0] == gs.PREEMPTED
+    assert "CLOSE_GRIPPER" not in states
+
+
+def test_config_rejects_bad_values_naming_the_key():
+    with pytest.raises(ValueError, match="lift_height"):
+        GraspConfig(lift_height=0.5).validate()
+    with pytest.raises(ValueError, match="unknown grasp parameter.*lift_heigth"):
+        GraspConfig.from_dict({"lift_heigth": 0.05})
+    with pytest.raises(ValueError, match="state_timeouts.SWEEP"):
+        GraspConfig.from_dict({"state_timeouts": {"SWEEP": 3.0}})
+    assert GraspConfig.from_dict({"state_timeouts": {"SWEEP_HEAD": 3.0}}) \
+        .state_timeouts["SWEEP_HEAD"] == 3.0
+
+
+def test_shipped_config_loads(pytestconfig):
+    import yaml
+    d = yaml.safe_load(open(pytestconfig.rootpath / "config" / "grasp.yaml"))
+    node_keys = {"log_dir", "log_rate", "arm_speed_fraction", "action_timeout"}
+    cfg = GraspConfig.from_dict({k: v for k, v in d.items() if k not in node_keys})
+    assert cfg.visual_feedback and cfg.stopping_distance == 0.01
