@@ -403,6 +403,35 @@ def test_runner_resumes_and_marks_a_dead_worker_aborted(tmp_path):
     assert len(doc["summary"]["runs"]) == 3
 
 
+def test_runner_ctrl_c_keeps_finished_trials_and_waits_for_workers(tmp_path):
+    """SIGINT while trial 2 runs: exit 130, trials 0-1 kept, the worker's cleanup finished."""
+    import signal
+    import subprocess
+    import time
+    scen, out = _write_scenario(tmp_path), tmp_path / "run"
+    code = ("import sys; from vs_grasping.bench import benchmark_runner as r; "
+            "sys.exit(r.main(sys.argv[1:], worker_argv=[sys.executable, %r, '--fake-worker']))"
+            % os.path.abspath(__file__))
+    env = dict(os.environ, FAKE_HANG_ON="2", FAKE_CLEANUP=str(tmp_path / "cleaned"))
+    proc = subprocess.Popen([sys.executable, "-c", code, "--scenario", scen, "--out", str(out),
+                             "--base-port", "23911"], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    t0 = time.monotonic()
+    while not (tmp_path / "hanging").exists():
+        assert time.monotonic() - t0 < 60 and proc.poll() is None, proc.communicate()[0]
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGINT)
+    output = proc.communicate(timeout=60)[0]
+    assert proc.returncode == 130, output
+    assert (tmp_path / "cleaned").exists(), "the runner did not wait for the worker's cleanup"
+    doc = json.loads((out / "results.json").read_text())
+    assert [r["index"] for r in doc["trials"]] == [0, 1] and not doc["complete"]
+    assert doc["summary"]["runs"][-1]["interrupted"]
+    assert [t.index for t in _bm().ResultStore(str(out), _bm().load_scenario(scen)).pending()] \
+        == [2, 3, 4, 5]
+
+
 def test_runner_refuses_a_bad_scenario(tmp_path, capsys):
     p = tmp_path / "bad.yaml"
     p.write_text("trials:\n  - {object: mug, position: [0, 0.1]}\n")
@@ -417,7 +446,17 @@ def _fake_worker(argv):
     ap = argparse.ArgumentParser()
     ap.add_argument("--name")
     args, _ = ap.parse_known_args(argv)
+    import signal
+    import time
     bm = _bm()
+
+    def on_term(signum, _frame):
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        time.sleep(2.0)                                  # a stack takes a while to shut down
+        if os.environ.get("FAKE_CLEANUP"):
+            open(os.environ["FAKE_CLEANUP"], "w").close()
+        os._exit(143)
+    signal.signal(signal.SIGTERM, on_term)
     out = sys.stdout
     out.write(json.dumps({"type": "ready"}) + "\n")
     out.flush()
@@ -431,6 +470,9 @@ def _fake_worker(argv):
                 f.write("%d\n" % t.index)
         if str(t.index) == os.environ.get("FAKE_DIE_ON"):
             os._exit(3)
+        if str(t.index) == os.environ.get("FAKE_HANG_ON"):
+            open(os.path.join(os.path.dirname(os.environ["FAKE_CLEANUP"]), "hanging"), "w").close()
+            time.sleep(600)
         out.write(json.dumps({"type": "result", "index": t.index,
                               "raw": fake_raw(t, args.name)}) + "\n")
         out.flush()

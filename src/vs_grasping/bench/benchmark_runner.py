@@ -17,7 +17,8 @@ trials/<index>_<object>_<x>_<y>/ (episode log, plot, ground_truth.csv) and worke
 workers; each trial's seed depends only on the scenario seed and its index.
 
 Rerunning with the same --out resumes: finished trials are kept and skipped (--retry-aborted
-also reruns the ones the harness aborted). Ctrl-C stops the workers; finished trials stay.
+also reruns the ones the harness aborted). Ctrl-C (or SIGTERM) stops the workers; finished
+trials stay.
 A worker or stack that dies marks its trial ABORTED (code -14, message "benchmark: ...") and is
 restarted. Exit status: 0 when every planned trial has a result, 1 otherwise, 2 for a bad
 scenario or arguments, 130 after Ctrl-C.
@@ -122,6 +123,7 @@ class WorkerProcess:
             + worker_args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.log,
             env=env, text=True, bufsize=1, start_new_session=True)
         self.stack = None               # StackConfig of the last trial sent
+        self.terminated = False
 
     def alive(self):
         return self.proc.poll() is None
@@ -141,16 +143,26 @@ class WorkerProcess:
                 return msg
         return None
 
-    def stop(self, grace=40.0):
+    def terminate(self):
+        """SIGTERM once: the worker shuts its stack and master down, then exits."""
+        if self.alive() and not self.terminated:
+            self.terminated = True
+            try:
+                os.killpg(self.proc.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+
+    def stop(self, grace=60.0):
+        """Ask the worker to quit (or terminate it) and wait up to `grace` s, then kill it."""
         if self.alive():
             try:
                 self.send({"cmd": "quit"})
             except (BrokenPipeError, OSError, ValueError):
                 pass
             try:
-                os.killpg(self.proc.pid, signal.SIGTERM)
-            except ProcessLookupError:
-                pass
+                self.proc.wait(5.0)
+            except subprocess.TimeoutExpired:
+                self.terminate()
             try:
                 self.proc.wait(grace)
             except subprocess.TimeoutExpired:
@@ -229,30 +241,40 @@ class Run:
                 w.stop()
 
     def execute(self, trials):
+        """Run `trials` on up to n_workers workers; returns when all are done. On Ctrl-C the
+        workers are stopped (their cleanup awaited) and KeyboardInterrupt is re-raised."""
         self.total = len(trials)
         sched = Scheduler(trials)
         n = max(1, min(self.n_workers, len(trials)))
-        threads = [threading.Thread(target=self.worker_loop, args=("w%d" % k, sched),
-                                    daemon=True) for k in range(n)]
+        finished = []
+
+        def loop(name):
+            try:
+                self.worker_loop(name, sched)
+            finally:
+                finished.append(name)
+        threads = [threading.Thread(target=loop, args=("w%d" % k,), daemon=True)
+                   for k in range(n)]
         for t in threads:
             t.start()
+        # Sleep-polling, not Thread.join: a join interrupted by KeyboardInterrupt can leave the
+        # thread looking finished (CPython), and the workers' cleanup would not be awaited.
         try:
-            while any(t.is_alive() for t in threads):
-                for t in threads:
-                    t.join(0.5)
+            while len(finished) < n:
+                time.sleep(0.2)
         except KeyboardInterrupt:
             self.say("interrupted: stopping the workers (finished trials are kept)")
             self.stop.set()
             with self.lock:
                 workers = list(self.workers.values())
             for w in workers:
-                if w.alive():
-                    try:
-                        os.killpg(w.proc.pid, signal.SIGTERM)
-                    except ProcessLookupError:
-                        pass
-            for t in threads:
-                t.join(60)
+                w.terminate()
+            deadline = time.monotonic() + 90.0
+            while len(finished) < n and time.monotonic() < deadline:
+                try:
+                    time.sleep(0.2)
+                except KeyboardInterrupt:
+                    self.say("still stopping the workers (at most 90 s)")
             raise
 
 
@@ -323,6 +345,10 @@ def main(argv=None, worker_argv=None):
     run = Run(scenario, store, args.workers, args.base_port,
               worker_argv or [sys.executable, "-m", "vs_grasping.bench.benchmark_worker"],
               worker_args, say)
+    def on_term(_signum, _frame):
+        raise KeyboardInterrupt                      # SIGTERM: stop like Ctrl-C
+    main_thread = threading.current_thread() is threading.main_thread()
+    old_term = signal.signal(signal.SIGTERM, on_term) if main_thread else None
     t0 = time.monotonic()
     started = time.strftime("%Y-%m-%dT%H:%M:%S")
     interrupted = False
@@ -331,6 +357,9 @@ def main(argv=None, worker_argv=None):
             run.execute(pending)
     except KeyboardInterrupt:
         interrupted = True
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, old_term)
     wall = time.monotonic() - t0
     runs = previous + [{"started": started, "wall_time_s": round(wall, 1),
                         "workers": min(args.workers, max(1, len(pending))),

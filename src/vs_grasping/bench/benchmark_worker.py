@@ -272,8 +272,13 @@ class Worker:
         stop.set()
         poller.join(2.0)
         if "error" in reply:
-            raise Aborted("/grasp_object failed: %s%s" % (reply["error"], "" if self.stack_alive()
-                                                         else " (the grasp stack died)"))
+            t_err = time.monotonic()                        # roslaunch may be shutting down
+            while self.stack_alive() and time.monotonic() - t_err < 20.0:
+                time.sleep(0.2)
+            if not self.stack_alive():
+                raise Aborted("the grasp stack died during the grasp (see %s): /grasp_object: %s"
+                              % (self.stack_log, reply["error"]))
+            raise Aborted("/grasp_object failed: %s" % reply["error"])
         try:
             samples.append(self._truth(truth, target, trial.object))
         except Exception:                                   # noqa: BLE001
@@ -342,6 +347,8 @@ def main(argv=None):
             raw = w.run_trial(trial)
             proto.write(json.dumps({"type": "result", "index": trial.index, "raw": raw}) + "\n")
     finally:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)      # let the cleanup finish
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         w.shutdown()
     return 0
 
