@@ -197,6 +197,12 @@ def test_center_height_drops_when_the_object_tips_over():
         pytest.approx(0.74 + 0.0325)
 
 
+def test_center_point_follows_the_object_axis():
+    s = math.sin(math.pi / 4)                            # +90 deg about x: body z -> -y
+    c = _bm().center_point((0.6, -0.1, 0.74), (s, 0, 0, s), "tall_mug")
+    assert c == pytest.approx((0.6, -0.1 - 0.06, 0.74))
+
+
 @pytest.mark.parametrize("k, n, lo, hi", [
     (8, 10, 0.4902, 0.9433), (37, 45, 0.6867, 0.9071), (0, 3, 0.0, 0.5615),
     (3, 3, 0.4385, 1.0), (5, 10, 0.2366, 0.7634), (1, 9, 0.0199, 0.4350)])

@@ -494,12 +494,18 @@ def load_scenario(path: str, origin=None) -> Scenario:
 
 
 # ---------------------------------------------------------------------------------- scoring
+def center_point(position, quaternion_xyzw, object_id) -> Tuple[float, float, float]:
+    """Middle of the object's axis (m, base_link) from the pose of its bottom-centre frame."""
+    qx, qy, qz, qw = quaternion_xyzw
+    axis = (2.0 * (qx * qz + qy * qw), 2.0 * (qy * qz - qx * qw), 1.0 - 2.0 * (qx * qx + qy * qy))
+    half = OBJECTS[object_id].height / 2.0
+    return tuple(float(p) + a * half for p, a in zip(position, axis))
+
+
 def center_height(position, quaternion_xyzw, object_id) -> float:
     """Height (m, base_link z) of the middle of the object's axis, given the pose of its
     bottom-centre frame: tipping over lowers it, lifting raises it."""
-    qx, qy = quaternion_xyzw[0], quaternion_xyzw[1]
-    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)             # z component of the body z axis
-    return float(position[2]) + r22 * OBJECTS[object_id].height / 2.0
+    return center_point(position, quaternion_xyzw, object_id)[2]
 
 
 def lift_height(z_series: Iterable[float], z0: float) -> float:
@@ -570,6 +576,7 @@ def make_result(trial: Trial, raw: dict) -> dict:
         "log": raw.get("log", ""), "plot": raw.get("plot", ""),
         "ground_truth": raw.get("ground_truth", ""),
         "initial_position": raw.get("initial_position"),
+        "min_hand_object_distance": _finite_or_none(raw.get("min_hand_object_distance")),
         "sim_time": _finite_or_none(raw.get("sim_time")) or 0.0,
         "wall_time": _finite_or_none(raw.get("wall_time")) or 0.0,
         "worker": raw.get("worker"),
@@ -638,6 +645,8 @@ def summarize(results: Sequence[dict], with_groups: bool = True) -> dict:
         "mean_final_error_m": _mean(r["final_error"] for r in results),
         "median_final_error_m": _median(r["final_error"] for r in results),
         "mean_lift_height_m": _mean(r["lift_height"] for r in results),
+        "median_min_hand_object_distance_m": _median(r.get("min_hand_object_distance")
+                                                     for r in results),
         "mean_servo_time_s": _mean(r["servo_time"] for r in results),
         "mean_episode_time_s": _mean(r["episode_time"] for r in results),
         "median_episode_time_s": _median(r["episode_time"] for r in results),
@@ -704,6 +713,8 @@ def _summary_md_block(s: dict, heading: str) -> List[str]:
              "| mean servo time (sim, s) | %s |" % _fmt(s["mean_servo_time_s"]),
              "| mean episode time (sim, s) | %s |" % _fmt(s["mean_episode_time_s"]),
              "| mean lift height (mm) | %s |" % _fmt(s["mean_lift_height_m"], 1e3),
+             "| median closest hand point - object centre (ground truth, mm) | %s |"
+             % _fmt(s["median_min_hand_object_distance_m"], 1e3),
              "| reported success but not lifted, or the reverse | %d |"
              % s["reported_vs_scored_disagreements"],
              "| aborted by the benchmark (stack died, timeout) | %d |"
@@ -871,11 +882,11 @@ class ResultStore:
         return doc
 
 
-def write_ground_truth_csv(path: str, samples: Sequence[Tuple[float, float, float, float, float]]):
+def write_ground_truth_csv(path: str, samples: Sequence[Sequence[float]]):
     """Ground-truth samples of the target: sim_time (s), x, y, z (bottom centre, m, base_link),
-    centre_z (m)."""
+    centre_z (m), distance from the true hand point (hand_tool) to the object's centre (m)."""
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["sim_time_s", "x_m", "y_m", "z_m", "centre_z_m"])
+        w.writerow(["sim_time_s", "x_m", "y_m", "z_m", "centre_z_m", "hand_to_centre_m"])
         for row in samples:
             w.writerow(["%.4f" % row[0]] + ["%.5f" % v for v in row[1:]])

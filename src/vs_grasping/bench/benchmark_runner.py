@@ -20,8 +20,8 @@ Rerunning with the same --out resumes: finished trials are kept and skipped (--r
 also reruns the ones the harness aborted). Ctrl-C (or SIGTERM) stops the workers; finished
 trials stay.
 A worker or stack that dies marks its trial ABORTED (code -14, message "benchmark: ...") and is
-restarted. Exit status: 0 when every planned trial has a result, 1 otherwise, 2 for a bad
-scenario or arguments, 130 after Ctrl-C.
+restarted. Exit status: 0 when every planned trial (of --trials, if given) has a result, 1
+otherwise, 2 for a bad scenario or arguments, 130 after Ctrl-C.
 """
 import argparse
 import json
@@ -84,7 +84,7 @@ class Ports:
 
     def take(self):
         with self.lock:
-            while not port_free(self.next) or not port_free(self.next + 1):
+            while not port_free(self.next):
                 self.next += 1
             port, self.next = self.next, self.next + 1
             return port
@@ -380,7 +380,8 @@ def main(argv=None, worker_argv=None):
         print("benchmark: stopped: %s" % run.gave_up, file=sys.stderr)
     if interrupted:
         return 130
-    return 0 if doc["complete"] else 1
+    wanted = [t.index for t in scenario.trials if subset is None or t.index in subset]
+    return 0 if all(i in store.results for i in wanted) else 1
 
 
 def _run_info(runs, store):

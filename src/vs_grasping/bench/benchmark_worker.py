@@ -23,6 +23,7 @@ Usage (normally only through the runner):
 """
 import argparse
 import json
+import math
 import os
 import shutil
 import signal
@@ -32,7 +33,7 @@ import threading
 import time
 import traceback
 
-from vs_grasping.bench.benchmark import (Trial, center_height, lift_height,
+from vs_grasping.bench.benchmark import (Trial, center_point, lift_height,
                                          write_ground_truth_csv)
 
 SERVICES = ("sim/reset", "sim/spawn_object", "sim/get_ground_truth", "/grasp_object")
@@ -175,8 +176,10 @@ class Worker:
         if gt.status.code != 0:
             raise Aborted("sim/get_ground_truth: %s" % gt.status.message)
         p, q = gt.object_poses[0].position, gt.object_poses[0].orientation
-        return (gt.sim_time, p.x, p.y, p.z,
-                center_height((p.x, p.y, p.z), (q.x, q.y, q.z, q.w), object_id))
+        c = center_point((p.x, p.y, p.z), (q.x, q.y, q.z, q.w), object_id)
+        h = gt.hand_tool_pose.position
+        hand = math.sqrt((h.x - c[0]) ** 2 + (h.y - c[1]) ** 2 + (h.z - c[2]) ** 2)
+        return (gt.sim_time, p.x, p.y, p.z, c[2], hand)
 
     def run_trial(self, trial: Trial) -> dict:
         wall0 = time.monotonic()
@@ -292,6 +295,7 @@ class Worker:
         raw["lift_height"] = lift_height([x[4] for x in samples], z0)
         raw["sim_time"] = samples[-1][0] - sim_start
         raw["n_ground_truth_samples"] = len(samples)
+        raw["min_hand_object_distance"] = min(x[5] for x in samples)
         raw["final_position"] = list(samples[-1][1:4])
         trial_dir = os.path.join(self.out, "trials", trial.dirname)
         os.makedirs(trial_dir, exist_ok=True)
