@@ -16,7 +16,8 @@ A trial (scoring reads ground truth, like a motion-capture referee; the stack ne
 sim/reset(remove_objects) -> spawn the target (+ distractors) -> settle `settle_time` s of sim
 time -> record the initial ground truth -> /grasp_object(class) while a thread polls
 sim/get_ground_truth at ~20 Hz for the object's height -> lift height -> copy the episode log and
-plot named in the reply into DIR/trials/<index>_<object>_<x>_<y>/.
+plot named in the reply (and files beside the log that share its name, e.g. <log>_events.csv)
+into DIR/trials/<index>_<object>_<x>_<y>/, with ground_truth.csv (the polled samples).
 
 Usage (normally only through the runner):
   python -m vs_grasping.bench.benchmark_worker --port 11711 --out DIR --name w0
@@ -308,6 +309,12 @@ class Worker:
                 dst = os.path.join(trial_dir, os.path.basename(src))
                 shutil.copyfile(src, dst)
                 raw[key] = os.path.relpath(dst, self.out)
+        if resp.log and os.path.isfile(resp.log):          # sidecars: <log stem>_events.csv, ...
+            folder, stem = os.path.split(os.path.splitext(resp.log)[0])
+            for f in sorted(os.listdir(folder)):
+                dst = os.path.join(trial_dir, f)
+                if f.startswith(stem + "_") and not os.path.exists(dst):
+                    shutil.copyfile(os.path.join(folder, f), dst)
 
 
 def main(argv=None):
