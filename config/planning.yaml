@@ -25,16 +25,18 @@ collision:
 pregrasp:
   table_height: 0.74           # m, table top in base_link
   height_threshold: 0.04       # m, object point above the table: > horizontal wrist, else angled
-  standoff: 0.08               # m, pregrasp distance from the object point along the approach
+  standoff: 0.08               # m, pregrasp distance before the object's near side along the approach
   angled_pitch: 0.6            # rad, approach pitch (down) of the angled-wrist pregrasp
-  yaw_offsets: [0.0, 0.2, -0.2, 0.4, -0.4, 0.6, -0.6]     # rad, candidate yaw about the object
-  pitch_offsets: [0.0, 0.2, -0.2, 0.4]                    # rad, candidate wrist pitch offsets
+  yaw_offsets: [0.0, 0.2, -0.2, 0.4, -0.4, 0.6, -0.6, 0.8, -0.8]   # rad, candidate yaw about the object
+  pitch_offsets: [0.0, 0.2, -0.2, 0.4, 0.6, 0.97]         # rad, candidate wrist pitch offsets (0.6 + 0.97 = top-down for low objects)
   roll_offsets: [0.0, 3.14159265, 0.35, -0.35, 3.49159265, 2.79159265, 0.7, -0.7]  # rad, wrist roll
   limit_margin: 0.1            # rad, IK solutions this far inside the joint limits
   ik_time_budget: 0.01         # s per IK call
   head_pan_offset: -0.15       # rad, head turned this much right of the object (wrist in view)
   min_tag_cos: 0.4             # cos of the largest tag-to-camera angle (0.4 = 66 deg)
   fov_margin: 25.0             # px, tag and object point this far inside the image
+  table_clearance: 0.005       # m, lowest finger point (open to half closed) above the table top; low objects' grasps are raised to keep it
+  top_margin: 0.01             # m, such a raised grasp stays this far below the object's top
   half_depth:                  # m, default object half depth along the approach, per class
     bottle: 0.0325
     cup: 0.04

@@ -86,7 +86,14 @@ def test_all_45_benchmark_placements_get_a_visible_reachable_pregrasp(selector):
             # standoff before its near side along the approach
             go = SimConfig().grid_origin
             centre = np.array([go[0] + gy, go[1] + gx, TableSpec().height + spec.height / 2])
-            assert np.linalg.norm(choice.grasp_pose[:3, 3] - centre) < 0.005
+            grasp = choice.grasp_pose
+            assert np.linalg.norm(grasp[:2, 3] - centre[:2]) < 0.005
+            # low objects are grasped higher, so that no finger touches the table
+            cfg = selector.config
+            top = TableSpec().height + spec.height
+            assert centre[2] - 1e-6 <= grasp[2, 3] <= max(centre[2], top - cfg.top_margin) + 1e-6
+            for pose in (grasp, choice.pregrasp_pose):
+                assert selector.fingers.lowest(pose) >= cfg.table_height + cfg.table_clearance - 1e-6
             dist = np.linalg.norm(choice.pregrasp_pose[:3, 3] - choice.grasp_pose[:3, 3])
             assert dist == pytest.approx(selector.config.standoff + spec.width / 2)
             rules[choice.rule] = rules.get(choice.rule, 0) + 1

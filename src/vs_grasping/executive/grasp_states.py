@@ -411,7 +411,9 @@ class OpenLoopApproach(GraspState):
     name, outcomes = "OPEN_LOOP_APPROACH", ("reached", "kinematic_limit")
 
     def execute(self, ud, ctx):
-        out = self.robot.move_hand_to(np.asarray(ud["grasp_pose"])[:3, 3], ctx)
+        grasp = np.asarray(ud["grasp_pose"])
+        self.robot.set_servo_goal_offset(grasp[:3, 3] - np.asarray(ud["target"]))  # the report
+        out = self.robot.move_hand_to(grasp[:3, 3], ctx)
         error = self.robot.measured_error()       # camera-measured, for the report only
         if math.isfinite(error):
             ud["final_error"] = error

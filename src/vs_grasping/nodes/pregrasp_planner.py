@@ -172,7 +172,10 @@ class PregraspPlannerNode:
         if self.aim_head:
             self.head_pub.publish(Float64(choice.head_pan))
         outcome = self.arm.execute(plan.trajectory,
-                                   goal_tolerance=self.params.execution.goal_tolerance)
+                                   goal_tolerance=self.params.execution.goal_tolerance,
+                                   preempted=preempted)
+        if preempted():
+            return fail(PlanningStatus.PREEMPTED, "preempted while moving; the arm was stopped")
         rospy.sleep(0.2)
         try:
             err = float(np.max(np.abs(self.arm.joint_positions() - plan.trajectory.goal)))

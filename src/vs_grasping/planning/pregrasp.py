@@ -10,7 +10,7 @@ from the horizontal):  a = (cos(theta) cos(psi), cos(theta) sin(psi), -sin(theta
 Hand axes: z = a; x0 = normalise(up x a) (horizontal), y0 = z x x0; roll phi about z turns
 x = cos(phi) x0 + sin(phi) y0. Roll 0 is the reference's horizontal grasp (fingers close
 horizontally); roll pi closes along the same axis with the thumb on the other side.
-The object's centre c is g moved by half_depth along the camera's horizontal line of sight
+The object's centre c is g moved by half_depth along the horizontal line of sight
 (g is the visible surface, the centre lies behind it as seen from the camera, whatever the
 approach). Final grasp position = c (the servo's goal: the object centred between the fingers);
 pregrasp position = c - (half_depth + standoff) * a, i.e. `standoff` before the object's near
@@ -34,7 +34,13 @@ cosine + 0.5 x normalised joint-limit clearance). A candidate qualifies when
       point is in the image too; and so at every approach point up to the final grasp (the
       servo must see the wrist all the way in: the reference's main failure),
   (c) the pregrasp configuration is collision-free (an ArmCollisionChecker holding the map with
-      the target's neighbourhood excluded).
+      the target's neighbourhood excluded),
+  (d) no finger point (the corners of the fingers' collision boxes, at closures 0, 25 and 50,
+      i.e. until they meet a 7 cm object) comes within `table_clearance` of the table top at
+      the pregrasp or the grasp: the map near the target is excluded, and a finger stopped by
+      the table turns a three-finger grasp into an unstable two-finger one (what squeezes an
+      orange out of the hand). For low objects the pregrasp and grasp are raised until the
+      fingers clear the table, up to `top_margin` below the object's top (2 g_z - table).
 Head aim: pan = atan2 of the object point seen from the pan axis + head_pan_offset (default
 -0.15 rad: the head turns slightly to the right of the object, towards the arm that comes from
 the robot's right, so the wrist stays in view), clipped to the pan limits.
@@ -62,14 +68,14 @@ class PregraspConfig:
     height_threshold: float = 0.04      # m, object point height above the table: > horizontal
     standoff: float = 0.08              # m, pregrasp distance from the object point along a
     angled_pitch: float = 0.6           # rad, approach pitch (down) of the angled-wrist pregrasp
-    yaw_offsets: Sequence[float] = (0.0, 0.2, -0.2, 0.4, -0.4, 0.6, -0.6)   # rad
-    pitch_offsets: Sequence[float] = (0.0, 0.2, -0.2, 0.4)                  # rad
+    yaw_offsets: Sequence[float] = (0.0, 0.2, -0.2, 0.4, -0.4, 0.6, -0.6, 0.8, -0.8)   # rad
+    pitch_offsets: Sequence[float] = (0.0, 0.2, -0.2, 0.4, 0.6, 0.97)       # rad
     roll_offsets: Sequence[float] = (0.0, math.pi, 0.35, -0.35, math.pi + 0.35,
                                      math.pi - 0.35, 0.7, -0.7)              # rad
     yaw_step: float = 0.2               # rad per deviation unit
     pitch_step: float = 0.2             # rad per deviation unit
     roll_step: float = 0.35             # rad per deviation unit
-    max_pitch: float = 1.2              # rad, steepest approach allowed
+    max_pitch: float = 1.5708           # rad, steepest approach allowed (pi/2: top-down)
     limit_margin: float = 0.1           # rad, IK solutions this far inside the joint limits
     ik_time_budget: float = 0.01        # s per IK call
     path_checks: int = 3                # IK points between pregrasp and grasp
@@ -78,6 +84,11 @@ class PregraspConfig:
     min_tag_cos: float = 0.4            # cos of the largest tag-to-camera angle (66 deg)
     fov_margin: float = 25.0            # px, tag and object point this far inside the image
     min_tag_distance: float = 0.3       # m, closest a tag may be to the camera
+    table_clearance: float = 0.005      # m, lowest finger point above the table top
+    top_margin: float = 0.01            # m, a grasp raised for table clearance stays this far
+                                        # below the object's top
+    finger_max_closure: float = 1.51    # rad, proximal finger joint at closure 100
+    finger_tip_ratio: float = 0.4       # tip joint angle / proximal angle (underactuated tip)
     seed: int = 0                       # IK restart seed (deterministic)
 
     def validate(self):
@@ -93,6 +104,8 @@ class PregraspConfig:
             raise ValueError("head_pan_offset must be in [-1, 1] rad")
         if not -1.0 <= self.min_tag_cos < 1.0:
             raise ValueError("min_tag_cos must be in [-1, 1)")
+        if not 0.0 <= self.table_clearance <= 0.05:
+            raise ValueError("table_clearance must be in [0, 0.05] m")
         if not (self.yaw_offsets and self.pitch_offsets and self.roll_offsets):
             raise ValueError("yaw/pitch/roll offsets must not be empty")
         return self
@@ -169,6 +182,40 @@ class HeadModel:
         return float(np.clip(math.atan2(d[1], d[0]) + offset, self.lower, self.upper))
 
 
+class FingerSweep:
+    """Points of the fingers (corners of their URDF collision boxes) in the hand_tool frame at
+    several closures, from the URDF's finger chains (m)."""
+
+    def __init__(self, urdf_xml, max_closure, tip_ratio, closures=(0.0, 25.0, 50.0),
+                 fingers=(1, 2, 3), prefix="j2s6s300_"):
+        from vs_grasping.planning.collision import collision_shapes
+        hand = np.linalg.inv(fixed_transform(urdf_xml, WRIST_LINK, "hand_tool"))
+        points = []
+        for n in fingers:
+            proximal, tip = "%slink_finger_%d" % (prefix, n), "%slink_finger_tip_%d" % (prefix, n)
+            kin = ArmKinematics(urdf_xml, root=WRIST_LINK, tip=tip)
+            shapes = collision_shapes(urdf_xml, links=(proximal, tip))
+            for c in closures:
+                angle = c / 100.0 * max_closure
+                q = np.array([angle, tip_ratio * angle])
+                for link, frame in ((proximal, kin.fk_frame(q, proximal)), (tip, kin.fk(q))):
+                    for shape in shapes.get(link, []):
+                        if shape.kind != "box":
+                            continue
+                        half = np.asarray(shape.size) / 2
+                        corners = np.array([[sx, sy, sz, 1.0] for sx in (-1, 1)
+                                            for sy in (-1, 1) for sz in (-1, 1)]) \
+                            * np.r_[half, 1.0]
+                        points.append((hand @ frame @ shape.origin @ corners.T).T[:, :3])
+        self.points = np.concatenate(points) if points else np.zeros((0, 3))
+
+    def lowest(self, hand_pose):
+        """Lowest z (m, base_link) of the finger points with hand_tool at hand_pose (4x4)."""
+        if not len(self.points):
+            return math.inf
+        return float(np.min(self.points @ hand_pose[2, :3] + hand_pose[2, 3]))
+
+
 class PregraspSelector:
     """Chooses the pregrasp (see the module docstring).
 
@@ -186,6 +233,8 @@ class PregraspSelector:
         self.checker = checker
         self.seeds = [np.asarray(s, float) for s in seeds] or [None]
         self._tags = [fixed_transform(urdf_xml, WRIST_LINK, t) for t in TAG_LINKS]
+        self.fingers = FingerSweep(urdf_xml, self.config.finger_max_closure,
+                                   self.config.finger_tip_ratio)
         self._rng = np.random.default_rng(self.config.seed)
 
     # --- the reference rule ----------------------------------------------------------------------
@@ -298,6 +347,7 @@ class PregraspSelector:
         pan = self.head.pan_towards(g, cfg.head_pan_offset) if head_pan is None else head_pan
         family, _ = self.reference(g)
         centre = self.object_centre(g, half_depth)
+        top = 2.0 * g[2] - cfg.table_height         # g is at the object's centre height
         rejections = {}
         evaluated = 0
         level, level_best = None, None
@@ -316,6 +366,15 @@ class PregraspSelector:
             grasp = pre.copy()
             pre[:3, 3] = centre - (half_depth + cfg.standoff) * a
             grasp[:3, 3] = centre
+            # low objects: raise the grasp until the fingers clear the table, as long as the
+            # hand still closes below the object's top (height from g: the centre height)
+            lift = max(0.0, cfg.table_height + cfg.table_clearance
+                       - min(self.fingers.lowest(pre), self.fingers.lowest(grasp)))
+            if grasp[2, 3] + lift > top - cfg.top_margin:
+                rejections["fingers_hit_table"] = rejections.get("fingers_hit_table", 0) + 1
+                continue
+            pre[2, 3] += lift
+            grasp[2, 3] += lift
             reach, why = self._reach(pre, grasp)
             if reach is None:
                 rejections[why] = rejections.get(why, 0) + 1
