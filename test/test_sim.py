@@ -210,3 +210,84 @@ def test_save_and_restore_state(sim):
 def test_joint_names_are_the_kinova_ones(sim):
     assert list(ARM_JOINTS) == ["j2s6s300_joint_%d" % i for i in range(1, 7)]
     assert sim.joint_state().names[-1] == "head_pan_joint"
+
+
+def box_pose(centre, yaw=0.0):
+    t = np.eye(4)
+    t[:3, :3] = [[math.cos(yaw), -math.sin(yaw), 0], [math.sin(yaw), math.cos(yaw), 0], [0, 0, 1]]
+    t[:3, 3] = centre
+    return t
+
+
+def test_spawn_box_is_static_seen_by_the_camera_and_removed(sim):
+    x, y = sim.grid_to_base(0.0, 0.10)
+    centre = np.array([x, y, 0.74 + 0.08])
+    _, empty, _ = sim.render()
+    assert sim.spawn_box("box", (0.04, 0.04, 0.08), box_pose(centre, 0.3)) == "box"
+    assert sim.box_names() == ["box"] and sim.object_names() == []
+    sim.run(0.5)                                   # static: gravity does not move it
+    np.testing.assert_allclose(sim.body_pose("box"), box_pose(centre, 0.3), atol=1e-6)
+    # the camera sees it: at the box centre's pixel the depth is the box's, nearer than the table
+    k, cam = sim.config.camera, sim.camera_pose()
+    p = np.linalg.inv(cam) @ np.r_[centre, 1.0]
+    u, v = int(k.fx * p[0] / p[2] + k.cx), int(k.fy * p[1] / p[2] + k.cy)
+    _, depth, _ = sim.render()
+    assert depth[v, u] < empty[v, u] - 0.05
+    assert abs(depth[v, u] - p[2]) < 0.06          # within the box's half width of its centre
+    # names are unique across objects and boxes; bad boxes are refused
+    with pytest.raises(ValueError, match="exists"):
+        sim.spawn_box("box", (0.1, 0.1, 0.1), box_pose(centre))
+    with pytest.raises(ValueError, match="exists"):
+        sim.spawn_object("water_bottle", 0.0, 0.0, name="box")
+    for half in ((0.1, 0.1), (0.1, 0.0, 0.1), (0.1, float("nan"), 0.1)):
+        with pytest.raises(ValueError, match="half extents"):
+            sim.spawn_box("bad", half, box_pose(centre))
+    skew = box_pose(centre)
+    skew[0, 1] = 0.5
+    with pytest.raises(ValueError, match="rotation"):
+        sim.spawn_box("bad", (0.1, 0.1, 0.1), skew)
+    with pytest.raises(ValueError, match="name"):
+        sim.spawn_box("", (0.1, 0.1, 0.1), box_pose(centre))
+    assert "bad" not in sim.bodies
+    sim.remove_object("box")
+    assert "box" not in sim.bodies and sim.box_names() == []
+    with pytest.raises(KeyError):
+        sim.remove_object("box")
+    sim.spawn_box("box2", (0.04, 0.04, 0.08), box_pose(centre))
+    sim.spawn_object("water_bottle", 0.125, 0.2)
+    sim.reset(remove_objects=True)
+    assert sim.box_names() == [] and sim.object_names() == []
+    assert set(sim.bodies) == {"floor", "robot", "table"}
+
+
+def test_contact_record_names_the_links_that_touched(sim, kin):
+    sim.clear_contacts()
+    sim.run(0.5)                                   # resting arm: touches nothing
+    assert sim.contact_record() == []
+    # a box around the wrist: the wrist link and the hand touch it
+    wrist = sim.link_pose("j2s6s300_link_6")[:3, 3]
+    sim.spawn_box("box", (0.05, 0.05, 0.05), box_pose(wrist))
+    sim.step(5)
+    record = sim.contact_record(["box"])
+    links = {c.link for c in record}
+    assert "j2s6s300_link_6" in links or any(n.startswith("j2s6s300_link_finger") for n in links)
+    assert all(c.body == "box" for c in record)
+    assert all(c.samples >= 1 and c.min_distance <= 0.0 and c.max_force >= 0.0 for c in record)
+    assert max(c.max_force for c in record) > 0.0
+    assert sim.contact_record(["table", "floor"]) == []
+    # the record accumulates until cleared, even after the body is gone
+    sim.remove_object("box")
+    sim.step(5)
+    assert sim.contact_record(["box"], clear=True) == record
+    assert sim.contact_record() == []
+    sim.step(5)
+    assert sim.contact_record() == []
+    # the hand put into the table top shows up as table contacts, with their sim time
+    low = kin.ik([0.6, -0.1, 0.72], seed=POSES["ready"], position_only=True, rng=0)
+    assert low.success
+    sim.reset(low.q)
+    start = sim.time
+    sim.step(3)
+    touched = sim.contact_record(["table"])
+    assert touched and all(start < c.first_time <= c.last_time <= sim.time for c in touched)
+    assert {c.body for c in sim.contact_record()} >= {"table"}

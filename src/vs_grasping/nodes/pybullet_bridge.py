@@ -3,7 +3,9 @@
 Thin adapter over vs_grasping.sim.Simulator. Publishes /clock (the stack runs on sim time),
 /joint_states, head camera RGB (rgb8) and registered depth (32FC1, m, REP-118) with camera_info;
 takes arm joint velocity commands, joint trajectories (action), finger goals (action) and head pan
-commands; offers /sim/* services for tests and scoring (never for the grasp stack).
+commands; offers /sim/* services for tests and scoring (never for the grasp stack): reset,
+spawn_object, get_ground_truth, spawn_box (static box obstacle by name) and get_contacts (which
+robot links touched which named bodies since the last clear, ground truth).
 
 Parameters (private, read once):
   ~gui (bool, false)                 open the PyBullet window
@@ -31,8 +33,10 @@ from std_msgs.msg import Float64
 from vs_grasping.msg import (FollowJointTrajectoryAction, FollowJointTrajectoryFeedback,
                              FollowJointTrajectoryResult, SetFingerPositionsAction,
                              SetFingerPositionsFeedback, SetFingerPositionsResult, SimStatus)
-from vs_grasping.srv import (GetGroundTruth, GetGroundTruthResponse, ResetSim, ResetSimResponse,
-                             SpawnObject, SpawnObjectResponse)
+from vs_grasping.srv import (GetContacts, GetContactsResponse, GetGroundTruth,
+                             GetGroundTruthResponse, ResetSim, ResetSimResponse, SpawnBox,
+                             SpawnBoxResponse, SpawnObject, SpawnObjectResponse)
+from vs_grasping.geometry import position_quaternion_to_matrix
 from vs_grasping.nodes.conversions import matrix_to_pose
 from vs_grasping.sim.camera import CameraIntrinsics
 from vs_grasping.sim.poses import load_named_poses
@@ -110,6 +114,8 @@ class PyBulletBridge:
         rospy.Service("sim/reset", ResetSim, self._on_reset)
         rospy.Service("sim/spawn_object", SpawnObject, self._on_spawn)
         rospy.Service("sim/get_ground_truth", GetGroundTruth, self._on_ground_truth)
+        rospy.Service("sim/spawn_box", SpawnBox, self._on_spawn_box)
+        rospy.Service("sim/get_contacts", GetContacts, self._on_get_contacts)
         self.traj_server.start()
         self.finger_server.start()
 
@@ -311,6 +317,41 @@ class PyBulletBridge:
         except ValueError as e:
             return SpawnObjectResponse(status(SimStatus.INVALID_REQUEST, str(e)), "")
         return SpawnObjectResponse(status(SimStatus.SUCCESS, "spawned %s" % name), name)
+
+    def _on_spawn_box(self, req):
+        p, o = req.pose.position, req.pose.orientation
+        quat = np.array([o.x, o.y, o.z, o.w], dtype=float)
+        norm = float(np.linalg.norm(quat))
+        values = np.r_[[p.x, p.y, p.z], quat, list(req.size)]
+        if not req.name:
+            return SpawnBoxResponse(status(SimStatus.INVALID_REQUEST, "a box needs a name"))
+        if not np.all(np.isfinite(values)) or norm < 1e-6:
+            return SpawnBoxResponse(status(SimStatus.INVALID_REQUEST,
+                                           "box pose must be finite with a non-zero quaternion"))
+        pose = position_quaternion_to_matrix([p.x, p.y, p.z], quat / norm)
+        half = [0.5 * v for v in req.size]
+        try:
+            self._in_sim_thread(lambda: self.sim.spawn_box(req.name, half, pose))
+        except ValueError as e:
+            return SpawnBoxResponse(status(SimStatus.INVALID_REQUEST, str(e)))
+        return SpawnBoxResponse(status(SimStatus.SUCCESS, "spawned box %s (%.3f x %.3f x %.3f m)"
+                                       % ((req.name,) + tuple(req.size))))
+
+    def _on_get_contacts(self, req):
+        with self.lock:
+            names = list(req.bodies)
+            known = set(self.sim.bodies) | {c.body for c in self.sim.contact_record()}
+            missing = [n for n in names if n not in known]
+            if missing:
+                return GetContactsResponse(status=status(SimStatus.NOT_FOUND,
+                                                         "no body named %s" % missing))
+            record = self.sim.contact_record(names or None, clear=req.clear)
+        forces = [float(c.max_force) for c in record]
+        what = ", ".join("%s-%s" % (c.link, c.body) for c in record) or "no contact"
+        return GetContactsResponse(
+            status(SimStatus.SUCCESS, "%d pairs touched%s: %s" % (
+                len(record), " (record cleared)" if req.clear else "", what)),
+            [c.link for c in record], [c.body for c in record], forces, max(forces, default=0.0))
 
     def _on_ground_truth(self, req):
         with self.lock:

@@ -7,6 +7,8 @@ TRUE model: calibration errors exist only in what the control stack believes.
 Control, as on the real robot: arm joint velocities (rad/s, expire after `velocity_timeout` s like
 the Kinova driver's watchdog), joint trajectories, finger positions (0 open .. 100 closed, force
 limited), head pan (rad). Grasping is contact physics only: nothing attaches an object to the hand.
+Static boxes (obstacles for tests) are added by name with `spawn_box`. A contact record keeps,
+since its last clear, which robot link touched which named body (`contact_record`).
 No rospy here; the `pybullet_bridge` node is a thin adapter over this class.
 """
 import contextlib
@@ -25,6 +27,7 @@ import numpy as np
 import pybullet
 from pybullet_utils import bullet_client
 
+from vs_grasping.geometry import matrix_to_position_quaternion
 from vs_grasping.sim.camera import CameraIntrinsics, opengl_view
 from vs_grasping.sim.objects import OBJECTS, TableSpec
 from vs_grasping.sim.poses import load_named_poses
@@ -56,6 +59,8 @@ class SimConfig:
     grid_origin: Sequence[float] = (0.50, -0.10)   # m, base_link xy of the grid's near-row centre
     table: TableSpec = field(default_factory=TableSpec)
     depth_noise: bool = False               # add structured-light depth noise (sigma grows with z^2)
+    contact_every: int = 1                  # physics steps between contact-record samples (0 = off)
+    touch_distance: float = 0.0             # m, a contact point this close (or penetrating) counts
     seed: int = 0
 
     def validate(self):
@@ -69,7 +74,26 @@ class SimConfig:
             raise ValueError("finger_max_closure must be in (0, 1.51] rad")
         if len(self.grid_origin) != 2:
             raise ValueError("grid_origin must be [x, y] in m")
+        if self.contact_every < 0:
+            raise ValueError("contact_every must be >= 0 steps (0 = no contact record)")
+        if not -0.01 <= self.touch_distance <= 0.01:
+            raise ValueError("touch_distance must be in [-0.01, 0.01] m")
         return self
+
+
+@dataclass
+class Contact:
+    """One entry of the contact record: robot link `link` touched named body `body`.
+    max_force: largest normal force seen (N); first_time / last_time: sim time of the first and
+    last sample in contact (s); samples: steps sampled in contact; min_distance: deepest contact
+    distance (m, negative = penetration)."""
+    link: str
+    body: str
+    max_force: float
+    first_time: float
+    last_time: float
+    samples: int
+    min_distance: float
 
 
 @dataclass
@@ -85,6 +109,13 @@ def pose_matrix(position, quaternion_xyzw):
     m[:3, :3] = np.array(pybullet.getMatrixFromQuaternion(quaternion_xyzw)).reshape(3, 3)
     m[:3, 3] = position
     return m
+
+
+def _matrix_to_quaternion(r):
+    """Unit quaternion (x, y, z, w) of a 3x3 rotation matrix."""
+    m = np.eye(4)
+    m[:3, :3] = r
+    return [float(v) for v in matrix_to_position_quaternion(m)[1]]
 
 
 @contextlib.contextmanager
@@ -133,6 +164,10 @@ class Simulator:
         self.client.setPhysicsEngineParameter(numSolverIterations=80)
         self.bodies: Dict[str, int] = {}
         self._object_ids: Dict[str, str] = {}     # body name -> catalogue id
+        self._boxes: Dict[str, np.ndarray] = {}   # body name -> half extents (m)
+        self._contacts: Dict[tuple, Contact] = {}  # (link, body) -> record since the last clear
+        self._body_names: Dict[int, str] = {}     # PyBullet id -> name (rebuilt when bodies change)
+        self._steps = 0
         self.time = 0.0
         self._resting = load_named_poses()["resting"]
         self._build_world(urdf_xml)
@@ -159,12 +194,14 @@ class Simulator:
                                     flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
         self.bodies["robot"] = self.robot
         self.joint_index, self.link_index = {}, {}
+        self._link_names = {-1: c.getBodyInfo(self.robot)[0].decode()}   # link index -> name
         self._lower, self._upper, self._max_velocity, self._max_force = {}, {}, {}, {}
         for j in range(c.getNumJoints(self.robot)):
             info = c.getJointInfo(self.robot, j)
             name, link = info[1].decode(), info[12].decode()
             self.joint_index[name] = j
             self.link_index[link] = j
+            self._link_names[j] = link
             self._lower[name], self._upper[name] = info[8], info[9]
             self._max_force[name], self._max_velocity[name] = info[10], info[11]
         missing = [n for n in ARM_JOINTS + FINGER_JOINTS + FINGER_TIP_JOINTS + (HEAD_JOINT,)
@@ -283,16 +320,66 @@ class Simulator:
                          rollingFriction=0.0005 if object_id == "orange" else 0.0001)
         self.bodies[name] = body
         self._object_ids[name] = object_id
+        self._body_names = {}
+        return name
+
+    def spawn_box(self, name: str, half_extents: Sequence[float], pose: np.ndarray,
+                  rgba: Sequence[float] = (0.2, 0.6, 0.2, 1.0)) -> str:
+        """Add a static (fixed, mass 0) box named `name`: half edges `half_extents` (3 values, m),
+        centre and orientation `pose` (4x4, base_link; rotation part orthonormal), colour `rgba`
+        (4 values in [0, 1]). Collides with the robot and objects and shows in the camera.
+        Removed by `remove_object(name)` and `reset(remove_objects=True)`; `body_pose(name)` is
+        its centre. Raises ValueError for a taken or empty name, non-positive or non-finite
+        sizes, a non-rigid pose or a bad colour."""
+        if not name:
+            raise ValueError("a box needs a name")
+        if name in self.bodies:
+            raise ValueError("a body named '%s' exists already" % name)
+        half = np.asarray(half_extents, dtype=float).reshape(-1)
+        if half.shape != (3,) or not np.all(np.isfinite(half)) or np.any(half <= 0) \
+                or np.any(half > 5.0):
+            raise ValueError("box half extents must be 3 finite values in (0, 5] m, got %s"
+                             % (half,))
+        m = np.asarray(pose, dtype=float)
+        if m.shape != (4, 4) or not np.all(np.isfinite(m)):
+            raise ValueError("box pose must be a finite 4x4 matrix")
+        r = m[:3, :3]
+        if np.max(np.abs(r.T @ r - np.eye(3))) > 1e-4 or np.linalg.det(r) < 0:
+            raise ValueError("box pose rotation is not a rotation matrix")
+        colour = np.asarray(rgba, dtype=float).reshape(-1)
+        if colour.shape != (4,) or not np.all((colour >= 0) & (colour <= 1)):
+            raise ValueError("rgba must be 4 values in [0, 1]")
+        c = self.client
+        col = c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half.tolist())
+        vis = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=half.tolist(),
+                                  rgbaColor=colour.tolist())
+        quat = _matrix_to_quaternion(r)
+        body = c.createMultiBody(0, col, vis, m[:3, 3].tolist(), quat)
+        c.changeDynamics(body, -1, lateralFriction=0.6)
+        self.bodies[name] = body
+        self._boxes[name] = half
+        self._body_names = {}
         return name
 
     def remove_object(self, name: str):
-        if name not in self._object_ids:
+        """Remove a spawned object or box by name (KeyError if there is none)."""
+        if name in self._boxes:
+            self.client.removeBody(self.bodies.pop(name))
+            del self._boxes[name]
+        elif name in self._object_ids:
+            self.client.removeBody(self.bodies.pop(name))
+            del self._object_ids[name]
+        else:
             raise KeyError("no object named '%s'" % name)
-        self.client.removeBody(self.bodies.pop(name))
-        del self._object_ids[name]
+        self._body_names = {}
 
     def object_names(self):
+        """Names of the spawned catalogue objects (boxes excluded: see `box_names`)."""
         return list(self._object_ids)
+
+    def box_names(self):
+        """Names of the boxes added with `spawn_box`."""
+        return list(self._boxes)
 
     def object_id(self, name):
         return self._object_ids[name]
@@ -345,6 +432,48 @@ class Simulator:
             return self.client.getContactPoints(bodyA=a)
         return self.client.getContactPoints(bodyA=a, bodyB=self.bodies[body_b])
 
+    # ------------------------------------------------------------------ contact record
+    def _record_contacts(self):
+        """Sample the robot's contact points of the last physics step into the record."""
+        points = self.client.getContactPoints(bodyA=self.robot)
+        if not points:
+            return
+        if not self._body_names:
+            self._body_names = {v: k for k, v in self.bodies.items()}
+        limit = self.config.touch_distance
+        for p in points:
+            if p[2] == self.robot or p[8] > limit:
+                continue
+            body = self._body_names.get(p[2])
+            if body is None:
+                continue
+            key = (self._link_names.get(p[3], str(p[3])), body)
+            rec = self._contacts.get(key)
+            if rec is None:
+                self._contacts[key] = Contact(key[0], body, p[9], self.time, self.time, 1, p[8])
+            else:
+                rec.max_force = max(rec.max_force, p[9])
+                rec.min_distance = min(rec.min_distance, p[8])
+                if rec.last_time != self.time:
+                    rec.samples += 1
+                rec.last_time = self.time
+
+    def contact_record(self, bodies: Optional[Sequence[str]] = None, clear: bool = False):
+        """Ground truth: list of Contact (robot link, named body) pairs that touched since the
+        last clear, sampled every `config.contact_every` physics steps (a contact point with
+        distance <= `config.touch_distance` m counts). bodies: only these body names (None or
+        empty = every named body). clear: empty the whole record after reading it."""
+        wanted = set(bodies) if bodies else None
+        out = [c for k, c in sorted(self._contacts.items())
+               if wanted is None or c.body in wanted]
+        if clear:
+            self.clear_contacts()
+        return out
+
+    def clear_contacts(self):
+        """Empty the contact record."""
+        self._contacts = {}
+
     def save_state(self):
         """Snapshot of physics and controller state; restore with `restore_state`."""
         return (self.client.saveState(), self.time, dict(self._ctrl))
@@ -358,7 +487,7 @@ class Simulator:
         """Teleport the arm to `arm_positions` (rad; default: the resting pose), open the fingers,
         centre the head and hold everything still."""
         if remove_objects:
-            for name in list(self._object_ids):
+            for name in list(self._object_ids) + list(self._boxes):
                 self.remove_object(name)
         if arm_positions is None:
             arm_positions = self._resting
@@ -486,6 +615,10 @@ class Simulator:
             self._apply_controls()
             self.client.stepSimulation()
             self.time += self.config.time_step
+            self._steps += 1
+            every = self.config.contact_every
+            if every and self._steps % every == 0:
+                self._record_contacts()
             traj = self._ctrl.get("trajectory")
             if traj is not None and self.time - self._ctrl["trajectory_start"] > traj.duration + 5.0:
                 self.stop_arm()   # long after its end: fall back to a plain hold
