@@ -30,11 +30,13 @@ pregrasp:
   yaw_offsets: [0.0, 0.2, -0.2, 0.4, -0.4, 0.6, -0.6, 0.8, -0.8]   # rad, candidate yaw about the object
   pitch_offsets: [0.0, 0.2, -0.2, 0.4, 0.6, 0.97]         # rad, candidate wrist pitch offsets (0.6 + 0.97 = top-down for low objects)
   roll_offsets: [0.0, 3.14159265, 0.35, -0.35, 3.49159265, 2.79159265, 0.7, -0.7]  # rad, wrist roll
+  flip_deviation: 1            # deviation units of a wrist flipped by pi (thumb on the other side): tried after the unflipped hand
   limit_margin: 0.1            # rad, IK solutions this far inside the joint limits
   ik_time_budget: 0.01         # s per IK call
   head_pan_offset: -0.15       # rad, head turned this much right of the object (wrist in view)
   min_tag_cos: 0.4             # cos of the largest tag-to-camera angle (0.4 = 66 deg)
   fov_margin: 25.0             # px, tag and object point this far inside the image
+  max_grasp_depth: 0.03        # m, the object's near side at most this far behind hand_tool (finger bases 4.5 cm behind it): wide objects are grasped less deep
   table_clearance: 0.005       # m, lowest finger point (open to half closed) above the table top; low objects' grasps are raised to keep it
   top_margin: 0.01             # m, such a raised grasp stays this far below the object's top
   half_depth:                  # m, default object half depth along the approach, per class

@@ -87,7 +87,8 @@ def test_all_45_benchmark_placements_get_a_visible_reachable_pregrasp(selector):
             go = SimConfig().grid_origin
             centre = np.array([go[0] + gy, go[1] + gx, TableSpec().height + spec.height / 2])
             grasp = choice.grasp_pose
-            assert np.linalg.norm(grasp[:2, 3] - centre[:2]) < 0.005
+            back = max(0.0, spec.width / 2 - selector.config.max_grasp_depth)
+            assert np.linalg.norm(grasp[:2, 3] + back * grasp[:2, 2] - centre[:2]) < 0.005
             # low objects are grasped higher, so that no finger touches the table
             cfg = selector.config
             top = TableSpec().height + spec.height
@@ -95,7 +96,7 @@ def test_all_45_benchmark_placements_get_a_visible_reachable_pregrasp(selector):
             for pose in (grasp, choice.pregrasp_pose):
                 assert selector.fingers.lowest(pose) >= cfg.table_height + cfg.table_clearance - 1e-6
             dist = np.linalg.norm(choice.pregrasp_pose[:3, 3] - choice.grasp_pose[:3, 3])
-            assert dist == pytest.approx(selector.config.standoff + spec.width / 2)
+            assert dist == pytest.approx(selector.config.standoff + spec.width / 2 - back)
             rules[choice.rule] = rules.get(choice.rule, 0) + 1
     print("pregrasp rules over 45 placements:", rules)
     assert sum(rules.values()) == 45

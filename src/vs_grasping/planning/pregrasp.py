@@ -12,9 +12,11 @@ x = cos(phi) x0 + sin(phi) y0. Roll 0 is the reference's horizontal grasp (finge
 horizontally); roll pi closes along the same axis with the thumb on the other side.
 The object's centre c is g moved by half_depth along the horizontal line of sight
 (g is the visible surface, the centre lies behind it as seen from the camera, whatever the
-approach). Final grasp position = c (the servo's goal: the object centred between the fingers);
-pregrasp position = c - (half_depth + standoff) * a, i.e. `standoff` before the object's near
-side along the approach.
+approach). Final grasp position = c (the servo's goal: the object centred between the fingers),
+moved back along the approach by half_depth - max_grasp_depth for objects wider than the
+fingers' depth (their near side must stay in front of the finger bases, or the fingers start
+inside the object); pregrasp position = c - (half_depth + standoff) * a, i.e. `standoff` before
+the object's near side along the approach.
 
 Reference rule (thesis sec. 5.4): object point height above the table > height_threshold (4 cm)
 -> horizontal wrist (psi 0, theta 0), else the raised angled wrist (psi 0, theta angled_pitch);
@@ -22,7 +24,8 @@ standoff 8 cm along the approach.
 
 Candidates: the reference plus every combination of yaw_offsets, pitch_offsets and
 roll_offsets. Each has a deviation from the reference (sum of |offset| / step over the three
-offsets; a roll of pi counts as 0). Candidates are evaluated by increasing deviation; the first
+offsets, roll measured from 0 or pi, plus `flip_deviation` for a wrist flipped by pi).
+Candidates are evaluated by increasing deviation; the first
 deviation level with a qualifying candidate wins, and within it the best score (tag facing
 cosine + 0.5 x normalised joint-limit clearance). A candidate qualifies when
   (a) IK reaches the pregrasp and the final grasp (and `path_checks` points between them, each
@@ -75,6 +78,10 @@ class PregraspConfig:
     yaw_step: float = 0.2               # rad per deviation unit
     pitch_step: float = 0.2             # rad per deviation unit
     roll_step: float = 0.35             # rad per deviation unit
+    flip_deviation: int = 1             # deviation units of a wrist flipped by pi (thumb on the
+                                        # other side): tried after the unflipped hand at equal
+                                        # offsets, as the thumb closes first and can push a wide,
+                                        # light object out of the hand
     max_pitch: float = 1.5708           # rad, steepest approach allowed (pi/2: top-down)
     limit_margin: float = 0.1           # rad, IK solutions this far inside the joint limits
     ik_time_budget: float = 0.01        # s per IK call
@@ -84,6 +91,8 @@ class PregraspConfig:
     min_tag_cos: float = 0.4            # cos of the largest tag-to-camera angle (66 deg)
     fov_margin: float = 25.0            # px, tag and object point this far inside the image
     min_tag_distance: float = 0.3       # m, closest a tag may be to the camera
+    max_grasp_depth: float = 0.03       # m, the object's near side at most this far behind
+                                        # hand_tool (the finger bases are 4.5 cm behind it)
     table_clearance: float = 0.005      # m, lowest finger point above the table top
     top_margin: float = 0.01            # m, a grasp raised for table clearance stays this far
                                         # below the object's top
@@ -257,9 +266,11 @@ class PregraspSelector:
                     continue
                 for r in cfg.roll_offsets:
                     roll_dev = min(abs(r), abs(abs(r) - math.pi))
+                    flipped = abs(abs(r) - math.pi) < abs(r)
                     dev = (round(abs(dy) / cfg.yaw_step) + round(abs(dp) / cfg.pitch_step)
                            + round(roll_dev / cfg.roll_step))
-                    out.append(Candidate(dy, pitch, r, dev, dev == 0))
+                    out.append(Candidate(dy, pitch, r, dev + cfg.flip_deviation * flipped,
+                                         dev == 0 and not flipped))
         out.sort(key=lambda c: c.deviation)
         return out
 
@@ -365,7 +376,8 @@ class PregraspSelector:
             a = pre[:3, 2]
             grasp = pre.copy()
             pre[:3, 3] = centre - (half_depth + cfg.standoff) * a
-            grasp[:3, 3] = centre
+            # wide objects: their near side must stay in front of the finger bases
+            grasp[:3, 3] = centre - max(0.0, half_depth - cfg.max_grasp_depth) * a
             # low objects: raise the grasp until the fingers clear the table, as long as the
             # hand still closes below the object's top (height from g: the centre height)
             lift = max(0.0, cfg.table_height + cfg.table_clearance
