@@ -5,8 +5,8 @@
 
 # --- sweep and aim (reference Algorithm 1: sweep_head, turn_head_to_object)
 sweep_pans: [-0.6, -0.2, 0.2]   # rad, head pans of the mapping sweep (the table spans about -0.5..0.3)
-sweep_dwell: 0.7                # s at each pan, after head_settle: the OctoMap integrates depth meanwhile
-head_settle: 0.4                # s after the head reached a pan before images count
+sweep_dwell: 0.5                # s at each pan, after head_settle: the OctoMap integrates depth meanwhile
+head_settle: 0.3                # s after the head reached a pan before images count
 observe_frames: 5               # detections averaged (median) for g after aiming at the object
 observe_timeout: 2.0            # s to collect them; fewer are used if that is all there is
 head_pan_offset: -0.15          # rad, head aimed this much right of the object so the wrist tags stay in view
@@ -14,7 +14,8 @@ head_pan_offset: -0.15          # rad, head aimed this much right of the object 
 # --- final approach
 visual_feedback: true           # false = the reference's open-loop baseline (no servo: the hand goes to the grasp point through the believed kinematics)
 use_rotation: true              # servo the hand orientation to the chosen approach as well (6-DoF PBVS); false = translation only (reference eq. 5.2)
-stopping_distance: 0.01         # m, servo success when |h - g| is below (the reference's 1 cm)
+stopping_distance: 0.005        # m, servo success when |h - g| is below (the reference: 1 cm; stopping 1 cm short leaves
+                                # a sphere at the fingertips, where it squeezes out: 5 mm keeps every benchmark object centred)
 servo_timeout: 20.0             # s per servo run, then SERVO_TIMEOUT (-> next candidate)
 
 # --- recoveries
@@ -27,7 +28,7 @@ back_off: 0.08                  # m, hand retreat along the approach before a re
 
 # --- grasp and verification
 lift_height: 0.06               # m, lift of the lift-and-lower verification (the benchmark's success needs > 0.02)
-lift_hold: 0.5                  # s held up before the fingers are checked
+lift_hold: 0.3                  # s held up before the fingers are checked
 empty_closure: 95.0             # finger closure 0..100: every finger at or beyond this = closed on nothing
 retreat: 0.10                   # m, retreat along the approach after releasing, before going to rest
 resting_pose: resting           # named pose of config/arm_poses.yaml at the end
@@ -49,5 +50,5 @@ state_timeouts:
 # --- node
 log_dir: ~/.ros/vs_grasping/episodes   # episode logs (CSV) and plots (PNG); "" = none
 log_rate: 20.0                  # Hz, episode log samples
-arm_speed_fraction: 0.8         # fraction of the joint speed limits for the arm motions of the pipeline
+arm_speed_fraction: 0.95        # fraction of the joint speed limits for the arm motions of the pipeline
 action_timeout: 60.0            # s, wait for the actions of the other nodes at start-up, and slack on each motion

@@ -52,7 +52,7 @@ planner:
   continuous_slack: 1.5708     # rad, continuous joints bounded to [min(start, goal) - s, max + s]
   simplify_steps: 10           # vertex-reduction and shortcut attempts (OMPL PathSimplifier)
   smooth_steps: 2              # B-spline smoothing passes
-  speed_scale: 0.8             # fraction of the Kinova joint speed limits (36 / 48 deg/s)
+  speed_scale: 0.95            # fraction of the Kinova joint speed limits (36 / 48 deg/s)
   accel_time: 0.5              # s, to reach full speed along the path
   dense_step: 0.05             # rad, between timed trajectory points
   attempts: 3                  # replans when the final edge check rejects a path

@@ -11,7 +11,7 @@
 -->
 <launch>
   <arg name="target_tracking" default="false" doc="keep measuring g while the hand approaches (false: lock g near the hand, as the reference)"/>
-  <arg name="stopping_distance" default="0.01" doc="m, servo success threshold |h - g|"/>
+  <arg name="stopping_distance" default="0.005" doc="m, servo success threshold |h - g| (the reference: 0.01; 0.005 keeps objects centred between the fingers)"/>
   <arg name="servo_gain" default="" doc="servo gain k, 1/s; empty = config/servo.yaml's"/>
   <arg name="visual_feedback" default="true" doc="false = the reference's open-loop baseline (no servo)"/>
   <arg name="use_rotation" default="true" doc="servo the hand orientation too (6-DoF PBVS)"/>

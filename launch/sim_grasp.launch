@@ -12,7 +12,7 @@
   <arg name="rviz" default="false" doc="start RViz"/>
   <arg name="scenario" default="" doc="scenario YAML whose first trial (+ distractors) is placed at start; empty = empty table"/>
   <arg name="target_tracking" default="false" doc="keep measuring g while the hand approaches"/>
-  <arg name="stopping_distance" default="0.01" doc="m, servo success threshold"/>
+  <arg name="stopping_distance" default="0.005" doc="m, servo success threshold |h - g| (the reference: 0.01; 0.005 keeps objects centred between the fingers)"/>
   <arg name="servo_gain" default="" doc="servo gain k, 1/s; empty = config/servo.yaml's"/>
   <arg name="arm_mount_error" default="0 0 0 0 0 0" doc="'x y z roll pitch yaw' (m, rad) added to the believed arm mount"/>
   <arg name="camera_mount_error" default="0 0 0 0 0 0" doc="'x y z roll pitch yaw' (m, rad) added to the believed camera mount"/>

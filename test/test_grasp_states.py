@@ -341,4 +341,4 @@ def test_shipped_config_loads(pytestconfig):
     d = yaml.safe_load(open(pytestconfig.rootpath / "config" / "grasp.yaml"))
     node_keys = {"log_dir", "log_rate", "arm_speed_fraction", "action_timeout"}
     cfg = GraspConfig.from_dict({k: v for k, v in d.items() if k not in node_keys})
-    assert cfg.visual_feedback and cfg.stopping_distance == 0.01
+    assert cfg.visual_feedback and cfg.stopping_distance == 0.005

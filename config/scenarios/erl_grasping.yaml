@@ -16,7 +16,7 @@ arm_mount_error: "0 0 0 0 0 0"      # m, rad: the believed model is correct
 camera_mount_error: "0 0 0 0 0 0"   # m, rad
 visual_feedback: true       # PBVS for the final approach
 target_tracking: false      # the object is localised once, at the start (reference default)
-stopping_distance: 0.01     # m, |h - g| at which the servo stops (reference: 1 cm)
+stopping_distance: 0.005    # m, |h - g| at which the servo stops (reference: 1 cm; the stack default 5 mm)
 yaw: 0.0                    # rad, object yaw on the table (the mug's handle to the robot's left)
 grid:
   objects: [water_bottle, tall_mug, coffee_cup, espresso_cup, orange]

@@ -19,7 +19,7 @@ Scenario YAML (every length in m, angle in rad, time in s)::
     camera_mount_error: "0 0 0 0 0 0"
     visual_feedback: true              # false = the open-loop baseline
     target_tracking: false
-    stopping_distance: 0.01            # m
+    stopping_distance: 0.005           # m
     servo_gain: ""                     # "" = the servo's default, else a number (1/s)
     # placement defaults (a group or a trial may override):
     yaw: 0.0                      # rad, or "random" (uniform in [-pi, pi) from the trial seed)
@@ -86,7 +86,7 @@ DISTRACTOR_FIELDS = ("object", "class", "position", "yaw")
 DEFAULTS = {
     "table_height": 0.74, "seed": 0, "repetitions": 1, "success_lift": 0.02, "settle_time": 0.5,
     "trial_timeout": 600.0, "arm_mount_error": (0.0,) * 6, "camera_mount_error": (0.0,) * 6,
-    "visual_feedback": True, "target_tracking": False, "stopping_distance": 0.01,
+    "visual_feedback": True, "target_tracking": False, "stopping_distance": 0.005,
     "servo_gain": "", "yaw": 0.0, "position_jitter": 0.0, "distractors": (),
 }
 
@@ -123,7 +123,7 @@ class StackConfig:
     camera_mount_error: Tuple[float, ...] = (0.0,) * 6
     visual_feedback: bool = True
     target_tracking: bool = False
-    stopping_distance: float = 0.01                     # m
+    stopping_distance: float = 0.005                    # m
     servo_gain: str = ""                                # "" = default, else 1/s as text
 
     def launch_args(self) -> List[str]:

@@ -65,14 +65,14 @@ SERVO_SUCCESS, SERVO_MARKER_LOST, SERVO_TIMEOUT_CODE, SERVO_KINEMATIC_LIMIT, \
 class GraspConfig:
     """Parameters of the pipeline (config/grasp.yaml documents each; units in the names)."""
     sweep_pans: Sequence[float] = (-0.6, -0.2, 0.2)   # rad, head pans of the mapping sweep
-    sweep_dwell: float = 0.7              # s at each pan (the map integrates depth meanwhile)
-    head_settle: float = 0.4              # s after a head command before measuring
+    sweep_dwell: float = 0.5              # s at each pan (the map integrates depth meanwhile)
+    head_settle: float = 0.3              # s after a head command before measuring
     observe_frames: int = 5               # detections averaged for g at the aimed pan
     observe_timeout: float = 2.0          # s to collect them
     head_pan_offset: float = -0.15        # rad, head aimed right of the object (wrist in view)
     visual_feedback: bool = True          # False: the reference's open-loop baseline
     use_rotation: bool = True             # servo the hand orientation too (6-DoF PBVS)
-    stopping_distance: float = 0.01       # m, servo success threshold |h - g|
+    stopping_distance: float = 0.005      # m, servo success threshold |h - g|
     servo_timeout: float = 20.0           # s per servo run
     tag_timeout: float = 1.5              # s to see the wrist tags after a motion / re-aim
     reaim_offsets: Sequence[float] = (0.15, -0.15, 0.3)   # rad, pans tried around the hand
@@ -80,7 +80,7 @@ class GraspConfig:
     max_reaims: int = 3                   # head re-aims per request
     max_regrasps: int = 1                 # retries after a grasp that was not verified
     lift_height: float = 0.06             # m, lift of the verification
-    lift_hold: float = 0.5                # s held up before checking and lowering
+    lift_hold: float = 0.3                # s held up before checking and lowering
     empty_closure: float = 95.0           # finger closure (0..100) reached by all fingers = empty
     back_off: float = 0.08                # m, retreat along the approach before a retry
     retreat: float = 0.10                 # m, retreat along the approach after releasing

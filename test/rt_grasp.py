@@ -1,0 +1,208 @@
+#!/usr/bin/env python3
+"""rostest node for the grasp pipeline end to end (test/grasp_*.test): sim_grasp.launch's stack,
+driven only through /grasp_object and /grasp, scored from simulator ground truth
+(sim/get_ground_truth, like a motion-capture referee; the stack never reads it).
+
+`--cases a,b,...` (the .test file's args) selects the test cases one launch runs; only those
+are loaded (no skipped tests): unknown_class, not_detected, bottle_and_busy, orange, cancel,
+bottle, open_loop_miss.
+"""
+import sys
+import math
+import os
+import threading
+import time
+import unittest
+
+import numpy as np
+import rospy
+import rostest
+import actionlib
+from actionlib_msgs.msg import GoalStatus
+from sensor_msgs.msg import JointState
+
+from vs_grasping.msg import GraspObjectAction, GraspObjectGoal, GraspState
+from vs_grasping.nodes.conversions import pose_to_matrix
+from vs_grasping.srv import (GetGroundTruth, GraspObject, GraspObjectResponse as R, ResetSim,
+                             SpawnObject)
+
+SUCCESS_LIFT = 0.02      # m, the reference's success criterion
+ARM = ["j2s6s300_joint_%d" % i for i in range(1, 7)]
+
+
+class GraspCases(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        rospy.init_node("rt_grasp")
+        rospy.wait_for_service("grasp_object", timeout=240)
+        cls.grasp = rospy.ServiceProxy("grasp_object", GraspObject)
+        cls.truth = rospy.ServiceProxy("sim/get_ground_truth", GetGroundTruth)
+        cls.reset = rospy.ServiceProxy("sim/reset", ResetSim)
+        cls.spawn = rospy.ServiceProxy("sim/spawn_object", SpawnObject)
+        cls.action = actionlib.SimpleActionClient("grasp", GraspObjectAction)
+        assert cls.action.wait_for_server(rospy.Duration(60)), "grasp action not available"
+        cls.states = []
+        cls.hand_at_close = None
+        rospy.Subscriber("grasp_manager/state", GraspState, cls._on_state, queue_size=50)
+        cls.joint_speed = math.nan
+        rospy.Subscriber("/joint_states", JointState, cls._on_joints, queue_size=1)
+
+    @classmethod
+    def _on_state(cls, msg):
+        cls.states.append(msg.state)
+        if msg.state == "CLOSE_GRIPPER" and cls.hand_at_close is None:
+            gt = cls.truth(names=[])
+            cls.hand_at_close = (pose_to_matrix(gt.hand_tool_pose),
+                                 [pose_to_matrix(p) for p in gt.object_poses])
+
+    @classmethod
+    def _on_joints(cls, msg):
+        if all(n in msg.name for n in ARM) and len(msg.velocity):
+            cls.joint_speed = max(abs(msg.velocity[msg.name.index(n)]) for n in ARM)
+
+    # ------------------------------------------------------------------ helpers
+    def place(self, object_id, x, y):
+        reply = self.reset(arm_pose="", arm_positions=[], remove_objects=True)
+        self.assertEqual(reply.status.code, 0, reply.status.message)
+        if object_id:
+            reply = self.spawn(object_id=object_id, name="", x=x, y=y, yaw=0.0)
+            self.assertEqual(reply.status.code, 0, reply.status.message)
+        rospy.sleep(1.0)
+        type(self).states = []
+        type(self).hand_at_close = None
+
+    def grasp_and_track_height(self, object_class, also=None):
+        """Calls /grasp_object; returns (reply, max rise of object 0 in m, first z)."""
+        z0 = self.truth(names=[]).object_poses[0].position.z
+        rise, done = [0.0], threading.Event()
+
+        def poll():
+            while not done.is_set():
+                try:
+                    z = self.truth(names=[]).object_poses[0].position.z
+                    rise[0] = max(rise[0], z - z0)
+                except rospy.ServiceException:
+                    pass
+                time.sleep(0.05)
+        threading.Thread(target=poll, daemon=True).start()
+        if also is not None:
+            threading.Thread(target=also, daemon=True).start()
+        reply = self.grasp(object_class=object_class)
+        done.set()
+        rospy.loginfo("grasp %s: %s %s '%s' final_error %.4f m, %.1f s, servo %.1f s, "
+                      "rise %.3f m, recoveries %d %s", object_class, reply.success,
+                      reply.code_name, reply.message, reply.final_error, reply.duration,
+                      reply.servo_time, rise[0], reply.recoveries, list(reply.recovery_log))
+        return reply, rise[0]
+
+    def assert_grasped(self, object_id, object_class, x, y):
+        self.place(object_id, x, y)
+        reply, rise = self.grasp_and_track_height(object_class)
+        self.assertEqual(reply.code, R.SUCCESS, reply.message)
+        self.assertTrue(reply.success)
+        self.assertGreater(rise, SUCCESS_LIFT, "the object rose only %.3f m" % rise)
+        self.assertLess(reply.final_error, 0.0055)
+        self.assertGreater(reply.servo_time, 0.0)
+        for path in (reply.log, reply.plot):
+            self.assertTrue(path and os.path.getsize(path) > 1000, path)
+        for state in ("SWEEP_HEAD", "TURN_HEAD_TO_OBJECT", "MOVE_TO_PREGRASP", "VISUAL_SERVO",
+                      "CLOSE_GRIPPER", "LIFT_AND_LOWER", "OPEN_GRIPPER", "GO_TO_RESTING"):
+            self.assertIn(state, self.states)
+        return reply
+
+    # ------------------------------------------------------------------ cases
+    def test_unknown_class(self):
+        t0 = time.monotonic()
+        reply = self.grasp(object_class="banana")
+        self.assertEqual(reply.code, R.UNKNOWN_CLASS, reply.message)
+        self.assertFalse(reply.success)
+        self.assertIn("banana", reply.message)
+        self.assertLess(time.monotonic() - t0, 5.0)       # at once: no sweep, no motion
+
+    def test_not_detected(self):
+        self.place("", 0.0, 0.0)                          # empty table
+        reply = self.grasp(object_class="bottle")
+        self.assertEqual(reply.code, R.NOT_DETECTED, reply.message)
+        self.assertIn("SWEEP_HEAD", self.states)
+        self.assertNotIn("MOVE_TO_PREGRASP", self.states)
+
+    def test_bottle_and_busy(self):
+        busy = {}
+
+        def second_request():
+            while "SWEEP_HEAD" not in self.states:
+                time.sleep(0.05)
+            busy["reply"] = self.grasp(object_class="bottle")
+            goal = GraspObjectGoal(object_class="bottle")
+            client = actionlib.SimpleActionClient("grasp", GraspObjectAction)
+            client.wait_for_server(rospy.Duration(10))
+            client.send_goal(goal)
+            client.wait_for_result(rospy.Duration(10))
+            busy["action"] = (client.get_state(), client.get_result())
+        self.place("water_bottle", 0.0, 0.10)
+        reply, rise = self.grasp_and_track_height("bottle", also=second_request)
+        self.assertEqual(reply.code, R.SUCCESS, reply.message)
+        self.assertGreater(rise, SUCCESS_LIFT)
+        self.assertLess(reply.final_error, 0.0055)
+        self.assertTrue(reply.log and os.path.getsize(reply.plot) > 1000)
+        self.assertEqual(busy["reply"].code, R.BUSY, busy["reply"].message)
+        state, result = busy["action"]
+        self.assertEqual(state, GoalStatus.REJECTED)
+        self.assertEqual(result.code, R.BUSY)
+
+    def test_bottle(self):
+        self.assert_grasped("water_bottle", "bottle", 0.0, 0.10)
+
+    def test_orange(self):
+        self.assert_grasped("orange", "orange", 0.0, 0.10)
+
+    def test_cancel(self):
+        self.place("water_bottle", 0.0, 0.10)
+        self.action.send_goal(GraspObjectGoal(object_class="bottle"))
+        deadline = rospy.get_time() + 60.0
+        while "MOVE_TO_PREGRASP" not in self.states and rospy.get_time() < deadline:
+            rospy.sleep(0.05)
+        rospy.sleep(2.0)                                  # the arm is moving now
+        self.assertGreater(self.joint_speed, 0.05, "the arm was not moving when cancelled")
+        self.action.cancel_goal()
+        self.assertTrue(self.action.wait_for_result(rospy.Duration(10.0)))
+        self.assertEqual(self.action.get_state(), GoalStatus.PREEMPTED)
+        self.assertEqual(self.action.get_result().code, R.PREEMPTED)
+        rospy.sleep(0.5)
+        before = pose_to_matrix(self.truth(names=[]).hand_tool_pose)[:3, 3]
+        rospy.sleep(1.0)
+        after = pose_to_matrix(self.truth(names=[]).hand_tool_pose)[:3, 3]
+        self.assertLess(np.linalg.norm(after - before), 0.005, "the arm kept moving")
+        self.assertLess(self.joint_speed, 0.02)
+        # and the stack takes the next request
+        reply = self.grasp(object_class="banana")
+        self.assertEqual(reply.code, R.UNKNOWN_CLASS)
+
+    def test_open_loop_miss(self):
+        """visual_feedback:=false with the arm mount 8 cm off: the hand misses the object."""
+        self.place("water_bottle", 0.0, 0.10)
+        reply, rise = self.grasp_and_track_height("bottle")
+        self.assertEqual(reply.servo_time, 0.0)
+        self.assertIsNotNone(self.hand_at_close, "the baseline never reached CLOSE_GRIPPER: %s"
+                             % reply.message)
+        hand, objects = self.hand_at_close
+        miss = np.linalg.norm(hand[:2, 3] - objects[0][:2, 3])   # from the bottle's axis
+        rospy.loginfo("open loop: hand %.3f m from the bottle's axis at closing; %s, rise %.3f",
+                      miss, reply.code_name, rise)
+        self.assertGreater(miss, 0.04)
+
+
+def selected(argv):
+    """GraspCases with only the --cases test methods."""
+    arg = [a.split("=", 1)[1] for a in argv if a.startswith("--cases=")]
+    cases = {c.strip() for c in (arg[0] if arg else "").split(",") if c.strip()}
+    known = {n[5:] for n in dir(GraspCases) if n.startswith("test_")}
+    if not cases or cases - known:
+        raise SystemExit("rt_grasp: --cases must name some of %s, got %s"
+                         % (sorted(known), sorted(cases)))
+    hidden = {"test_" + c: None for c in known - cases}
+    return type("GraspEndToEnd", (GraspCases,), hidden)
+
+
+if __name__ == "__main__":
+    rostest.rosrun("vs_grasping", "rt_grasp", selected(sys.argv))
