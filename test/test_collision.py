@@ -146,3 +146,81 @@ def test_edge_samples_bound_the_arm_motion(urdf, kin):
             worst = max(worst, float(np.max(np.linalg.norm(c - c[0], axis=2))))
     assert worst <= checker.config.edge_step + 1e-9
     assert worst > 0.25 * checker.config.edge_step      # the bound is not absurdly loose
+
+
+def scene_checker(urdf):
+    """Checker with the table top and a box as voxels (OctoMap grid)."""
+    t = SimConfig().table
+    table = solid_voxels([t.near_edge_x, t.centre_y - t.width / 2, t.height - 0.03],
+                         [t.near_edge_x + t.depth, t.centre_y + t.width / 2, t.height])
+    boxv = solid_voxels(np.subtract(BOX_CENTRE, BOX_HALF), np.add(BOX_CENTRE, BOX_HALF))
+    checker = ArmCollisionChecker(urdf)
+    checker.set_obstacles(np.vstack([table, boxv]), RES)
+    return checker
+
+
+def random_edges(kin, n, seed, reach=1.2):
+    rng = np.random.default_rng(seed)
+    q0 = np.array([kin.random_q(rng) for _ in range(n)])
+    q1 = np.clip(q0 + rng.uniform(-reach, reach, q0.shape), kin.lower, kin.upper)
+    return q0, q1
+
+
+def test_batched_edge_checks_answer_like_checking_every_configuration(urdf, kin):
+    """edges_valid / edge_valid / path_valid skip configurations their neighbours' clearance
+    certifies: the answers must be those of checking every edge configuration."""
+    checker = scene_checker(urdf)
+    q0, q1 = random_edges(kin, 150, seed=2)
+    brute = np.array([checker.valid_batch(checker.edge_configs(a, b)).all()
+                      for a, b in zip(q0, q1)])
+    assert 20 < brute.sum() < len(brute) - 20          # both kinds sampled
+    np.testing.assert_array_equal(checker.edges_valid(q0, q1), brute)
+    np.testing.assert_array_equal([checker.edge_valid(a, b) for a, b in zip(q0, q1)], brute)
+    for k in range(0, 120, 3):                          # 3-waypoint paths
+        path = np.array([q0[k], q1[k], q1[k + 1]])
+        want = brute[k] and checker.valid_batch(checker.edge_configs(q1[k], q1[k + 1])).all()
+        assert checker.path_valid(path) == want
+    # the joint-step rule of an explicit resolution too
+    for a, b in zip(q0[:30], q1[:30]):
+        assert checker.edge_valid(a, b, 0.05) == checker.valid_batch(
+            checker.edge_configs(a, b, 0.05)).all()
+    # fewer configurations checked than a brute-force pass
+    n0 = checker.n_checks
+    checker.edges_valid(q0, q1)
+    assert checker.n_checks - n0 < sum(len(checker.edge_configs(a, b)) for a, b in zip(q0, q1))
+
+
+def test_clearance_is_a_sound_lower_bound(urdf, kin):
+    """evaluate's clearance in metres: moving every sphere by less keeps a configuration valid;
+    in edge steps: the configurations that many steps along the edge are valid."""
+    checker = scene_checker(urdf)
+    q0, q1 = random_edges(kin, 200, seed=4, reach=0.6)
+    ok, clear = checker.evaluate(q0, slack=True)
+    np.testing.assert_array_equal(ok, checker.valid_batch(q0))
+    assert np.all(clear[~ok] < 0) and np.all(clear[ok] >= 0)
+    steps = np.array([len(checker.edge_configs(a, b)) - 1 for a, b in zip(q0, q1)])
+    motion = np.abs(q1 - q0) / steps[:, None]
+    ok2, reach = checker.evaluate(q0, slack=True, motion=motion)
+    np.testing.assert_array_equal(ok2, ok)
+    certified = 0
+    for a, b, n, r in zip(q0[ok], q1[ok], steps[ok], reach[ok]):
+        m = min(int(np.ceil(r)) - 1, n)                 # the configurations r certifies
+        if m >= 1:
+            configs = checker.edge_configs(a, b)[1:m + 1]
+            assert checker.valid_batch(configs).all()
+            certified += m
+    assert certified > 100                              # the bound is not vacuous
+
+
+def test_sphere_lever_arms_bound_each_sphere_motion(urdf, kin):
+    checker = ArmCollisionChecker(urdf)
+    rng = np.random.default_rng(6)
+    for _ in range(40):
+        q0 = kin.random_q(rng)
+        dq = rng.uniform(-0.05, 0.05, 6)
+        fine = q0 + np.linspace(0, 1, 11)[:, None] * dq
+        c = checker.sphere_centres(fine)
+        moved = np.linalg.norm(c - c[0], axis=2).max(axis=0)       # (S,)
+        bound = np.abs(dq) @ checker.sphere_lever_arms
+        assert np.all(moved <= bound + 1e-12)
+    assert np.all(checker.sphere_lever_arms.max(axis=0) <= checker.lever_arms.max() + 1e-12)

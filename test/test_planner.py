@@ -7,7 +7,8 @@ import pytest
 
 from vs_grasping.planning.collision import ArmCollisionChecker
 from vs_grasping.planning.motion_planner import (PLANNING_FAILED, SUCCESS, JointSpacePlanner,
-                                                 PlannerConfig, time_path)
+                                                 PlannerConfig, sample_trajectory, time_path)
+from vs_grasping.sim.trajectory import JointTrajectory
 from vs_grasping.sim.objects import TableSpec
 from vs_grasping.sim.poses import load_named_poses
 
@@ -159,3 +160,53 @@ def test_shipped_parameters_load_and_bad_ones_fail_fast():
         load_params({"planner": {"timout": 1.0}})
     with pytest.raises(ValueError, match="speed_scale"):
         load_params({"planner": {"speed_scale": 2.0}})
+
+
+def test_sample_trajectory_matches_joint_trajectory_sample(kin):
+    path = np.array([POSES["resting"], POSES["ready"], np.array(POSES["ready"]) + 0.3])
+    traj = time_path(path, kin.max_velocity * 0.8)
+    late = JointTrajectory([0.5, 1.0, 2.0], path, np.ones((3, 6)))     # starts after t = 0
+    for tr in (traj, late):
+        ts = np.r_[-0.1, 0.0, np.linspace(0.0, tr.duration, 97), tr.times, tr.duration + 1.0]
+        pos, vel = sample_trajectory(tr, ts)
+        for t, p, v in zip(ts, pos, vel):
+            want_p, want_v = tr.sample(t)
+            np.testing.assert_allclose(p, want_p, atol=1e-12)
+            np.testing.assert_allclose(v, want_v, atol=1e-12)
+
+
+def test_simplify_keeps_every_edge_free_and_shortens(kin, checker):
+    """The batched shortcutting: from zig-zag RRT-like paths, every edge of the result is free
+    and it is no longer than the input; the fallback path is free edge by edge too."""
+    planner = JointSpacePlanner(kin, checker, PlannerConfig(seed=4))
+    q0 = np.array(POSES["resting"])
+    rng = np.random.default_rng(9)
+    shortened = 0
+    for q_goal, _ in pregrasp_targets(kin, checker, 4, seed=21):
+        res = planner.plan(q0, q_goal)
+        assert res.success, res.message
+        # a detour through the planned path's waypoints with random free side steps
+        dense = [res.path[0]]
+        for a, b in zip(res.path[:-1], res.path[1:]):
+            for s in (0.33, 0.66):
+                p = a + s * (b - a) + rng.normal(0, 0.05, 6)
+                if checker.edge_valid(dense[-1], p):
+                    dense.append(p)
+            if checker.edge_valid(dense[-1], b):
+                dense.append(b)
+            else:
+                dense = None
+                break
+        if dense is None or len(dense) < 4:
+            continue
+        dense = np.array(dense)
+        assert checker.path_valid(dense)
+        out, fallback = planner.simplify(dense, np.random.default_rng(0))
+        length = lambda p: float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)))
+        np.testing.assert_allclose(out[0], dense[0])
+        np.testing.assert_allclose(out[-1], dense[-1])
+        assert checker.path_valid(fallback)
+        assert length(fallback) <= length(dense) + 1e-9
+        assert length(out) <= length(fallback) + 1e-9
+        shortened += length(out) < length(dense) - 1e-3
+    assert shortened >= 2

@@ -14,6 +14,8 @@ Keys:
       resting -> pregrasp, over the plans that needed RRT-Connect
   plan_total_ms_median_<scene>, plan_total_ms_p95_<scene>: plan() total (checks, RRT-Connect,
       simplification, final fine edge check, timing, trajectory check)
+  path_length_rad_median_<scene>: joint-space length of the executed path (sum over edges of
+      the Euclidean joint distance); trajectory_s_median_<scene>: its timed duration
   plans_tried_<scene>, plans_succeeded_<scene>, plans_direct_<scene> (straight line was free)
   collision_checks_per_s_single, collision_checks_per_s_batch: configurations per second
   octomap_insert_points_per_s: valid depth pixels of one 640x480 frame per second of
@@ -121,7 +123,8 @@ def main(argv=None):
     planner = JointSpacePlanner(kin, checker, PlannerConfig(timeout=2.0))
     found = reference = 0
     t_choice = []
-    stats = {s: {"ok": 0, "direct": 0, "tried": 0, "rrt": [], "total": []} for s in maps}
+    stats = {s: {"ok": 0, "direct": 0, "tried": 0, "rrt": [], "total": [], "length": [],
+                 "duration": []} for s in maps}
     q_rest = np.array(poses["resting"])
     for oid in objects:
         spec = OBJECTS[oid]
@@ -154,6 +157,9 @@ def main(argv=None):
                     st["direct"] += res.planning_time == 0.0
                     st["rrt"].append(res.planning_time)
                     st["total"].append(res.total_time)
+                    st["length"].append(float(np.sum(np.linalg.norm(np.diff(res.path, axis=0),
+                                                                    axis=1))))
+                    st["duration"].append(res.trajectory.duration)
     n = len(objects) * len(grid)
     out["placements"] = n
     out["pregrasp_found"] = found
@@ -170,5 +176,7 @@ def main(argv=None):
             out["plan_total_ms_median_%s" % scene] = round(1e3 * float(np.median(st["total"])), 1)
             out["plan_total_ms_p95_%s" % scene] = round(
                 1e3 * float(np.percentile(st["total"], 95)), 1)
+            out["path_length_rad_median_%s" % scene] = round(float(np.median(st["length"])), 3)
+            out["trajectory_s_median_%s" % scene] = round(float(np.median(st["duration"])), 2)
     print(json.dumps(out))
     sys.stdout.flush()

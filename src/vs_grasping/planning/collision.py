@@ -30,8 +30,13 @@ between is then within edge_step / 2 = 1 cm of a checked one, which the default 
 covers: with margin >= edge_step / 2 an accepted edge is collision-free for the (conservative)
 model, not only at its samples.
 
-Forward kinematics is a vectorised numpy version of the KDL chain (`BatchFk`), so that an edge
-is checked for all its interpolated configurations in one call.
+Speed (the answers are those of checking every configuration, see `edges_valid`): forward
+kinematics is a closed-form numpy version of the KDL chain (`BatchFk`), the spheres are placed and
+tested as x, y, z arrays for many configurations in one call, voxels are first bounded with a
+coarse distance field (exact tree queries only near them), and an edge is checked in two batches:
+every 8th configuration with its clearance, then only the configurations that no clearance
+certifies (a configuration closer to a checked one than the distance its spheres would have to
+move to collide needs no check). `evaluate` gives the validity and that clearance.
 """
 import math
 import xml.etree.ElementTree as ET
@@ -166,31 +171,98 @@ class BatchFk:
                        + tip_reach)
         return np.array(out)
 
+    def point_lever_arms(self, link, points):
+        """Upper bound (m) on the distance of points fixed in `link` (P, 3, in that link's frame)
+        from each joint axis: (n_joints, P), 0 for the joints after the link. So a straight
+        joint-space move by dq moves point p by at most point_lever_arms[:, p] . |dq|."""
+        last = self.links.index(link)
+        points = np.asarray(points, float).reshape(-1, 3)
+        reach = np.linalg.norm(points, axis=1)
+        lengths = [float(np.linalg.norm(f0[:3, 3])) for f0, _, _ in self._segments]
+        out = []
+        for i, (f0, axis, origin) in enumerate(self._segments):
+            if axis is None:
+                continue
+            if i > last:
+                out.append(np.zeros(len(points)))
+            else:
+                out.append(float(np.linalg.norm(f0[:3, 3] - origin)) + sum(lengths[i + 1:last + 1])
+                           + reach)
+        return np.array(out)
+
+    def _prepare(self):
+        """Constants of the closed-form poses. A revolute segment's local pose at q is
+        R(q) = R0 + sin q K R0 + (1 - cos q) K^2 R0, t(q) = o + u + sin q K u + (1 - cos q) K^2 u
+        with u = t0 - o (Rodrigues about the unit axis k through o; K = [k]x). The fixed
+        segments before the first joint are folded into it."""
+        pre_r, pre_t = np.eye(3), np.zeros(3)
+        self._prefix = []                    # poses of the leading fixed segments
+        moving = []
+        self._layout = []    # per segment: ("prefix", i) | ("joint", j) | ("fixed", (r0, t0))
+        for f0, axis, origin in self._segments:
+            r0, t0 = f0[:3, :3].copy(), f0[:3, 3].copy()
+            if axis is None:
+                if not moving:
+                    pre_t, pre_r = pre_r @ t0 + pre_t, pre_r @ r0
+                    self._layout.append(("prefix", len(self._prefix)))
+                    self._prefix.append((pre_r.copy(), pre_t.copy()))
+                else:
+                    self._layout.append(("fixed", (r0, t0)))
+                continue
+            kx, ky, kz = axis
+            k = np.array([[0, -kz, ky], [kz, 0, -kx], [-ky, kx, 0]])
+            kk = k @ k
+            u = t0 - origin
+            m = (r0, k @ r0, kk @ r0, origin + u, k @ u, kk @ u)
+            if not moving:                   # fold the prefix into the first joint
+                m = (pre_r @ m[0], pre_r @ m[1], pre_r @ m[2], pre_r @ m[3] + pre_t,
+                     pre_r @ m[4], pre_r @ m[5])
+            self._layout.append(("joint", len(moving)))
+            moving.append(m)
+        self._jr = [np.array([m[i] for m in moving]) for i in range(3)]      # (J, 3, 3) each
+        self._jt = [np.array([m[i] for m in moving]) for i in range(3, 6)]   # (J, 3) each
+
+    def poses(self, q):
+        """q: (N, n_joints) rad -> list over `links` of (R, t): each link's rotation (N, 3, 3)
+        and origin (N, 3) in the root link (m); links before the first joint (fixed) get
+        unbatched (3, 3) and (3,) arrays."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        if not hasattr(self, "_layout"):
+            self._prepare()
+        s = np.sin(q)
+        c1 = 1.0 - np.cos(q)
+        r0, kr, kkr = self._jr
+        ou, ku, kku = self._jt
+        r_all = r0 + s[:, :, None, None] * kr + c1[:, :, None, None] * kkr     # (N, J, 3, 3)
+        t_all = ou + s[:, :, None] * ku + c1[:, :, None] * kku                # (N, J, 3)
+        out, cur_r, cur_t = [], None, None
+        for kind, v in self._layout:
+            if kind == "prefix":
+                out.append(self._prefix[v])
+                continue
+            if kind == "joint":
+                r_loc, t_loc = r_all[:, v], t_all[:, v]
+            else:
+                r_loc, t_loc = v
+            if cur_r is None:
+                cur_r, cur_t = r_loc, t_loc
+            else:
+                cur_t = (cur_r @ t_loc[..., None])[..., 0] + cur_t
+                cur_r = cur_r @ r_loc
+            out.append((cur_r, cur_t))
+        return out
+
     def frames(self, q):
         """q: (N, n_joints) rad -> dict link -> (N, 4, 4) poses in the root link."""
-        q = np.atleast_2d(np.asarray(q, dtype=float))
-        n = q.shape[0]
-        if not hasattr(self, "_k"):
-            moving = [(a, o) for _, a, o in self._segments if a is not None]
-            axes = np.array([a for a, _ in moving])
-            self._k = np.array([[[0, -kz, ky], [kz, 0, -kx], [-ky, kx, 0]] for kx, ky, kz in axes])
-            self._kk = self._k @ self._k
-            self._o = np.array([o for _, o in moving])
-        c, s = np.cos(q), np.sin(q)
-        rot = (np.eye(3) + s[:, :, None, None] * self._k + (1 - c)[:, :, None, None] * self._kk)
-        rt = np.zeros((n, self.n_joints, 4, 4))
-        rt[:, :, :3, :3] = rot
-        rt[:, :, :3, 3] = self._o - np.einsum("njab,jb->nja", rot, self._o)
-        rt[:, :, 3, 3] = 1.0
-        out, j, cur = {}, 0, None
-        for name, (f0, axis, _) in zip(self.links, self._segments):
-            if axis is None:
-                cur = np.broadcast_to(f0, (n, 4, 4)) if cur is None else cur @ f0
-            else:
-                local = rt[:, j] @ f0
-                j += 1
-                cur = local if cur is None else cur @ local
-            out[name] = cur
+        n = len(np.atleast_2d(q))
+        out = {}
+        for name, (r, t) in zip(self.links, self.poses(q)):
+            r, t = np.broadcast_to(r, (n, 3, 3)), np.broadcast_to(t, (n, 3))
+            m = np.zeros((n, 4, 4))
+            m[:, :3, :3] = r
+            m[:, :3, 3] = t
+            m[:, 3, 3] = 1.0
+            out[name] = m
         return out
 
 
@@ -256,30 +328,47 @@ def _unit(x):
     return np.minimum(np.maximum(x, 0.0), 1.0)
 
 
+def _dot(a, b):
+    """Row-wise dot product of (..., 3) arrays (faster than np.sum(a * b, -1) on short rows)."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
 def segment_distance(p1, q1, p2, q2):
     """Distance between segments p1-q1 and p2-q2 (arrays (N,3)), vectorised (Ericson 5.1.9)."""
     d1, d2, r = q1 - p1, q2 - p2, p1 - p2
-    a = np.sum(d1 * d1, -1)
-    e = np.sum(d2 * d2, -1)
-    f = np.sum(d2 * r, -1)
-    c = np.sum(d1 * r, -1)
-    b = np.sum(d1 * d2, -1)
+    a = _dot(d1, d1)
+    e = _dot(d2, d2)
+    f = _dot(d2, r)
+    c = _dot(d1, r)
+    b = _dot(d1, d2)
     denom = a * e - b * b
     s = np.where(denom > 1e-12, _unit((b * f - c * e) / np.maximum(denom, 1e-12)), 0.0)
     t = (b * s + f) / np.maximum(e, 1e-12)
     s = np.where(t < 0, _unit(-c / np.maximum(a, 1e-12)), s)
     s = np.where(t > 1, _unit((b - c) / np.maximum(a, 1e-12)), s)
     t = _unit(t)
-    c1 = p1 + d1 * s[..., None]
-    c2 = p2 + d2 * t[..., None]
-    return np.linalg.norm(c1 - c2, axis=-1)
+    w = p1 + d1 * s[..., None] - p2 - d2 * t[..., None]
+    return np.sqrt(_dot(w, w))
 
 
 def point_segment_distance(x, p, q):
     """Distance from points x (..., 3) to segments p-q (broadcastable (..., 3))."""
     d = q - p
-    t = _unit(np.sum((x - p) * d, -1) / np.maximum(np.sum(d * d, -1), 1e-12))
-    return np.linalg.norm(x - p - d * t[..., None], axis=-1)
+    t = _unit(_dot(x - p, d) / np.maximum(_dot(d, d), 1e-12))
+    w = x - p - d * t[..., None]
+    return np.sqrt(_dot(w, w))
+
+
+def _point_segment_distance_soa(x, y, z, p, q):
+    """Distance from points given as x, y, z arrays (..., K) to segments p-q ((..., 3) each,
+    broadcast against the points' leading axes)."""
+    d = q - p
+    px, py, pz = p[..., 0:1], p[..., 1:2], p[..., 2:3]
+    dx, dy, dz = d[..., 0:1], d[..., 1:2], d[..., 2:3]
+    rx, ry, rz = x - px, y - py, z - pz
+    t = _unit((rx * dx + ry * dy + rz * dz) / np.maximum(dx * dx + dy * dy + dz * dz, 1e-12))
+    ex, ey, ez = rx - t * dx, ry - t * dy, rz - t * dz
+    return np.sqrt(ex * ex + ey * ey + ez * ez)
 
 
 class ArmCollisionChecker:
@@ -289,6 +378,9 @@ class ArmCollisionChecker:
     Use `set_obstacles(centres, resolution)` with occupied voxel centres (N,3 m, base_link).
     Counts every configuration checked in `n_checks`.
     """
+    COARSE = 8    # edge checks: every COARSE-th configuration first (see edges_valid)
+    HAND_BROAD = 0.12  # m (> the largest self_margin): closer hand-capsule bounds are refined
+    DIRECT = 64    # edge checks: at most this many configurations are checked in one call
 
     def __init__(self, urdf_xml, config=None, body_link="base_link"):
         self.config = (config or CollisionConfig()).validate()
@@ -334,31 +426,62 @@ class ArmCollisionChecker:
         self._hand_centre = np.r_[hand_local.mean(axis=0), 1.0]
         self._hand_radius = float(np.max(np.linalg.norm(hand_local - hand_local.mean(axis=0),
                                                         axis=1) + self.radii[self._hand_spheres]))
-        # Body shapes with a bounding sphere (centre in base_link, radius) for a broad phase.
-        self._body_bounds = [(sh, sh.origin[:3, 3], 0.5 * float(np.linalg.norm(
-            sh.size if sh.kind == "box" else (2 * sh.size[0], 2 * sh.size[0], sh.size[-1]))))
-            for sh in self.body_shapes]
+        # Body shapes (fixed in base_link): (kind, rotation or None if axis-aligned, origin,
+        # size: half edges for a box, (radius, length) for a cylinder, (radius,) for a sphere).
+        self._body = []
+        for sh in self.body_shapes:
+            rot = sh.origin[:3, :3]
+            self._body.append((sh.kind, None if np.allclose(rot, np.eye(3), atol=1e-12)
+                               else rot.copy(), sh.origin[:3, 3].copy(),
+                               0.5 * np.array(sh.size) if sh.kind == "box" else tuple(sh.size)))
+        # Structure-of-arrays layout for the queries: per frame link its index in the FK's link
+        # list and the local sphere centres (3, k); the hand's spheres are the last ones.
+        link_pos = {name: i for i, name in enumerate(self.fk.links)}
+        self._soa_links = [(link_pos[name], np.ascontiguousarray(local[:3]))
+                           for name, local in self._local_by_link]
+        hand = np.flatnonzero(self._hand_spheres)
+        if not np.array_equal(hand, np.arange(hand[0], self.n_spheres)):
+            raise ValueError("hand spheres must come last")
+        self._hand_slice = slice(int(hand[0]), self.n_spheres)
+        self._hand_radii = self.radii[self._hand_slice]
+        self._capsule_soa = {key: (link_pos[link], np.array([a[:3], b[:3]]).T, r)
+                             for key, (link, a, b, r) in self._self_capsules.items()}
+        self._hand_link = link_pos[WRIST_LINK]
         self._self_pairs = (("j2s6s300_link_2", "j2s6s300_link_5"),)
         self._hand_vs = ("j2s6s300_link_2", "j2s6s300_link_3")
+        self._hand_vs_radii = np.array([[self._self_capsules[k][3]] for k in self._hand_vs])
         self._tree = None
+        self._field = None
         self._obstacle_pad = 0.0
         self.obstacle_count = 0
         self.n_checks = 0
         self.lever_arms = self.fk.lever_arms(float(np.max(np.linalg.norm(
             self._local[:, :3], axis=1) + self.radii)))
-
+        # Per sphere centre (joints x S) and for the self check (the capsule ends and the hand
+        # spheres, joints,) the lever arms of the edge certification (see edges_valid).
+        self.sphere_lever_arms = np.concatenate(
+            [self.fk.point_lever_arms(name, local[:3].T) for name, local in self._local_by_link],
+            axis=1)
+        self_points = [self.sphere_lever_arms[:, self._hand_slice]]
+        for link, a, b, _ in self._self_capsules.values():
+            self_points.append(self.fk.point_lever_arms(link, np.array([a[:3], b[:3]])))
+        self._self_lever = np.concatenate(self_points, axis=1)    # (J, P)
     # --- obstacles ------------------------------------------------------------------------------
     def set_obstacles(self, centres, resolution):
         """Occupied voxel centres (N,3 m, base_link) and the voxel edge (m); N may be 0.
 
         Besides the exact cKDTree, builds a coarse distance field (cells of `coarse` m, scipy
-        EDT) used only to skip exact queries for spheres that are certainly clear: for a point p
-        in coarse cell c, dist(p, voxels) >= EDT(c) - |p - c| - coarse*sqrt(3)/2."""
+        EDT over the cells holding a voxel centre) used only to skip exact queries for spheres
+        that are certainly clear: for a point p in coarse cell c,
+        dist(p, voxels) >= EDT(c) - |p - c| - offset, offset = the largest distance of a voxel
+        centre from its cell's centre (<= coarse*sqrt(3)/2)."""
         from scipy.ndimage import distance_transform_edt
         centres = np.asarray(centres, dtype=float).reshape(-1, 3)
         self._tree = cKDTree(centres) if len(centres) else None
         self.obstacle_count = len(centres)
         self._obstacle_pad = resolution * math.sqrt(3) / 2 + self.config.margin
+        self._query_bound = float(self.radii.max() + self._obstacle_pad)
+        self._rad_pad = self.radii + self._obstacle_pad
         self._field = None
         if len(centres):
             cell = self._coarse = max(2 * resolution, 0.03)
@@ -368,85 +491,178 @@ class ArmCollisionChecker:
             shape = keys.max(axis=0) + int(math.ceil(2 * reach / cell)) + 2
             grid = np.ones(shape, dtype=bool)
             grid[tuple(keys.T)] = False
-            self._field = (lo, distance_transform_edt(grid, sampling=cell), shape)
+            edt = distance_transform_edt(grid, sampling=cell)
+            # A voxel centre lies within `offset` of its cell's centre (cell*sqrt(3)/2 at most;
+            # res*sqrt(3)/2 for maps on OctoMap's grid, whose voxels split each cell 2x2x2).
+            offset = float(np.max(np.linalg.norm(centres - (lo + (keys + 0.5) * cell), axis=1)))
+            self._field = (lo, (edt - offset).ravel(), shape)
+            extra = (1,) * 2
+            self._field_lo = lo.reshape((3,) + extra)
+            self._field_hi = (np.asarray(shape) - 1).reshape((3,) + extra)
             # outside the grid every point is >= 2 * reach - cell from all voxels
             self._outside = 2 * reach - cell * math.sqrt(3)
-
-    def _maybe_near(self, pts, rad):
-        """Mask of the points (M,3) whose spheres (radii rad) may reach an obstacle voxel."""
-        lo, field, shape = self._field
-        cell = self._coarse
-        idx = np.floor((pts - lo) / cell).astype(int)
-        inside = np.all((idx >= 0) & (idx < shape), axis=1)
-        bound = np.full(len(pts), self._outside)
-        ii = idx[inside]
-        c = lo + (ii + 0.5) * cell
-        bound[inside] = (field[ii[:, 0], ii[:, 1], ii[:, 2]]
-                         - np.linalg.norm(pts[inside] - c, axis=1) - cell * math.sqrt(3) / 2)
-        return bound < rad + self._obstacle_pad
 
     # --- queries ----------------------------------------------------------------------------------
     def sphere_centres(self, q):
         """(N, S, 3) sphere centres in base_link for joint vectors q (N, 6)."""
-        return self._centres(self.fk.frames(q))
+        return self._soa_centres(self.fk.poses(q)).transpose(1, 2, 0)
 
-    def _centres(self, frames):
-        parts = [frames[name][:, :3, :] @ local for name, local in self._local_by_link]
-        return np.concatenate(parts, axis=2).transpose(0, 2, 1)
+    def _soa_centres(self, poses):
+        """(3, N, S) sphere centres (x, y, z rows) from `BatchFk.poses`."""
+        parts = []
+        for i, local in self._soa_links:
+            r, t = poses[i]
+            parts.append(r @ local + t[:, :, None])        # (N, 3, k)
+        return np.ascontiguousarray(np.concatenate(parts, axis=2).transpose(1, 0, 2))
+
+    def _field_bound(self, c):
+        """Lower bound (m) on the distance from each point (c: (3, ...) x, y, z rows, base_link)
+        to the nearest voxel centre: EDT(cell) - offset - |p - cell centre| inside the coarse
+        grid (see set_obstacles), the grid's outside bound beyond it."""
+        lo, field, shape = self._field
+        cell = self._coarse
+        idx = np.floor((c - self._field_lo) * (1.0 / cell)).astype(np.intp)
+        cl = np.minimum(np.maximum(idx, 0), self._field_hi)
+        inside = (cl == idx).all(axis=0)
+        off = c - (self._field_lo + 0.5 * cell) - cl * cell
+        sy, sz = int(shape[1]), int(shape[2])
+        bound = (field.take((cl[0] * sy + cl[1]) * sz + cl[2])
+                 - np.sqrt((off * off).sum(axis=0)))
+        return np.where(inside, bound, self._outside)
+
+    def _body_distance(self, kind, rot, t, size, c):
+        """Distance (m, negative inside) of points c ((3, ...) x, y, z rows, base_link) to one
+        body shape (kind, rotation or None, origin, size as in self._body)."""
+        d = c - t.reshape((3,) + (1,) * (c.ndim - 1))
+        if rot is not None:
+            d = np.tensordot(rot.T, d, axes=1)
+        if kind == "box":
+            a = np.abs(d) - size.reshape((3,) + (1,) * (c.ndim - 1))
+            p = np.maximum(a, 0.0)
+            return np.sqrt((p * p).sum(axis=0)) + np.minimum(a.max(axis=0), 0.0)
+        if kind == "cylinder":
+            dr = np.sqrt(d[0] * d[0] + d[1] * d[1]) - size[0]
+            dh = np.abs(d[2]) - 0.5 * size[1]
+            pr, ph = np.maximum(dr, 0.0), np.maximum(dh, 0.0)
+            return np.sqrt(pr * pr + ph * ph) + np.minimum(np.maximum(dr, dh), 0.0)
+        return np.sqrt((d * d).sum(axis=0)) - size[0]
+
+    def evaluate(self, q, slack=False, motion=None):
+        """Check joint vectors q (N, 6). Returns (valid (N,) bool, clearance (N,) or None).
+
+        valid: collision-free against the obstacles (sphere-voxel distance >= sphere radius +
+        voxel half diagonal + margin), the body (>= radius + margin) and itself (> self_margin).
+        clearance (slack=True): a lower bound on how far the arm may move from this
+        configuration before it could become invalid; negative when invalid.
+          motion None: in m, for every arm point (the smallest sphere slack to the obstacles
+            and the body, and half the self slack, since two links move at once);
+          motion (N, 6) joint steps (rad, >= 0): in steps of that size along a straight
+            joint-space line, each sphere's slack over its own motion bound per step
+            (`sphere_lever_arms` . motion), the self slack over twice the largest motion of
+            the self-check points.
+        Both follow the same rules as `valid`: a configuration within `clearance` (strictly) of
+        a checked one is valid."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        n = len(q)
+        self.n_checks += n
+        poses = self.fk.poses(q)
+        c = self._soa_centres(poses)                        # (3, n, S)
+        x, y, z = c
+        ok = np.ones(n, dtype=bool)
+        body = obst = None                                  # (n, S) slacks, m
+        if self._body:
+            rad_m = self.radii + self.config.margin
+            for kind, rot, t, size in self._body:
+                d = self._body_distance(kind, rot, t, size, c) - rad_m
+                body = d if body is None else np.minimum(body, d)
+            ok &= body.min(axis=1) >= 0.0
+        if self._tree is not None:
+            obst = self._field_bound(c) - self._rad_pad          # (n, S)
+            flat = obst.reshape(-1)
+            near = np.flatnonzero(flat < 0.0)
+            if len(near):
+                flat[near] = self._exact_slack(x, y, z, near, self._query_bound)
+            ok &= obst.min(axis=1) >= 0.0
+        self_slack = None
+        if self.config.check_self:
+            self_slack = self._self_clearance(poses, x, y, z) - self.config.self_margin
+            ok &= self_slack > 0.0
+        if not slack:
+            return ok, None
+        if motion is None:
+            clear = np.full(n, np.inf)
+            for part in (body, obst):
+                if part is not None:
+                    clear = np.minimum(clear, part.min(axis=1))
+            if self_slack is not None:
+                clear = np.minimum(clear, 0.5 * self_slack)
+            return ok, clear
+        motion = np.abs(np.atleast_2d(motion))
+        rate = np.maximum(motion @ self.sphere_lever_arms, 1e-12)     # (n, S) m per step
+        per_sphere = obst if body is None else (body if obst is None else np.minimum(body, obst))
+        clear = np.full(n, np.inf) if per_sphere is None else (per_sphere / rate).min(axis=1)
+        if self_slack is not None:
+            rate = np.maximum(2.0 * (motion @ self._self_lever).max(axis=1), 1e-12)
+            clear = np.minimum(clear, self_slack / rate)
+        return ok, clear
+
+    def _exact_slack(self, x, y, z, idx, bound):
+        """Exact obstacle slack (m; distance to the nearest voxel centre - radius - pad, the
+        distance capped at `bound`) of the flat sphere indices idx."""
+        pts = np.stack((x.reshape(-1)[idx], y.reshape(-1)[idx], z.reshape(-1)[idx]), axis=1)
+        dist, _ = self._tree.query(pts, k=1, distance_upper_bound=bound)
+        return np.minimum(dist, bound) - self._rad_pad[idx % self.n_spheres]
 
     def valid_batch(self, q):
         """Boolean array: which of the joint vectors q (N, 6) are collision-free."""
-        q = np.atleast_2d(np.asarray(q, dtype=float))
-        self.n_checks += len(q)
-        frames = self.fk.frames(q)
-        centres = self._centres(frames)
-        ok = np.ones(len(q), dtype=bool)
-        flat = centres.reshape(-1, 3)
-        rad = np.tile(self.radii, len(q))
-        for shape, centre, bound in self._body_bounds:
-            near = np.nonzero(np.sum((flat - centre) ** 2, axis=1) < (bound + rad) ** 2)[0]
-            if len(near):
-                d = shape_distance(flat[near], shape) - rad[near] - self.config.margin
-                ok[near[d < 0] // self.n_spheres] = False
-        if self._tree is not None:
-            near = np.nonzero(self._maybe_near(flat, rad))[0]
-            if len(near):
-                bound = float(self.radii.max() + self._obstacle_pad)
-                dist, _ = self._tree.query(flat[near], k=1, distance_upper_bound=bound)
-                ok[near[dist < rad[near] + self._obstacle_pad] // self.n_spheres] = False
-        if self.config.check_self:
-            ok &= self.self_clearance(frames, centres) > self.config.self_margin
-        return ok
+        return self.evaluate(q)[0]
 
-    def self_clearance(self, frames, centres):
-        """Smallest distance (m, N) between link_2 and link_5 capsules and between the hand's
-        spheres and the link_2 / link_3 capsules."""
+    def self_clearance(self, q):
+        """Smallest distance (m, N) between the link_2 and link_5 capsules and between the
+        hand's spheres and the link_2 / link_3 capsules, for joint vectors q (N, 6)."""
+        poses = self.fk.poses(q)
+        x, y, z = self._soa_centres(poses)
+        return self._self_clearance(poses, x, y, z)
+
+    def _self_clearance(self, poses, x, y, z):
         ends = {}
-        for key, (link, a, b, r) in self._self_capsules.items():
-            t = frames[link][:, :3, :]
-            ends[key] = (t @ a, t @ b, r)
+        for key, (i, ab, r) in self._capsule_soa.items():
+            rot, t = poses[i]
+            e = rot @ ab                                    # (n, 3, 2): both ends at once
+            ends[key] = (e[:, :, 0] + t, e[:, :, 1] + t, r)
         out = None
         for k1, k2 in self._self_pairs:
             p1, q1, r1 = ends[k1]
             p2, q2, r2 = ends[k2]
             d = segment_distance(p1, q1, p2, q2) - r1 - r2
             out = d if out is None else np.minimum(out, d)
-        # hand spheres vs link_2 / link_3: only configurations whose hand bounding sphere is near
-        hc = frames[WRIST_LINK][:, :3, :] @ self._hand_centre
-        for key in self._hand_vs:
-            p, q, r = ends[key]
-            coarse = point_segment_distance(hc, p, q) - self._hand_radius - r
-            near = np.nonzero(coarse < out)[0]
-            if len(near):
-                hand = centres[near][:, self._hand_spheres, :]
-                d = point_segment_distance(hand, p[near, None, :], q[near, None, :])
-                d = (d - self.radii[self._hand_spheres] - r).min(axis=1)
-                out[near] = np.minimum(out[near], d)
+        # the hand's spheres against the link_2 and link_3 capsules (n, 2, H), for the
+        # configurations whose hand bounding sphere comes within HAND_BROAD of a capsule (the
+        # others keep that bound, a lower bound on the true distance)
+        n = len(out)
+        p, q = np.empty((n, 2, 3)), np.empty((n, 2, 3))
+        for j, key in enumerate(self._hand_vs):
+            p[:, j], q[:, j] = ends[key][0], ends[key][1]
+        rot, t = poses[self._hand_link]
+        hc = (rot @ self._hand_centre[:3] + t)[:, None, :]
+        broad = (point_segment_distance(hc, p, q) - self._hand_vs_radii[:, 0]).min(axis=1)
+        broad -= self._hand_radius
+        near_mask = broad < self.HAND_BROAD
+        out = np.minimum(out, np.where(near_mask, np.inf, broad))
+        near = np.flatnonzero(near_mask)
+        if len(near) == 0:
+            return out
+        hs = self._hand_slice
+        if len(near) < n:
+            x, y, z, p, q = x[near], y[near], z[near], p[near], q[near]
+        d = _point_segment_distance_soa(x[:, None, hs], y[:, None, hs], z[:, None, hs], p, q)
+        d = (d - self._hand_radii - self._hand_vs_radii).min(axis=(1, 2))
+        out[near] = np.minimum(out[near], d)
         return out
 
     def is_valid(self, q):
         """True if the joint vector q (6,) is collision-free."""
-        return bool(self.valid_batch(np.asarray(q, dtype=float)[None, :])[0])
+        return bool(self.evaluate(np.asarray(q, dtype=float)[None, :])[0][0])
 
     def edge_configs(self, q0, q1, resolution=None):
         """Configurations on the straight joint-space segment q0 -> q1 (both ends included).
@@ -456,27 +672,129 @@ class ArmCollisionChecker:
         (sum over joints of lever arm x joint step, `lever_arms`), so every configuration in
         between lies within edge_step / 2 of a checked one."""
         q0, q1 = np.asarray(q0, float), np.asarray(q1, float)
-        if resolution is None and self.config.edge_step > 0:
-            n = max(1, int(math.ceil(float(self.lever_arms @ np.abs(q1 - q0))
-                                     / self.config.edge_step)))
-        else:
-            res = resolution or self.config.edge_resolution
-            n = max(1, int(math.ceil(np.max(np.abs(q1 - q0)) / res)))
+        n = self._edge_steps(q0, q1, resolution)
         s = np.linspace(0.0, 1.0, n + 1)[:, None]
         return q0 + s * (q1 - q0)
 
+    def _edge_steps(self, q0, q1, resolution):
+        dq = np.abs(q1 - q0)
+        if resolution is None and self.config.edge_step > 0:
+            return max(1, int(math.ceil(float(self.lever_arms @ dq) / self.config.edge_step)))
+        res = resolution or self.config.edge_resolution
+        return max(1, int(math.ceil(float(dq.max()) / res)))
+
     def edge_valid(self, q0, q1, resolution=None):
         """True if every configuration on q0 -> q1 (see edge_configs) is collision-free."""
-        configs = self.edge_configs(q0, q1, resolution)
-        if len(configs) > 16:          # a coarse pass first: most invalid edges fail it
-            coarse = np.zeros(len(configs), dtype=bool)
-            coarse[::8] = True
-            coarse[-1] = True
-            if not np.all(self.valid_batch(configs[coarse])):
-                return False
-            configs = configs[~coarse]
-        return bool(np.all(self.valid_batch(configs)))
+        return bool(self._edges(np.asarray(q0, float)[None], np.asarray(q1, float)[None],
+                                resolution, stop_early=True)[0])
 
     def path_valid(self, path, resolution=None):
-        """True if every edge of a (K, 6) waypoint path is collision-free."""
-        return all(self.edge_valid(a, b, resolution) for a, b in zip(path[:-1], path[1:]))
+        """True if every configuration of `edge_configs` on every edge of a (K, 6) waypoint path
+        is collision-free (see `edges_valid`)."""
+        path = np.asarray(path, dtype=float)
+        if len(path) < 2:
+            return True
+        return bool(self._edges(path[:-1], path[1:], resolution, stop_early=True).all())
+
+    def edges_valid(self, starts, ends, resolution=None):
+        """(M,) bool: which straight edges starts[i] -> ends[i] ((M, 6) or (6,) rad) are
+        collision-free at every configuration of `edge_configs`.
+
+        Same answers as checking them all. Up to DIRECT configurations in all are checked in one
+        call; more with fewer checks, in two batches (three with a probe of long edges when
+        several are given): first every
+        `COARSE`-th configuration of each edge (and its last) with its clearance in edge steps
+        (`evaluate` with motion); a configuration in between is then certified free without a
+        check when it is fewer steps from a checked neighbour than that one's clearance (no
+        sphere centre moves more than its `sphere_lever_arms` . |dq| along the edge, so every
+        slack shrinks by at most that); the others are checked next."""
+        starts, ends = np.atleast_2d(starts).astype(float), np.atleast_2d(ends).astype(float)
+        starts, ends = np.broadcast_arrays(starts, ends)
+        return self._edges(starts, ends, resolution, stop_early=False)
+
+    def _edges(self, starts, ends, resolution, stop_early):
+        k = self.COARSE
+        m = len(starts)
+        result = np.ones(m, dtype=bool)
+        if m == 0:
+            return result
+        steps = [self._edge_steps(q0, q1, resolution) for q0, q1 in zip(starts, ends)]
+        if m > 1:
+            # Many edges at once (path simplification): most long candidates collide; a probe of
+            # each long edge's middle configuration rules those out for one check each.
+            long = [e for e in range(m) if steps[e] >= 2 * k]
+            if long:
+                mid = np.array([starts[e] + (steps[e] // 2) / steps[e] * (ends[e] - starts[e])
+                                for e in long])
+                free = self.evaluate(mid)[0]
+                if stop_early and not free.all():
+                    result[:] = False
+                    return result
+                result[np.array(long)[~free]] = False
+        plans = []
+        for e, (q0, q1) in enumerate(zip(starts, ends)):
+            n = steps[e]
+            idx = np.arange(0, n + 1, k)
+            if idx[-1] != n:
+                idx = np.r_[idx, n]
+            plans.append((n, idx))
+        live = np.flatnonzero(result)
+        if len(live) == 0:
+            return result
+        if len(live) < m:
+            sub = self._edges_checked(starts[live], ends[live], [plans[e] for e in live],
+                                      stop_early)
+            result[live] = sub
+            return result
+        return self._edges_checked(starts, ends, plans, stop_early)
+
+    def _edges_checked(self, starts, ends, plans, stop_early):
+        """Stages 1 and 2 of edges_valid for edges with their (steps, coarse indices)."""
+        k = self.COARSE
+        m = len(starts)
+        result = np.ones(m, dtype=bool)
+        if sum(n + 1 for n, _ in plans) <= self.DIRECT:
+            # few configurations: one check of them all costs less than two calls
+            configs = [q0 + np.linspace(0.0, 1.0, n + 1)[:, None] * (q1 - q0)
+                       for (n, _), q0, q1 in zip(plans, starts, ends)]
+            ok = self.evaluate(np.concatenate(configs))[0]
+            if stop_early:
+                result[:] = ok.all()
+                return result
+            owner = np.concatenate([np.full(n + 1, e) for e, (n, _) in enumerate(plans)])
+            result[owner[~ok]] = False
+            return result
+        q_coarse = np.concatenate([q0 + (idx / n)[:, None] * (q1 - q0)
+                                   for (n, idx), q0, q1 in zip(plans, starts, ends)])
+        motion = np.concatenate([np.broadcast_to(np.abs(q1 - q0) / n, (len(idx), len(q0)))
+                                 for (n, idx), q0, q1 in zip(plans, starts, ends)])
+        ok, clear = self.evaluate(q_coarse, slack=True, motion=motion)
+        if stop_early and not ok.all():
+            result[:] = False
+            return result
+        fine, owner, start = [], [], 0
+        for e, ((n, idx), q0, q1) in enumerate(zip(plans, starts, ends)):
+            c = clear[start:start + len(idx)]
+            good = ok[start:start + len(idx)].all()
+            start += len(idx)
+            if not good:
+                result[e] = False
+                continue
+            if len(idx) == n + 1:
+                continue                             # every configuration was checked
+            j = np.arange(n + 1)
+            left = j // k
+            right = np.minimum(left + 1, len(idx) - 1)
+            certified = (c[left] > j - idx[left]) | (c[right] > idx[right] - j)
+            todo = np.flatnonzero(~certified)
+            if len(todo):
+                fine.append(q0 + (todo / n)[:, None] * (q1 - q0))
+                owner.append(np.full(len(todo), e))
+        if fine:
+            ok = self.evaluate(np.concatenate(fine))[0]
+            if stop_early:
+                result[:] = ok.all()
+            else:
+                bad = np.concatenate(owner)[~ok]
+                result[bad] = False
+        return result

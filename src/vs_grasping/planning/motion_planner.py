@@ -8,13 +8,15 @@ max(start, goal) + continuous_slack] (default slack pi/2), within the kinematics
 +/-2 pi: the arm never winds up a continuous joint by more than needed. The goal's continuous
 joints are first moved by whole turns to the turn nearest the start (same pose).
 
-Validity: `ArmCollisionChecker.is_valid` for states, and a custom OMPL MotionValidator that checks
-an edge in one vectorised call (configurations so close that no point of the arm moves more than
-the checker's `edge_step`, 2 cm, between them; see ArmCollisionChecker.edge_configs).
-After RRT-Connect: OMPL's PathSimplifier with bounded steps (reduce vertices, partial shortcuts,
-B-spline smoothing; every change is validated by the same motion validator), then a final check
-of every edge of the result and of the sampled timed trajectory; a path that fails it is
-rejected (never executed).
+Validity: a custom OMPL MotionValidator checks every edge with `ArmCollisionChecker.edge_valid`
+(configurations so close that no point of the arm moves more than the checker's `edge_step`, 2 cm,
+between them, both ends included; see ArmCollisionChecker.edge_configs and edges_valid). The
+start and the goal are checked before planning; RRT-Connect adds every other state through an
+edge check, so the OMPL state validity checker accepts every state (no check is done twice).
+After RRT-Connect, `simplify` shortens and smooths the path with batched edge checks (vertex
+reduction, partial shortcuts, corner cutting; see there), then every edge of the result and the
+sampled timed trajectory are checked; if that fails, the vertex-reduced path (all of its edges
+checked whole) is tried, then RRT-Connect runs again: a path that fails is never executed.
 
 Timing: the path is densified (<= `dense_step` rad per segment) and timed with a trapezoidal
 profile along its length so that no joint exceeds speed_scale x the Kinova limits (36 deg/s
@@ -98,12 +100,11 @@ def time_path(path, max_velocity, accel_time=0.5, dense_step=0.05):
     """JointTrajectory through the (K, n) waypoints, trapezoidal along the path, no joint above
     max_velocity (rad/s). Zero velocity at both ends."""
     path = np.asarray(path, float)
-    dense = [path[0]]
-    for a, b in zip(path[:-1], path[1:]):
-        n = max(1, int(math.ceil(np.max(np.abs(b - a)) / dense_step)))
-        for s in np.linspace(0, 1, n + 1)[1:]:
-            dense.append(a + s * (b - a))
-    dense = np.array(dense)
+    steps = np.maximum(1, np.ceil(np.max(np.abs(np.diff(path, axis=0)), axis=1, initial=0.0)
+                                  / dense_step).astype(int)) if len(path) > 1 else []
+    dense = np.concatenate([path[:1]] + [
+        a + np.linspace(0, 1, n + 1)[1:, None] * (b - a)
+        for a, b, n in zip(path[:-1], path[1:], steps)])
     if len(dense) < 2:
         return JointTrajectory([0.0, 0.5], [path[0], path[0]])
     vmax = np.asarray(max_velocity, float)
@@ -137,9 +138,10 @@ def time_path(path, max_velocity, accel_time=0.5, dense_step=0.05):
                                               np.sqrt(2 * acc * np.maximum(total - x, 0))))
     times = t_of(u)
     times = np.maximum.accumulate(times)
-    for i in range(1, len(times)):              # strictly increasing
-        if times[i] <= times[i - 1]:
-            times[i] = times[i - 1] + 1e-4
+    if np.any(np.diff(times) <= 0):
+        for i in range(1, len(times)):          # strictly increasing
+            if times[i] <= times[i - 1]:
+                times[i] = times[i - 1] + 1e-4
     # Velocity: dq/du (central differences) x du/dt.
     dq_du = np.zeros_like(dense)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -151,13 +153,41 @@ def time_path(path, max_velocity, accel_time=0.5, dense_step=0.05):
     traj = JointTrajectory(times, dense, vel)
     # The cubic Hermite pieces can peak above their end velocities at corners: sample them and
     # stretch time uniformly if any joint would exceed its limit.
-    peak = 0.0
-    for t in np.linspace(0.0, traj.duration, 8 * len(times)):
-        peak = max(peak, float(np.max(np.abs(traj.sample(t)[1]) / vmax)))
+    peak = float(np.max(np.abs(sample_trajectory(traj, np.linspace(0.0, traj.duration,
+                                                                     8 * len(times)))[1]) / vmax))
     if peak > 1.0:
         f = peak * 1.001
         traj = JointTrajectory(times * f, dense, vel / f)
     return traj
+
+
+def sample_trajectory(traj, times):
+    """Positions and velocities (M, J) of a JointTrajectory at the times (M,) s: the same cubic
+    Hermite pieces and end holds as JointTrajectory.sample, for many times at once."""
+    ts = np.asarray(times, dtype=float).reshape(-1)
+    t, q, v = traj.times, traj.positions, traj.velocities
+    if len(t) < 2:
+        pairs = [traj.sample(x) for x in ts]
+        return np.array([p for p, _ in pairs]), np.array([w for _, w in pairs])
+    i = np.clip(np.searchsorted(t, ts, side="right") - 1, 0, len(t) - 2)
+    h = (t[i + 1] - t[i])[:, None]
+    s = ((ts - t[i])[:, None] / h)
+    s2, s3 = s * s, s * s * s
+    pos = ((2 * s3 - 3 * s2 + 1) * q[i] + (s3 - 2 * s2 + s) * h * v[i]
+           + (-2 * s3 + 3 * s2) * q[i + 1] + (s3 - s2) * h * v[i + 1])
+    vel = (((6 * s2 - 6 * s) / h) * q[i] + (3 * s2 - 4 * s + 1) * v[i]
+           + ((-6 * s2 + 6 * s) / h) * q[i + 1] + (3 * s2 - 2 * s) * v[i + 1])
+    before, after = ts <= t[0], ts >= t[-1]
+    pos[before], pos[after] = q[0], q[-1]
+    vel[before] = np.where((ts[before] < t[0])[:, None], 0.0, v[0])
+    vel[after] = 0.0
+    return pos, vel
+
+
+def _dedupe(path, tol=1e-9):
+    """path without consecutive duplicate waypoints."""
+    keep = np.r_[True, np.max(np.abs(np.diff(path, axis=0)), axis=1) > tol]
+    return path[keep]
 
 
 class JointSpacePlanner:
@@ -173,6 +203,8 @@ class JointSpacePlanner:
         self.log = logger or logging.getLogger(__name__)
         self.kin = kinematics
         self.checker = checker
+        self._plans = 0
+        self.last_simplify_time = 0.0
         global _SEEDED
         ou.setLogLevel(ou.LogLevel.LOG_WARN)
         if not _SEEDED and hasattr(ou, "RNG"):
@@ -209,6 +241,7 @@ class JointSpacePlanner:
         cfg = self.config
         t_begin = time.perf_counter()
         checks0 = self.checker.n_checks
+        self._plans += 1
         q_start = np.asarray(q_start, float)
         q_goal = self.unwrap_goal(q_start, q_goal)
         n = len(q_start)
@@ -242,7 +275,10 @@ class JointSpacePlanner:
         checker = self.checker
 
         def state_valid(s):
-            return checker.is_valid(np.array([s[i] for i in range(n)]))
+            # RRT-Connect adds a state to a tree only through checkMotion, which checks both
+            # ends of the edge; start and goal were checked above. A separate state check would
+            # only repeat the edge check's end (one more call per extension).
+            return True
 
         class EdgeValidator(ob.MotionValidator):
             def checkMotion(self, s1, s2, *args):
@@ -276,25 +312,124 @@ class JointSpacePlanner:
                             t_plan)
             t0 = time.perf_counter()
             path_g = ss.getSolutionPath()
-            # Bounded simplification (OMPL's simplifySolution overruns its time budget with a
-            # Python motion validator): reduce vertices, shortcut, B-spline smoothing; every
-            # change is validated by the edge validator.
-            simplifier = og.PathSimplifier(si)
-            simplifier.reduceVertices(path_g, cfg.simplify_steps, 0, 0.33)
-            simplifier.partialShortcutPath(path_g, cfg.simplify_steps, 0, 0.33, 0.005)
-            simplifier.reduceVertices(path_g, cfg.simplify_steps, 0, 0.33)
-            simplifier.smoothBSpline(path_g, cfg.smooth_steps)
-            self.last_simplify_time = time.perf_counter() - t0
             path = np.array([[path_g.getState(k)[i] for i in range(n)]
                              for k in range(path_g.getStateCount())])
-            if checker.path_valid(path):
-                return self._finish(path, t_plan, t_begin, checks0,
+            path, fallback = self.simplify(path, np.random.default_rng([cfg.seed, self._plans,
+                                                                         attempt]))
+            self.last_simplify_time = time.perf_counter() - t0
+            # The simplified path, else the vertex-reduced one (fewer, straighter edges): the
+            # first whose every edge and timed trajectory pass the final checks is executed.
+            last = None
+            for k, cand in enumerate((path, fallback)[:1 if fallback is path else 2]):
+                if not checker.path_valid(cand):
+                    self.log.debug("candidate path %d failed the final edge check" % k)
+                    continue
+                last = self._finish(cand, t_plan, t_begin, checks0,
                                     "RRT-Connect path, %d waypoints after simplification"
-                                    % len(path))
-            self.log.warning("planned path failed the final edge check; replanning")
+                                    % len(cand))
+                if last.success:
+                    return last
+            self.log.warning("planned path failed the final %s check; replanning"
+                             % ("edge" if last is None else "trajectory"))
             ss.clear()
         return fail("no path passed the final collision check after %d attempts" % cfg.attempts,
                     t_plan)
+
+    # --- simplification -----------------------------------------------------------------------
+    def _edges_valid(self, starts, ends):
+        """(M,) bool: which edges are free (one batched call when the checker offers it)."""
+        starts, ends = np.broadcast_arrays(np.atleast_2d(starts), np.atleast_2d(ends))
+        batch = getattr(self.checker, "edges_valid", None)
+        if batch is not None:
+            return np.asarray(batch(starts, ends), dtype=bool)
+        return np.array([self.checker.edge_valid(a, b) for a, b in zip(starts, ends)], bool)
+
+    def simplify(self, path, rng):
+        """Shorten and smooth a collision-free (K, 6) path with batched edge checks. Returns
+        (path, fallback): `fallback` is the path after stage 1 only, every edge of which has
+        been checked whole; `path`'s new edges are checked, the pieces of old edges they leave
+        are not (the caller checks the whole result and falls back when it fails).
+        1. vertex reduction (greedy: the farthest vertex with a free edge, see _reduce_vertices);
+        2. `simplify_steps` partial shortcuts per round (random pairs of points on the path;
+           the best free, non-overlapping ones spliced in), 2 rounds, then 1. again;
+        3. `smooth_steps` corner-cutting passes (Chaikin: each corner replaced by the points at
+           1/4 of its two edges where the edge between them is free)."""
+        cfg = self.config
+        path = self._reduce_vertices(np.asarray(path, float))
+        fallback = path
+        if cfg.simplify_steps > 0 and len(path) > 2:
+            for _ in range(2):
+                path = self._partial_shortcuts(path, rng, cfg.simplify_steps)
+            path = self._reduce_vertices(path)
+        for _ in range(cfg.smooth_steps):
+            if len(path) <= 2:
+                break
+            path = self._cut_corners(path)
+        return path, fallback
+
+    def _reduce_vertices(self, path):
+        """Greedy vertex reduction: from the start, jump to the farthest vertex the straight
+        edge reaches freely (all candidates of a jump checked in one batch), and so on."""
+        k = len(path)
+        chain = [0]
+        while chain[-1] < k - 2:
+            i = chain[-1]
+            cand = np.arange(k - 1, i + 1, -1)
+            free = self._edges_valid(np.broadcast_to(path[i], (len(cand), path.shape[1])),
+                                     path[cand])
+            chain.append(int(cand[free][0]) if free.any() else i + 1)
+        if chain[-1] != k - 1:
+            chain.append(k - 1)
+        return path[chain]
+
+    def _partial_shortcuts(self, path, rng, tries):
+        seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+        cum = np.concatenate([[0.0], np.cumsum(seg)])
+        if cum[-1] <= 0:
+            return path
+
+        def point(u):
+            e = min(int(np.searchsorted(cum, u, side="right")) - 1, len(seg) - 1)
+            f = (u - cum[e]) / seg[e] if seg[e] > 0 else 0.0
+            return e, path[e] + f * (path[e + 1] - path[e])
+
+        cands = []
+        for _ in range(tries):
+            u1, u2 = np.sort(rng.uniform(0.0, cum[-1], 2))
+            (e1, p1), (e2, p2) = point(u1), point(u2)
+            if e1 == e2:
+                continue                      # same edge: nothing to cut
+            saving = (u2 - u1) - float(np.linalg.norm(p2 - p1))
+            if saving > 1e-6:
+                cands.append((saving, e1, p1, e2, p2))
+        if not cands:
+            return path
+        free = self._edges_valid(np.array([c[2] for c in cands]), np.array([c[4] for c in cands]))
+        taken = []
+        for c, ok in sorted(zip(cands, free), key=lambda x: -x[0][0]):
+            if ok and all(c[3] < t[1] or c[1] > t[3] for t in taken):
+                taken.append(c)
+        if not taken:
+            return path
+        out, e = [path[0]], 0
+        for _, e1, p1, e2, p2 in sorted(taken, key=lambda c: c[1]):
+            out.extend(path[e + 1:e1 + 1])
+            out.extend([p1, p2])
+            e = e2
+        out.extend(path[e + 1:])
+        return _dedupe(np.array(out))
+
+    def _cut_corners(self, path):
+        a, v, b = path[:-2], path[1:-1], path[2:]
+        c1, c2 = v + 0.25 * (a - v), v + 0.25 * (b - v)
+        free = self._edges_valid(c1, c2)
+        if not free.any():
+            return path
+        out = [path[0]]
+        for k in range(len(v)):
+            out.extend([c1[k], c2[k]] if free[k] else [v[k]])
+        out.append(path[-1])
+        return _dedupe(np.array(out))
 
     def _finish(self, path, t_plan, t_begin, checks0, message):
         cfg = self.config
@@ -302,8 +437,8 @@ class JointSpacePlanner:
                          cfg.dense_step)
         # The timed points lie on the checked path; the cubic pieces between them may cut corners
         # by a hair: check the trajectory sampled at 4 x the point density too.
-        samples = np.array([traj.sample(t)[0] for t in
-                            np.linspace(0.0, traj.duration, 4 * len(traj.times))])
+        samples = sample_trajectory(traj, np.linspace(0.0, traj.duration,
+                                                      4 * len(traj.times)))[0]
         if not np.all(self.checker.valid_batch(samples)):
             return PlanResult(PLANNING_FAILED, "timed trajectory left the checked path",
                               path=path, planning_time=t_plan)
