@@ -1,11 +1,11 @@
 """End to end on the Simulator class (no ROS master): head sweep -> OctoMap -> pregrasp choice ->
 RRT-Connect -> executed trajectory, with a box obstacle between the resting arm and the object.
 
-This is the issue's "rostest with the simulator" done on the Simulator directly: the bridge has
-no generic box spawn service, so the box is created through the simulator's PyBullet client.
+The same scenario through ROS (bridge services sim/spawn_box and sim/get_contacts, the
+octomap_builder and pregrasp_planner nodes) is test/planning_box.test; this one checks the cores
+directly, with the closest distances along the motion as well.
 """
 import numpy as np
-import pybullet
 import pytest
 
 from vs_grasping.mapping.octomap_core import OctomapConfig, OctomapCore
@@ -26,11 +26,9 @@ SWEEP = (-0.6, -0.3, 0.0, 0.3)         # rad, head pans of the sweep
 @pytest.fixture(scope="module")
 def scene(urdf):
     sim = Simulator(SimConfig(), urdf_xml=urdf)
-    c = sim.client
-    col = c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=BOX_HALF)
-    vis = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=BOX_HALF, rgbaColor=[0.2, 0.6, 0.2, 1])
-    box = c.createMultiBody(0, col, vis, BOX_CENTRE)
-    sim.bodies["box"] = box
+    pose = np.eye(4)
+    pose[:3, 3] = BOX_CENTRE
+    sim.spawn_box("box", BOX_HALF, pose, rgba=(0.2, 0.6, 0.2, 1.0))
     sim.spawn_object("water_bottle", 0.0, 0.10)
     sim.run(0.5)
     yield sim
@@ -101,6 +99,7 @@ def test_planned_pregrasp_motion_never_touches_box_or_table(scene, octomap, urdf
     traj = result.trajectory
     traj.check_velocity(kin.max_velocity)
     sim.set_head_pan(choice.head_pan)
+    sim.clear_contacts()
     sim.follow_trajectory(traj)
     steps = int((traj.duration + 1.5) / sim.config.time_step)
     min_table = min_box = 1.0
@@ -117,6 +116,7 @@ def test_planned_pregrasp_motion_never_touches_box_or_table(scene, octomap, urdf
             assert not sim.contacts("robot", "table"), "robot touched the table at %d" % i
             assert not sim.contacts("robot", "box"), "robot touched the box at %d" % i
     assert min_table > 0.0 and min_box > 0.0
+    assert sim.contact_record(["box", "table"]) == [], "the contact record saw a touch"
     # Arrived: the joints and the hand are where the plan put them.
     assert np.max(np.abs(sim.arm_positions() - traj.goal)) < 0.02
     hand = sim.hand_tool_pose()[:3, 3]
