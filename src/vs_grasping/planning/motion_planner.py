@@ -42,8 +42,8 @@ _SEEDED = False
 @dataclass
 class PlannerConfig:
     """timeout: s for RRT-Connect. range: RRT-Connect step, rad (0 = OMPL's default).
-    continuous_slack: rad (see module doc). simplify_steps: vertex-reduction / shortcut attempts.
-    smooth_steps: B-spline smoothing passes.
+    continuous_slack: rad (see module doc). simplify_steps: partial-shortcut candidates per
+    round (0 = vertex reduction only; see `simplify`). smooth_steps: corner-cutting passes.
     speed_scale: fraction of the
     joint speed limits. accel_time: s to reach full speed. dense_step: rad between timed points.
     attempts: RRT-Connect runs if the final check rejects a path. seed: OMPL RNG seed."""
