@@ -13,9 +13,12 @@ head_pan_offset: -0.15          # rad, head aimed this much right of the object 
 
 # --- final approach
 visual_feedback: true           # false = the reference's open-loop baseline (no servo: the hand goes to the grasp point through the believed kinematics)
+target_tracking: false          # true: servo on the localizer's live g (it masks the hand, gates outliers); false: on the g measured after aiming the head, before the arm moved into the view (set by the launch files' target_tracking arg)
 use_rotation: true              # servo the hand orientation to the chosen approach as well (6-DoF PBVS); false = translation only (reference eq. 5.2)
 stopping_distance: 0.005        # m, servo success when |h - g| is below (the reference: 1 cm; stopping 1 cm short leaves
                                 # a sphere at the fingertips, where it squeezes out: 5 mm keeps every benchmark object centred)
+align_distance: 0.08            # m, first servo goal this far before the grasp point on the approach line, then along it (0 = one straight run: with a miscalibrated arm it cuts the corner into the object)
+align_tolerance: 0.01           # m, |h - g| that ends that first stage
 servo_timeout: 20.0             # s per servo run, then SERVO_TIMEOUT (-> next candidate)
 
 # --- recoveries
@@ -31,6 +34,7 @@ lift_height: 0.06               # m, lift of the lift-and-lower verification (th
 lift_hold: 0.3                  # s held up before the fingers are checked
 empty_closure: 95.0             # finger closure 0..100: every finger at or beyond this = closed on nothing
 retreat: 0.10                   # m, retreat along the approach after releasing, before going to rest
+rest_clearance: 0.08            # m, hand raised straight up before the joint-space move to rest (clears the table and the object)
 resting_pose: resting           # named pose of config/arm_poses.yaml at the end
 
 # --- per-state timeouts, s (a state past its timeout ends the request with its failure code)

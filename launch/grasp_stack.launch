@@ -35,6 +35,7 @@
     <rosparam command="load" file="$(arg grasp_config)"/>
     <param name="visual_feedback" value="$(arg visual_feedback)"/>
     <param name="use_rotation" value="$(arg use_rotation)"/>
+    <param name="target_tracking" value="$(arg target_tracking)"/>
     <param name="stopping_distance" value="$(arg stopping_distance)"/>
     <param name="log_dir" value="$(arg log_dir)"/>
   </node>

@@ -41,6 +41,9 @@ class FakeRobot(GraspRobot):
         self.detections = []
         self.mapping = False
         self.offset = None
+        self.rest_ok = True
+        self.servo_goals = []
+        self.held = None
 
     @staticmethod
     def _next(queue):
@@ -105,8 +108,12 @@ class FakeRobot(GraspRobot):
     def set_servo_goal_offset(self, offset):
         self.offset = offset
 
+    def hold_target(self, point):
+        self.held = point
+
     def visual_servo(self, ctx, stopping_distance, timeout, desired_orientation, feedback):
         self.calls.append(("visual_servo", desired_orientation is not None))
+        self.servo_goals.append((np.array(self.offset), stopping_distance))
         kind = self._next(self.servo)
         if kind == "SLOW":                          # long enough for a preemption to arrive
             for _ in range(2000):
@@ -139,7 +146,7 @@ class FakeRobot(GraspRobot):
 
     def go_to_named_pose(self, name, ctx):
         self.calls.append(("go_to_named_pose", name))
-        return MotionOutcome(True, "")
+        return MotionOutcome(self.rest_ok, "" if self.rest_ok else "goal missed by 0.115 rad")
 
     def stop_arm(self):
         self.calls.append(("stop_arm",))
@@ -173,18 +180,34 @@ def test_happy_path_follows_algorithm_1(clock):
                       "OPEN_GRIPPER", "RETREAT", "GO_TO_RESTING", "succeeded"]
     assert ud["recoveries"] == []
     assert ud["final_error"] == pytest.approx(0.006)
-    assert ud["servo_time"] == pytest.approx(1.5)
     # the head swept every pan with the map on, and the map was off before the arm moved
     sweep = robot.calls[:robot.names().index("stop_mapping")]
     pans = [c[1] for c in sweep if c[0] == "turn_head"]
     assert pans == [round(p, 3) for p in GraspConfig().sweep_pans]
     assert robot.names().index("stop_mapping") < robot.names().index("move_to_pregrasp")
-    # servo goal = grasp point: g moved by the grasp pose's offset; the rotation is servoed
+    # servo goals: first on the approach line before the grasp point (the grasp pose's z is
+    # base z here), then the grasp point, g moved by the grasp pose's offset; rotation servoed
+    (first, tol1), (second, tol2) = robot.servo_goals
+    cfg = GraspConfig()
+    np.testing.assert_allclose(first, [0.03, 0.0, -cfg.align_distance], atol=1e-3)
+    np.testing.assert_allclose(second, [0.03, 0.0, 0.0], atol=1e-3)
+    assert (tol1, tol2) == (cfg.align_tolerance, cfg.stopping_distance)
     np.testing.assert_allclose(robot.offset, [0.03, 0.0, 0.0], atol=1e-3)
     assert ("visual_servo", True) in robot.calls
+    assert ud["servo_time"] == pytest.approx(3.0)
+    np.testing.assert_allclose(robot.held, G)       # tracking off: g from before the arm moved
     lifts = [c[1] for c in robot.calls if c[0] == "move_hand_relative"]
     assert lifts[0][2] == pytest.approx(0.06) and lifts[1][2] == pytest.approx(-0.06)
     assert robot.calls[-1] == ("go_to_named_pose", "resting")
+    assert lifts[-1][2] == pytest.approx(GraspConfig().rest_clearance)   # up before resting
+
+
+def test_a_verified_grasp_that_stops_short_of_rest_succeeds_and_says_so(clock):
+    robot = FakeRobot(clock)
+    robot.rest_ok = False
+    code, message, _, _ = run(robot, clock)
+    assert code == gs.SUCCESS
+    assert "stopped short of 'resting'" in message and "0.115 rad" in message
 
 
 def test_unknown_class_answers_at_once(clock):
@@ -233,7 +256,7 @@ def test_servo_at_a_kinematic_limit_backs_off_and_takes_the_next_candidate(clock
     assert len(ud["recoveries"]) == 1 and "KINEMATIC_LIMIT" in ud["recoveries"][0]
     back = [c[1] for c in robot.calls if c[0] == "move_hand_relative"][0]
     assert back[2] == pytest.approx(-GraspConfig().back_off)    # along -approach (z here)
-    assert ud["servo_time"] == pytest.approx(3.0)
+    assert ud["servo_time"] == pytest.approx(4.5)     # failed first stage + both of the retry
 
 
 def test_servo_limits_on_every_candidate_end_kinematic_limit(clock):
@@ -276,7 +299,7 @@ def test_empty_fingers_twice_is_grasp_failed(clock):
     robot = FakeRobot(clock, closures=((100.0, 100.0, 100.0),))
     code, message, ud, _ = run(robot, clock, max_regrasps=1)
     assert code == gs.GRASP_FAILED, message
-    assert robot.names().count("visual_servo") == 2
+    assert robot.names().count("visual_servo") == 4   # two stages, twice
 
 
 def test_object_dropped_in_the_lift_is_retried(clock):
@@ -297,6 +320,12 @@ def test_open_loop_baseline_goes_to_the_believed_grasp_point(clock):
     np.testing.assert_allclose(target, G + [0.03, 0.0, 0.0], atol=1e-3)
     assert ud["final_error"] == pytest.approx(0.081)            # camera-measured, reported
     assert ud["servo_time"] == 0.0
+
+
+def test_target_tracking_servos_on_the_live_g(clock):
+    robot = FakeRobot(clock)
+    code, _, _, _ = run(robot, clock, target_tracking=True)
+    assert code == gs.SUCCESS and robot.held is None
 
 
 def test_translation_only_servo_when_rotation_is_off(clock):

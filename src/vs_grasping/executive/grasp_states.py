@@ -72,7 +72,12 @@ class GraspConfig:
     head_pan_offset: float = -0.15        # rad, head aimed right of the object (wrist in view)
     visual_feedback: bool = True          # False: the reference's open-loop baseline
     use_rotation: bool = True             # servo the hand orientation too (6-DoF PBVS)
+    target_tracking: bool = False         # servo on the localizer's live g (it masks the hand);
+                                          # False: on the g measured before the arm moved
     stopping_distance: float = 0.005      # m, servo success threshold |h - g|
+    align_distance: float = 0.08          # m, first servo goal this far before the grasp point
+                                          # on the approach line (0 = one straight run)
+    align_tolerance: float = 0.01         # m, |h - g| that ends that first stage
     servo_timeout: float = 20.0           # s per servo run
     tag_timeout: float = 1.5              # s to see the wrist tags after a motion / re-aim
     reaim_offsets: Sequence[float] = (0.15, -0.15, 0.3)   # rad, pans tried around the hand
@@ -84,6 +89,7 @@ class GraspConfig:
     empty_closure: float = 95.0           # finger closure (0..100) reached by all fingers = empty
     back_off: float = 0.08                # m, retreat along the approach before a retry
     retreat: float = 0.10                 # m, retreat along the approach after releasing
+    rest_clearance: float = 0.08          # m, hand raised before the joint move to rest
     resting_pose: str = "resting"         # named arm pose at the end
     state_timeouts: dict = field(default_factory=lambda: {
         "SWEEP_HEAD": 30.0, "TURN_HEAD_TO_OBJECT": 15.0, "MOVE_TO_PREGRASP": 90.0,
@@ -123,6 +129,8 @@ class GraspConfig:
         check("head_pan_offset", abs(self.head_pan_offset) <= 1.0, "within +-1 rad")
         check("stopping_distance", 0.0 < self.stopping_distance <= 0.05, "in (0, 0.05] m")
         check("servo_timeout", 0.0 < self.servo_timeout <= 300.0, "in (0, 300] s")
+        check("align_distance", 0.0 <= self.align_distance <= 0.3, "in [0, 0.3] m")
+        check("align_tolerance", 0.0 < self.align_tolerance <= 0.05, "in (0, 0.05] m")
         check("tag_timeout", 0.0 < self.tag_timeout <= 30.0, "in (0, 30] s")
         check("max_candidates", 1 <= int(self.max_candidates) <= 20, "in [1, 20]")
         check("max_reaims", 0 <= int(self.max_reaims) <= 10, "in [0, 10]")
@@ -132,6 +140,7 @@ class GraspConfig:
         check("empty_closure", 50.0 <= self.empty_closure <= 100.0, "in [50, 100]")
         check("back_off", 0.0 <= self.back_off <= 0.3, "in [0, 0.3] m")
         check("retreat", 0.0 <= self.retreat <= 0.3, "in [0, 0.3] m")
+        check("rest_clearance", 0.0 <= self.rest_clearance <= 0.3, "in [0, 0.3] m")
         for k, v in self.state_timeouts.items():
             if not 0.0 < float(v) <= 600.0:
                 raise ValueError("state_timeouts.%s = %r: must be in (0, 600] s" % (k, v))
@@ -193,6 +202,7 @@ class GraspRobot:
     def wait_for_hand(self, ctx, timeout): raise NotImplementedError   # bool: tags seen
     def believed_hand_position(self): raise NotImplementedError        # base_link, m
     def set_servo_goal_offset(self, offset): raise NotImplementedError # base_link m or None
+    def hold_target(self, point): raise NotImplementedError      # base_link m, None = live g
     def visual_servo(self, ctx, stopping_distance, timeout, desired_orientation, feedback):
         raise NotImplementedError                                # -> ServoOutcome
     def measured_error(self): raise NotImplementedError          # m, last |h - g| or NaN
@@ -295,10 +305,13 @@ class TurnHeadToObject(GraspState):
                 self.fail(ud, GRASP_FAILED, "object no longer seen after the failed grasp")
                 return "not_detected"
             ctx.log.warning("object not re-measured at pan %+.2f rad; using the sweep's g", pan)
+            self.robot.hold_target(None if self.cfg.target_tracking else ud["target"])
             return "aimed"
         ud["target"] = obs.point
         ctx.log.info("g = (%.3f, %.3f, %.3f) m from %d detections at pan %+.2f rad",
                      *obs.point, obs.count, pan)
+        # tracking off: the servo uses this g, measured before the arm moved into the view
+        self.robot.hold_target(None if self.cfg.target_tracking else obs.point)
         return "aimed"
 
 
@@ -369,20 +382,32 @@ class CheckTags(GraspState):
 
 
 class VisualServo(GraspState):
-    """PBVS to the grasp point: g moved by the half-depth along the approach."""
+    """PBVS to the grasp point (the object centred between the fingers), in two stages: first
+    to `align_distance` before it on the approach line (within `align_tolerance`), then along
+    the line. With a miscalibrated arm the pregrasp is off to the side of where it was planned;
+    a single straight servo run would cut the corner and sweep the open fingers into the object.
+    """
     name = "VISUAL_SERVO"
     outcomes = ("reached", "marker_lost", "next_candidate", "servo_timeout", "kinematic_limit")
 
     def execute(self, ud, ctx):
         grasp = np.asarray(ud["grasp_pose"])
-        self.robot.set_servo_goal_offset(grasp[:3, 3] - np.asarray(ud["target"]))
         orientation = grasp[:3, :3] if self.cfg.use_rotation else None
+        stages = [(grasp[:3, 3], self.cfg.stopping_distance)]
+        if self.cfg.align_distance > 0.0:
+            stages.insert(0, (grasp[:3, 3] - self.cfg.align_distance * grasp[:3, 2],
+                              self.cfg.align_tolerance))
 
         def feedback(error):
             ud["servo_error"] = error
-        out = self.robot.visual_servo(ctx, self.cfg.stopping_distance, self.cfg.servo_timeout,
-                                      orientation, feedback)
-        ud["servo_time"] = ud["servo_time"] + out.duration
+        for goal, tolerance in stages:
+            self.robot.set_servo_goal_offset(goal - np.asarray(ud["target"]))
+            out = self.robot.visual_servo(ctx, tolerance, self.cfg.servo_timeout, orientation,
+                                          feedback)
+            ud["servo_time"] = ud["servo_time"] + out.duration
+            if out.code != SERVO_SUCCESS:
+                break
+        self.robot.set_servo_goal_offset(grasp[:3, 3] - np.asarray(ud["target"]))
         ud["servo_error"] = float("nan")
         if math.isfinite(out.final_error):
             ud["final_error"] = out.final_error
@@ -496,13 +521,19 @@ class GoToResting(GraspState):
     name, outcomes = "GO_TO_RESTING", ("done",)
 
     def execute(self, ud, ctx):
+        # up first: a joint-space path to the resting pose from near the table top can sweep
+        # the hand through the table or the object
+        up = self.robot.move_hand_relative(np.array([0.0, 0.0, self.cfg.rest_clearance]), ctx)
+        if not up.success:
+            ctx.log.warning("raising the hand before resting failed: %s", up.message)
         out = self.robot.go_to_named_pose(self.cfg.resting_pose, ctx)
-        if not out.success:
-            self.fail(ud, ABORTED, "going to '%s': %s" % (self.cfg.resting_pose, out.message))
-            return "aborted"
-        self.fail(ud, SUCCESS, "grasped and verified the %s%s" % (
+        note = ""
+        if not out.success:      # the object was grasped and verified: report it, and why
+            note = "; the arm stopped short of '%s': %s" % (self.cfg.resting_pose, out.message)
+            ctx.log.warning("grasp done but not at rest: %s", out.message)
+        self.fail(ud, SUCCESS, "grasped and verified the %s%s%s" % (
             ud["object_class"], " after %d recoveries" % len(ud["recoveries"])
-            if ud["recoveries"] else ""))
+            if ud["recoveries"] else "", note))
         return "done"
 
 

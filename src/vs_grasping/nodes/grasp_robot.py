@@ -3,7 +3,9 @@
 Wiring only; the decisions are in vs_grasping.executive.grasp_states. Relative names:
   object_localizer/target_class (String, out), object_localizer/detection (ObjectDetection, in),
   object_localizer/target_point (PointStamped, camera frame, in) -> ~servo_target (out: g moved
-  by the half-depth along the approach, the servo's goal; servo.launch's target_topic),
+  to the grasp point, the servo's goal; servo.launch's target_topic); with target tracking off
+  the g measured before the arm moved is held instead (the localizer's own lock happens when
+  the hand is already near and may see the fingers), published at 15 Hz,
   octomap_builder/clear, octomap_builder/enable (services), head/pan_command (Float64, out),
   /joint_states, marker_tracker/status + marker_tracker/hand_pose (in),
   pregrasp_planner/plan_and_execute and visual_servo (actions), arm/joint_velocity_command
@@ -75,6 +77,8 @@ class RosGraspRobot(GraspRobot):
         self.last_target_cam = None         # g, camera frame (last received)
         self.last_hand_cam = None           # h, camera frame (last OK)
         self.servo_status = None
+        self.held_target = None             # base_link, m: g held for the servo (tracking off)
+        rospy.Timer(rospy.Duration(1.0 / 15.0), self._publish_held)
         rospy.Subscriber("object_localizer/detection", ObjectDetection, self._on_detection,
                          queue_size=10)
         rospy.Subscriber("object_localizer/target_point", PointStamped, self._on_target,
@@ -101,11 +105,12 @@ class RosGraspRobot(GraspRobot):
             self.detections.append((rospy.get_time(), p))
 
     def _on_target(self, msg):
+        """Live g from the localizer -> the servo goal (unless a held g is in force)."""
         g = np.array([msg.point.x, msg.point.y, msg.point.z])
         with self.lock:
             self.last_target_cam = g
-            offset = self.offset
-        if offset is None:
+            offset, held = self.offset, self.held_target
+        if offset is None or held is not None:
             return
         try:
             r = self._transform(msg.header.frame_id, BASE, msg.header.stamp)[:3, :3]
@@ -113,6 +118,22 @@ class RosGraspRobot(GraspRobot):
             return
         out = PointStamped(header=msg.header)
         out.point.x, out.point.y, out.point.z = (g + r @ offset).tolist()
+        self.servo_target_pub.publish(out)
+
+    def _publish_held(self, _event):
+        """Held g (base_link, measured before the arm moved) -> the servo goal in the camera
+        frame through the head's model: exact while the head stays where g was measured."""
+        with self.lock:
+            offset, held = self.offset, self.held_target
+        if offset is None or held is None:
+            return
+        try:
+            t = self._transform(CAMERA, BASE)
+        except tf2_ros.TransformException:
+            return
+        out = PointStamped()
+        out.header.stamp, out.header.frame_id = rospy.Time.now(), CAMERA
+        out.point.x, out.point.y, out.point.z = (t[:3, :3] @ (held + offset) + t[:3, 3]).tolist()
         self.servo_target_pub.publish(out)
 
     def _on_hand(self, msg):
@@ -138,12 +159,14 @@ class RosGraspRobot(GraspRobot):
             self.object_class = object_class
             self.detections = []
             self.offset = None
+            self.held_target = None
         self.class_pub.publish(String(object_class))
 
     def stop_localizer(self):
         with self.lock:
             self.object_class = ""
             self.offset = None
+            self.held_target = None
         self.class_pub.publish(String(""))
 
     def start_mapping(self):
@@ -213,6 +236,10 @@ class RosGraspRobot(GraspRobot):
     def believed_hand_position(self):
         return self._transform(BASE, HAND, timeout=1.0)[:3, 3]
 
+    def hold_target(self, point):
+        with self.lock:
+            self.held_target = None if point is None else np.asarray(point, float)
+
     def set_servo_goal_offset(self, offset):
         with self.lock:
             self.offset = None if offset is None else np.asarray(offset, float)
@@ -236,14 +263,18 @@ class RosGraspRobot(GraspRobot):
 
     def measured_error(self):
         with self.lock:
-            h, g, offset = self.last_hand_cam, self.last_target_cam, self.offset
+            h, g, offset, held = (self.last_hand_cam, self.last_target_cam, self.offset,
+                                  self.held_target)
+        try:
+            t = self._transform(CAMERA, BASE)
+        except tf2_ros.TransformException:
+            return math.nan
+        if held is not None:
+            g = t[:3, :3] @ held + t[:3, 3]
         if h is None or g is None:
             return math.nan
         if offset is not None:
-            try:
-                g = g + self._transform(CAMERA, BASE)[:3, :3] @ offset
-            except tf2_ros.TransformException:
-                return math.nan
+            g = g + t[:3, :3] @ offset
         return float(np.linalg.norm(h - g))
 
     def move_hand_to(self, position, ctx):
