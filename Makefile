@@ -57,7 +57,8 @@ build: setup
 	  > $(STAMPS)/catkin_make.log 2>&1 || { tail -n 60 $(STAMPS)/catkin_make.log; echo "catkin_make failed (full log: $(STAMPS)/catkin_make.log)"; exit 1; }
 	@echo "== built ($(WS))"
 
-# The main job: the simulated robot, headless, through a scripted motion; saves a head image.
+# The main job: the simulated robot, headless, grasps a bottle through /grasp_object; prints the
+# result and the episode plot's path (launch/demo.launch).
 demo: build
 	@mkdir -p $(OUT) && rm -f $(OUT)/demo_result.json
 	@$(IN_ENV) export ROS_MASTER_URI=http://localhost:$(DEMO_PORT) && \

@@ -1,16 +1,24 @@
 <!--
-  make demo: the simulated robot, headless, through a scripted motion (named poses, fingers,
-  head sweep); saves the head camera's image to out_dir and exits.
-  Starts: sim.launch (pybullet_bridge, robot_state_publisher) and demo_motion.
-  Usage: roslaunch vs_grasping demo.launch out_dir:=/tmp/demo
+  make demo: the simulated robot and the whole grasp stack, headless (sim_grasp.launch with the
+  one-bottle scene config/scenarios/demo.yaml), and demo_grasp, which calls /grasp_object once,
+  prints the result and the episode plot's path, writes out_dir/demo_result.json and ends the
+  launch (exit status 0 on SUCCESS).
+  Usage: roslaunch vs_grasping demo.launch out_dir:=/tmp/demo [object_class:=bottle] [gui:=true]
+  (the older scripted motion without the stack: rosrun vs_grasping demo_motion)
 -->
 <launch>
-  <arg name="out_dir" default="/tmp/vs_grasping_demo" doc="where the head camera image is written"/>
+  <arg name="out_dir" default="/tmp/vs_grasping_demo" doc="where demo_result.json and the episode log/plot are written"/>
   <arg name="gui" default="false" doc="open the PyBullet window"/>
-  <include file="$(find vs_grasping)/launch/sim.launch">
+  <arg name="object_class" default="bottle" doc="class to grasp"/>
+  <arg name="scenario" default="$(find vs_grasping)/config/scenarios/demo.yaml" doc="scene placed at start"/>
+  <include file="$(find vs_grasping)/launch/sim_grasp.launch">
     <arg name="gui" value="$(arg gui)"/>
+    <arg name="scenario" value="$(arg scenario)"/>
+    <arg name="log_dir" value="$(arg out_dir)/episodes"/>
+    <arg name="output" value="log"/>
   </include>
-  <node name="demo_motion" pkg="vs_grasping" type="demo_motion" output="screen" required="true">
+  <node name="demo_grasp" pkg="vs_grasping" type="demo_grasp" output="screen" required="true">
     <param name="out_dir" value="$(arg out_dir)"/>
+    <param name="object_class" value="$(arg object_class)"/>
   </node>
 </launch>

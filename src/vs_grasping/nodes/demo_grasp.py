@@ -1,0 +1,38 @@
+"""demo_grasp: the client of `make demo`: one grasp through /grasp_object, result to a file.
+
+Waits for the stack, asks it to grasp an object of ~object_class, prints the reply and the
+episode plot's path, writes ~out_dir/demo_result.json (the reply's fields), and exits 0 on
+SUCCESS, 1 otherwise (so the launch, and make, fail visibly).
+Parameters: ~out_dir (str), ~object_class (str, default bottle), ~timeout (s of wall time).
+"""
+import json
+import os
+import shutil
+
+import rospy
+
+from vs_grasping.srv import GraspObject
+
+
+def main():
+    rospy.init_node("demo_grasp")
+    out_dir = os.path.expanduser(rospy.get_param("~out_dir", "/tmp/vs_grasping_demo"))
+    object_class = rospy.get_param("~object_class", "bottle")
+    os.makedirs(out_dir, exist_ok=True)
+    rospy.wait_for_service("grasp_object", timeout=float(rospy.get_param("~timeout", 300.0)))
+    rospy.sleep(2.0)                      # the scene loader places the object meanwhile
+    rospy.loginfo("demo_grasp: grasping a %s", object_class)
+    reply = rospy.ServiceProxy("grasp_object", GraspObject)(object_class=object_class)
+    result = {k: getattr(reply, k) for k in reply.__slots__}
+    result["recovery_log"] = list(result["recovery_log"])
+    for key, name in (("log", "demo_episode.csv"), ("plot", "demo_episode.png")):
+        if result[key] and os.path.exists(result[key]):
+            shutil.copy(result[key], os.path.join(out_dir, name))
+            result[key] = os.path.join(out_dir, name)
+    with open(os.path.join(out_dir, "demo_result.json"), "w") as f:
+        json.dump(result, f, indent=1)
+    print("== grasp %s: %s (%s), final error %.4f m, %.1f s sim, %d recoveries\n== plot: %s"
+          % (object_class, reply.code_name, reply.message, reply.final_error, reply.duration,
+             reply.recoveries, result["plot"] or "(none)"), flush=True)
+    rospy.signal_shutdown("done")
+    raise SystemExit(0 if reply.success else 1)
