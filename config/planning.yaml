@@ -50,8 +50,8 @@ planner:
   timeout: 2.0                 # s, RRT-Connect
   range: 1.0                   # rad, RRT-Connect step (longest tree edge)
   continuous_slack: 1.5708     # rad, continuous joints bounded to [min(start, goal) - s, max + s]
-  simplify_steps: 10           # vertex-reduction and shortcut attempts (OMPL PathSimplifier)
-  smooth_steps: 2              # B-spline smoothing passes
+  simplify_steps: 10           # partial-shortcut candidates per round after vertex reduction (0 = vertex reduction only)
+  smooth_steps: 2              # corner-cutting passes over the simplified path
   speed_scale: 0.95            # fraction of the Kinova joint speed limits (36 / 48 deg/s)
   accel_time: 0.5              # s, to reach full speed along the path
   dense_step: 0.05             # rad, between timed trajectory points
