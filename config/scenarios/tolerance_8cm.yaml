@@ -17,7 +17,7 @@ trial_timeout: 900          # s wall
 arm_mount_error: "0 -0.08 0 0 0 0"  # m, rad: believed arm mount 8 cm to the right (base_link -y)
 camera_mount_error: "0 0 0 0 0 0"   # m, rad
 target_tracking: false
-stopping_distance: 0.01     # m
+stopping_distance: 0.005    # m, the stack default (reference: 1 cm)
 yaw: 0.0                    # rad
 groups:
   - name: open_loop         # no visual feedback: the final approach trusts the (wrong) model
