@@ -149,3 +149,23 @@ def test_excluded_candidates_are_not_chosen_again(selector):
         tried.append(choice.candidate.approach)
     assert choice.rejections["excluded"] >= 2
     assert len({tuple(np.round(t, 6)) for t in tried}) == 3
+
+
+def test_centre_height_from_the_map_ignores_the_table_and_other_objects():
+    from vs_grasping.planning.pregrasp import centre_height_from_map
+    table, res = 0.74, 0.015
+    xs = np.arange(0.40, 0.80, res)
+    tx, ty = np.meshgrid(xs, np.arange(-0.30, 0.10, res))
+    table_layer = np.c_[tx.ravel(), ty.ravel(), np.full(tx.size, table - res / 2)]
+    # a 12 cm mug at (0.60, -0.10): its voxel centres up to the top layer
+    zs = np.arange(table + res / 2, table + 0.12, res)
+    mug = np.array([[0.60 + dx, -0.10 + dy, z] for z in zs for dx in (-0.03, 0.0, 0.03)
+                    for dy in (-0.03, 0.0, 0.03)])
+    tall = np.array([[0.45, 0.0, z] for z in np.arange(table + res / 2, table + 0.30, res)])
+    occ = np.vstack([table_layer, mug, tall])
+    top = zs.max() + res / 2
+    h = centre_height_from_map(occ, (0.60, -0.10), 0.06, table, res)
+    assert h == pytest.approx(0.5 * (table + top))
+    assert abs(h - (table + 0.06)) < res                 # within a voxel of the true middle
+    assert centre_height_from_map(table_layer, (0.60, -0.10), 0.06, table, res) is None
+    assert centre_height_from_map(np.zeros((0, 3)), (0.60, -0.10), 0.06, table, res) is None

@@ -32,7 +32,7 @@ from vs_grasping.planning.collision import ArmCollisionChecker
 from vs_grasping.planning.kinematics import ArmKinematics
 from vs_grasping.planning.motion_planner import JointSpacePlanner
 from vs_grasping.planning.params import load_params
-from vs_grasping.planning.pregrasp import PregraspSelector
+from vs_grasping.planning.pregrasp import PregraspSelector, centre_height_from_map
 from vs_grasping.sim.camera import CameraIntrinsics
 from vs_grasping.sim.poses import load_named_poses
 from vs_grasping.srv import OctomapGet, PlanPregrasp, PlanPregraspResponse
@@ -129,6 +129,13 @@ class PregraspPlannerNode:
             return fail(PlanningStatus.NO_MAP, reply.status.message)
         occ = np.array([[q.x, q.y, q.z] for q in reply.occupied]).reshape(-1, 3)
         centre = self.selector.object_centre(g, half_depth)
+        table = self.params.pregrasp.table_height
+        height = centre_height_from_map(occ, centre, half_depth + 0.02, table, reply.resolution)
+        if height is not None and abs(height - g[2]) > 0.005:
+            rospy.loginfo("pregrasp_planner: object centre height %.3f m from the map (g at "
+                          "%.3f m)", height, g[2])
+            g[2] = height
+            centre = self.selector.object_centre(g, half_depth)
         if len(occ):
             occ = occ[np.linalg.norm(occ - centre, axis=1) >= radius]
         self.checker.set_obstacles(occ, reply.resolution)

@@ -191,6 +191,24 @@ class HeadModel:
         return float(np.clip(math.atan2(d[1], d[0]) + offset, self.lower, self.upper))
 
 
+def centre_height_from_map(occupied, centre_xy, radius, table_height, resolution):
+    """The object's centre height (m, base_link) from the mapped voxels above the table within
+    `radius` (m) of its centre's xy: half-way between the table top and the top of the highest
+    voxel. None when the map has no such voxel. The detector's box centre sits above the
+    object's middle when the camera looks down on it (the box includes the top face), so this is
+    the better height for the grasp; the map saw the object's top during the sweep."""
+    occ = np.asarray(occupied, float).reshape(-1, 3)
+    if not len(occ):
+        return None
+    near = np.linalg.norm(occ[:, :2] - np.asarray(centre_xy, float)[:2], axis=1) <= radius
+    above = occ[:, 2] > table_height + 1.5 * resolution      # not the table top's own layer
+    pts = occ[near & above]
+    if not len(pts):
+        return None
+    top = float(pts[:, 2].max()) + resolution / 2
+    return 0.5 * (table_height + top)
+
+
 class FingerSweep:
     """Points of the fingers (corners of their URDF collision boxes) in the hand_tool frame at
     several closures, from the URDF's finger chains (m)."""
