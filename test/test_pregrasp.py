@@ -163,7 +163,7 @@ def test_centre_height_from_the_map_ignores_the_table_and_other_objects():
                     for dy in (-0.03, 0.0, 0.03)])
     tall = np.array([[0.45, 0.0, z] for z in np.arange(table + res / 2, table + 0.30, res)])
     occ = np.vstack([table_layer, mug, tall])
-    top = zs.max() + res / 2
+    top = zs.max() - res / 2
     h = centre_height_from_map(occ, (0.60, -0.10), 0.06, table, res)
     assert h == pytest.approx(0.5 * (table + top))
     assert abs(h - (table + 0.06)) < res                 # within a voxel of the true middle

@@ -193,8 +193,8 @@ class HeadModel:
 
 def centre_height_from_map(occupied, centre_xy, radius, table_height, resolution):
     """The object's centre height (m, base_link) from the mapped voxels above the table within
-    `radius` (m) of its centre's xy: half-way between the table top and the top of the highest
-    voxel. None when the map has no such voxel. The detector's box centre sits above the
+    `radius` (m) of its centre's xy: half-way between the table top and the lower face of the
+    highest voxel. None when the map has no such voxel. The detector's box centre sits above the
     object's middle when the camera looks down on it (the box includes the top face), so this is
     the better height for the grasp; the map saw the object's top during the sweep."""
     occ = np.asarray(occupied, float).reshape(-1, 3)
@@ -205,7 +205,10 @@ def centre_height_from_map(occupied, centre_xy, radius, table_height, resolution
     pts = occ[near & above]
     if not len(pts):
         return None
-    top = float(pts[:, 2].max()) + resolution / 2
+    # the highest voxel's lower face: the surface lies inside that voxel, and a low estimate
+    # keeps a raised grasp (for table clearance) below the real rim, where the fingers would
+    # squeeze a short cup out
+    top = float(pts[:, 2].max()) - resolution / 2
     return 0.5 * (table_height + top)
 
 
