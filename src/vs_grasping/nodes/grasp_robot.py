@@ -43,6 +43,7 @@ CAMERA = "camera_rgb_optical_frame"
 HAND = "hand_tool"
 HEAD_JOINT = "head_pan_joint"
 POLL = 0.02            # s, wait slice while polling an action or a topic
+TARGET_SETTLE = 0.2    # s, a changed servo goal reaches servo_node (3 target periods at 15 Hz)
 
 
 class RosGraspRobot(GraspRobot):
@@ -245,6 +246,10 @@ class RosGraspRobot(GraspRobot):
             self.offset = None if offset is None else np.asarray(offset, float)
 
     def visual_servo(self, ctx, stopping_distance, timeout, desired_orientation, feedback):
+        # the goal point may just have changed (two-stage approach): let servo_node receive the
+        # new target before the run starts, or it would judge the stage by the old one
+        self._publish_held(None)
+        ctx.sleep(TARGET_SETTLE)
         goal = VisualServoGoal(stopping_distance=stopping_distance, timeout=timeout)
         if desired_orientation is not None:
             r_cam_base = self._transform(CAMERA, BASE, timeout=1.0)[:3, :3]
