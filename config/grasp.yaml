@@ -31,6 +31,7 @@ back_off: 0.08                  # m, hand retreat along the approach before a re
 
 # --- grasp and verification
 lift_height: 0.06               # m, lift of the lift-and-lower verification (the benchmark's success needs > 0.02)
+lower_gap: 0.01                 # m, the object is put back this much above where it stood (it may have slipped a little in the fingers)
 lift_hold: 0.3                  # s held up before the fingers are checked
 empty_closure: 95.0             # finger closure 0..100: every finger at or beyond this = closed on nothing
 retreat: 0.10                   # m, retreat along the approach after releasing, before going to rest

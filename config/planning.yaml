@@ -61,4 +61,5 @@ planner:
 execution:
   goal_tolerance: 0.0175       # rad, max |q - q_goal| at the end (trajectory action)
   arrival_tolerance: 0.03      # rad, max |q - q_pregrasp| from /joint_states after execution
+  approach_retract: 0.06       # m, the path goes to this far behind the pregrasp along the approach, then straight in (the map near the target is left out, so a free path could sweep the open fingers into the object); 0 = straight to the pregrasp
   ready_seed: true             # seed IK with the 'ready' pose of config/arm_poses.yaml

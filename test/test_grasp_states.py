@@ -197,7 +197,9 @@ def test_happy_path_follows_algorithm_1(clock):
     assert ud["servo_time"] == pytest.approx(3.0)
     np.testing.assert_allclose(robot.held, G)       # tracking off: g from before the arm moved
     lifts = [c[1] for c in robot.calls if c[0] == "move_hand_relative"]
-    assert lifts[0][2] == pytest.approx(0.06) and lifts[1][2] == pytest.approx(-0.06)
+    cfg = GraspConfig()
+    assert lifts[0][2] == pytest.approx(cfg.lift_height)
+    assert lifts[1][2] == pytest.approx(-(cfg.lift_height - cfg.lower_gap))
     assert robot.calls[-1] == ("go_to_named_pose", "resting")
     assert lifts[-1][2] == pytest.approx(GraspConfig().rest_clearance)   # up before resting
 

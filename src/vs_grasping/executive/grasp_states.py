@@ -85,6 +85,7 @@ class GraspConfig:
     max_reaims: int = 3                   # head re-aims per request
     max_regrasps: int = 1                 # retries after a grasp that was not verified
     lift_height: float = 0.06             # m, lift of the verification
+    lower_gap: float = 0.01               # m, put back this much above where it stood
     lift_hold: float = 0.3                # s held up before checking and lowering
     empty_closure: float = 95.0           # finger closure (0..100) reached by all fingers = empty
     back_off: float = 0.08                # m, retreat along the approach before a retry
@@ -137,6 +138,7 @@ class GraspConfig:
         check("max_regrasps", 0 <= int(self.max_regrasps) <= 5, "in [0, 5]")
         check("lift_height", 0.02 < self.lift_height <= 0.2, "in (0.02, 0.2] m")
         check("lift_hold", 0.0 <= self.lift_hold <= 10.0, "in [0, 10] s")
+        check("lower_gap", 0.0 <= self.lower_gap < self.lift_height, "in [0, lift_height) m")
         check("empty_closure", 50.0 <= self.empty_closure <= 100.0, "in [50, 100]")
         check("back_off", 0.0 <= self.back_off <= 0.3, "in [0, 0.3] m")
         check("retreat", 0.0 <= self.retreat <= 0.3, "in [0, 0.3] m")
@@ -474,13 +476,15 @@ class LiftAndLower(GraspState):
         ctx.sleep(self.cfg.lift_hold)
         check = self.robot.set_fingers(100.0, ctx)            # re-squeeze: reports the closure
         held = check.success and not _empty(check.positions, self.cfg.empty_closure)
-        down = self.robot.move_hand_relative(np.array([0.0, 0.0, -self.cfg.lift_height]), ctx)
+        # put it back down, stopping lower_gap above where it stood: an object that slipped a
+        # little in the fingers touches the table first, and pushing on would only jam the arm
+        down = self.robot.move_hand_relative(
+            np.array([0.0, 0.0, -(self.cfg.lift_height - self.cfg.lower_gap)]), ctx)
         if not held:
             return _regrasp_or_fail(self, ud, ctx, "object dropped during the lift (%s)"
                                     % _fmt(check.positions))
-        if not down.success:
-            self.fail(ud, ABORTED, "lower: %s" % down.message)
-            return "aborted"
+        if not down.success:     # verified already; releasing from a little higher is fine
+            ctx.log.warning("lowering stopped short: %s", down.message)
         return "verified"
 
 

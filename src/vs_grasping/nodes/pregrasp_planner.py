@@ -162,12 +162,28 @@ class PregraspPlannerNode:
             return fail(PlanningStatus.EXECUTION_FAILED, str(e))
         if len(occ) and not self.checker.is_valid(q0):
             occ = self._clear_around_arm(q0, occ, reply.resolution)
-        plan = self.planner.plan(q0, choice.q_pregrasp)
+        # the map near the target is left out: plan to a point behind the pregrasp and go the
+        # last centimetres straight along the approach, so the open fingers never sweep sideways
+        # into the object
+        retract = self.params.execution.approach_retract
+        q_goal, approach = choice.q_pregrasp, None
+        if retract > 0.0:
+            behind = choice.pregrasp_pose.copy()
+            behind[:3, 3] -= retract * behind[:3, 2]
+            res = self.kin.ik(behind, seed=choice.q_pregrasp)
+            if res.success and self.checker.is_valid(res.q) and \
+                    np.max(np.abs(res.q - choice.q_pregrasp)) < 0.5:
+                q_goal, approach = res.q, retract * behind[:3, 2]
+            else:
+                rospy.logwarn("pregrasp_planner: no free configuration %.2f m behind the "
+                              "pregrasp; planning straight to it", retract)
+        plan = self.planner.plan(q0, q_goal)
         out["planning_time"] = plan.planning_time
         if not plan.success:
             return fail(PlanningStatus.PLANNING_FAILED, plan.message)
         out["trajectory_duration"] = plan.trajectory.duration
-        out["q_pregrasp"] = list(plan.trajectory.goal)
+        out["q_pregrasp"] = list(plan.trajectory.goal) if approach is None else \
+            list(choice.q_pregrasp)
         if not req.execute:
             out["message"] = "%s; planned %s (%.2f s), not executed" % (
                 choice.message, plan.message, plan.trajectory.duration)
@@ -188,6 +204,16 @@ class PregraspPlannerNode:
             err = float(np.max(np.abs(self.arm.joint_positions() - plan.trajectory.goal)))
         except RuntimeError:
             err = float("inf")
+        if outcome.success and approach is not None:
+            outcome = self.arm.move_eef_relative(*approach, preempted=preempted)
+            if preempted():
+                return fail(PlanningStatus.PREEMPTED, "preempted while moving; the arm was "
+                            "stopped")
+            try:
+                d = self.arm.joint_positions() - choice.q_pregrasp
+                err = float(np.max(np.abs((d + np.pi) % (2 * np.pi) - np.pi)))
+            except RuntimeError:
+                err = float("inf")
         out["final_error"] = err
         if not outcome.success:
             return fail(PlanningStatus.EXECUTION_FAILED, "trajectory action: %s" % outcome.message)

@@ -33,10 +33,13 @@ class ExecutionParams:
     goal_tolerance: float = 0.0175
     arrival_tolerance: float = 0.03
     ready_seed: bool = True
+    approach_retract: float = 0.06     # m: plan to this far behind the pregrasp, then straight in
 
     def validate(self):
         if not 0.0 < self.goal_tolerance <= 0.2 or not 0.0 < self.arrival_tolerance <= 0.3:
             raise ValueError("execution tolerances must be in (0, 0.2] / (0, 0.3] rad")
+        if not 0.0 <= self.approach_retract <= 0.2:
+            raise ValueError("execution/approach_retract must be in [0, 0.2] m")
         return self
 
 
