@@ -30,7 +30,7 @@ pregrasp:
   yaw_offsets: [0.0, 0.2, -0.2, 0.4, -0.4, 0.6, -0.6, 0.8, -0.8]   # rad, candidate yaw about the object
   pitch_offsets: [0.0, 0.2, -0.2, 0.4, 0.6, 0.97]         # rad, candidate wrist pitch offsets (0.6 + 0.97 = top-down for low objects)
   roll_offsets: [0.0, 3.14159265, 0.35, -0.35, 3.49159265, 2.79159265, 0.7, -0.7]  # rad, wrist roll
-  flip_deviation: 1            # deviation units of a wrist flipped by pi (thumb on the other side): tried after the unflipped hand
+  flip_deviation: 2            # deviation units of a wrist flipped by pi (thumb on the other side): tried after the unflipped hand
   limit_margin: 0.1            # rad, IK solutions this far inside the joint limits
   ik_time_budget: 0.01         # s per IK call
   head_pan_offset: -0.15       # rad, head turned this much right of the object (wrist in view)

@@ -22,7 +22,8 @@ SPEED = 0.3          # fraction of the joint speed limits
 @pytest.fixture(scope="module")
 def world(urdf):
     sim = Simulator(SimConfig(), urdf_xml=urdf)
-    selector = PregraspSelector(urdf, CameraIntrinsics(), PregraspConfig(),
+    # IK restarts bounded by count, not time: the same choice however busy the machine is
+    selector = PregraspSelector(urdf, CameraIntrinsics(), PregraspConfig(ik_time_budget=1.0),
                                 seeds=[load_named_poses()["ready"]])
     yield sim, selector
     sim.close()

@@ -78,7 +78,7 @@ class PregraspConfig:
     yaw_step: float = 0.2               # rad per deviation unit
     pitch_step: float = 0.2             # rad per deviation unit
     roll_step: float = 0.35             # rad per deviation unit
-    flip_deviation: int = 1             # deviation units of a wrist flipped by pi (thumb on the
+    flip_deviation: int = 2             # deviation units of a wrist flipped by pi (thumb on the
                                         # other side): tried after the unflipped hand at equal
                                         # offsets, as the thumb closes first and can push a wide,
                                         # light object out of the hand
