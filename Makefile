@@ -12,10 +12,12 @@ VENV := $(ROOT)/.venv
 WS := $(ROOT)/.ws
 BUILD := $(ROOT)/build
 # catkin_make resets the devel space to <ws>/devel unless told otherwise: always pass both.
+# parallel jobs of catkin_make: compiling, and rostests (each starts a simulator; more than the
+# cores makes the sims crawl past their wall-clock time limits)
+JOBS ?= 2
 CATKIN_MAKE := catkin_make -j$(JOBS) --build $(BUILD)/catkin -DCATKIN_DEVEL_PREFIX=$(BUILD)/devel
 STAMPS := $(ROOT)/.build
 OUT ?= $(ROOT)/out
-JOBS ?= 2
 PY := $(VENV)/bin/python3
 APT_PACKAGES := $(shell grep -v '^\s*\#' $(ROOT)/apt-packages.txt)
 # Run a command inside the built environment (venv first on PATH, catkin workspace sourced).
