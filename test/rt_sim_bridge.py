@@ -65,9 +65,16 @@ class TestSimBridge(unittest.TestCase):
             r.stop()
         self.assertAlmostEqual(rec["clock"].step(), 1.0 / 240.0, delta=1e-5)   # every physics step
         filled, duplicated, total = rec["joints"].bins(0.01)        # 100 Hz
-        self.assertEqual(duplicated, 0)
-        # A loaded CI machine can make this subscriber miss some; a 50 or 75 Hz publisher still fails.
-        self.assertGreater(filled, 0.8 * total, "joint states in %d of %d 10 ms bins" % (filled, total))
+        self.assertEqual(duplicated, 0)                              # not faster
+        # A loaded CI machine (another rostest's simulator beside this one) can make this
+        # subscriber miss messages, so the period is judged on the gaps between consecutive
+        # messages (at most one period plus a 1/240 s physics step; a drop makes a longer gap):
+        # they average 10 ms at 100 Hz, 12.5 ms at 75 Hz, and there are none at 50 Hz.
+        gaps = np.diff(rec["joints"].stamps)
+        consecutive = gaps[gaps < 0.01 + 1.0 / 240.0 + 1e-6]
+        self.assertGreater(len(consecutive), 0.5 * len(gaps))
+        self.assertAlmostEqual(float(np.mean(consecutive)), 0.01, delta=0.0015)
+        self.assertGreater(filled, 0.5 * total, "joint states in %d of %d 10 ms bins" % (filled, total))
         rec.update({name: StampRecorder(topic, t) for name, topic, t in (
             ("rgb", "camera/rgb/image_raw", Image), ("depth", "camera/depth_registered/image_raw", Image),
             ("info", "camera/rgb/camera_info", CameraInfo))})
