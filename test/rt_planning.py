@@ -14,7 +14,7 @@ from visualization_msgs.msg import MarkerArray
 
 import actionlib
 from vs_grasping.msg import PlanAndExecutePregraspAction, PlanAndExecutePregraspGoal, PlanningStatus
-from vs_grasping.sim.objects import OBJECTS
+from vs_grasping.sim.objects import visible_surface_point
 from vs_grasping.srv import (GetGroundTruth, OctomapClear, OctomapGet, OctomapSave, PlanPregrasp,
                              SpawnObject)
 
@@ -60,13 +60,10 @@ class TestPlanning(unittest.TestCase):
     def target(self):
         gt = rospy.ServiceProxy("sim/get_ground_truth", GetGroundTruth)(names=["water_bottle"])
         p, cam = gt.object_poses[0].position, gt.camera_pose.position
-        spec = OBJECTS["water_bottle"]
-        d = np.array([p.x - cam.x, p.y - cam.y])
-        d /= np.linalg.norm(d)
         t = PointStamped()
         t.header.frame_id = "base_link"
-        t.point.x, t.point.y = p.x - d[0] * spec.width / 2, p.y - d[1] * spec.width / 2
-        t.point.z = p.z + spec.height / 2
+        t.point.x, t.point.y, t.point.z = visible_surface_point(
+            "water_bottle", (p.x, p.y), (cam.x, cam.y), table_height=p.z)
         return t
 
     def test_2_plan_and_execute_pregrasp(self):

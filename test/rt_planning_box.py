@@ -17,7 +17,7 @@ from geometry_msgs.msg import Point, PointStamped, Pose, Quaternion
 from std_msgs.msg import Float64
 
 from vs_grasping.msg import PlanningStatus, SimStatus
-from vs_grasping.sim.objects import OBJECTS
+from vs_grasping.sim.objects import visible_surface_point
 from vs_grasping.srv import (GetContacts, GetGroundTruth, OctomapClear, OctomapGet, PlanPregrasp,
                              SpawnBox, SpawnObject)
 
@@ -94,13 +94,10 @@ class TestPlanningBox(unittest.TestCase):
         gt = rospy.ServiceProxy("sim/get_ground_truth", GetGroundTruth)(names=["water_bottle"])
         self.assertEqual(gt.status.code, SimStatus.SUCCESS, gt.status.message)
         p, cam = gt.object_poses[0].position, gt.camera_pose.position
-        spec = OBJECTS["water_bottle"]
-        d = np.array([p.x - cam.x, p.y - cam.y])
-        d /= np.linalg.norm(d)
         t = PointStamped()
         t.header.frame_id = "base_link"
-        t.point.x, t.point.y = p.x - d[0] * spec.width / 2, p.y - d[1] * spec.width / 2
-        t.point.z = p.z + spec.height / 2
+        t.point.x, t.point.y, t.point.z = visible_surface_point(
+            "water_bottle", (p.x, p.y), (cam.x, cam.y), table_height=p.z)
         return t
 
     def test_3_pregrasp_motion_never_touches_box_or_table(self):

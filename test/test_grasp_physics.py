@@ -9,7 +9,7 @@ import pytest
 
 from vs_grasping.planning.pregrasp import PregraspConfig, PregraspSelector
 from vs_grasping.sim.camera import CameraIntrinsics
-from vs_grasping.sim.objects import OBJECTS, TableSpec
+from vs_grasping.sim.objects import OBJECTS, TableSpec, visible_surface_point
 from vs_grasping.sim.poses import load_named_poses
 from vs_grasping.sim.simulator import SimConfig, Simulator
 from vs_grasping.sim.trajectory import JointTrajectory
@@ -38,10 +38,8 @@ def move(sim, kin, q_goal):
 def grasp_and_lift(sim, selector, object_id, gx, gy):
     """(object rise in m, finger closures, choice message)."""
     spec, kin = OBJECTS[object_id], selector.kin
-    centre = np.array(sim.grid_to_base(gx, gy))[:2]
-    sight = centre - selector.head.pan_axis_xy
-    sight /= np.linalg.norm(sight)
-    g = np.array([*(centre - sight * spec.width / 2), TableSpec().height + spec.height / 2])
+    g = visible_surface_point(object_id, sim.grid_to_base(gx, gy)[:2], selector.head.pan_axis_xy,
+                              TableSpec().height)
     choice = selector.select(g, half_depth=spec.width / 2)
     assert choice.success, "%s at %s: %s" % (object_id, (gx, gy), choice.message)
     sim.reset(arm_positions=choice.q_pregrasp, remove_objects=True)

@@ -7,6 +7,8 @@ has its own colours so a detector can tell them apart; class names follow COCO.
 from dataclasses import dataclass, field
 from typing import List, Tuple
 
+import numpy as np
+
 
 @dataclass(frozen=True)
 class Part:
@@ -69,6 +71,19 @@ OBJECTS = {
         ]),
 }
 """Benchmark objects by id (DESIGN.md: water_bottle, tall_mug, coffee_cup, espresso_cup, orange)."""
+
+
+def visible_surface_point(object_id, centre_xy, viewer_xy, table_height):
+    """Ground truth stand-in for the perception's object point (for tests and scoring only): the
+    point of the object's near side seen from viewer_xy, at the object's centre height.
+
+    centre_xy: the object's vertical axis (m, base_link x y); viewer_xy: the camera or the head's
+    pan axis (m); table_height: the table top the object stands on (m). Returns (3,) in m."""
+    spec = OBJECTS[object_id]
+    centre = np.asarray(centre_xy, float)[:2]
+    sight = centre - np.asarray(viewer_xy, float)[:2]
+    sight /= np.linalg.norm(sight)
+    return np.array([*(centre - sight * spec.width / 2), table_height + spec.height / 2])
 
 
 @dataclass(frozen=True)
