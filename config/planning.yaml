@@ -39,6 +39,8 @@ pregrasp:
   max_grasp_depth: 0.03        # m, the object's near side at most this far behind hand_tool (finger bases 4.5 cm behind it): wide objects are grasped less deep
   table_clearance: 0.005       # m, lowest finger point (open to half closed) above the table top; low objects' grasps are raised to keep it
   top_margin: 0.01             # m, such a raised grasp stays this far below the object's top
+  lift_step: 0.004             # m of that raise per deviation unit: a grasp closing above a round object's centre squeezes it out (0 = raising is free)
+  lift_check: 0.06            # m, the verification lift straight up from the grasp must be reachable (grasp.yaml lift_height)
   half_depth:                  # m, default object half depth along the approach, per class
     bottle: 0.0325
     cup: 0.04

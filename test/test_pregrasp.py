@@ -1,5 +1,6 @@
 """Pregrasp choice (no ROS master): reference rule, 5 objects x 9 grid positions, NO_PREGRASP."""
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -8,7 +9,7 @@ from vs_grasping.planning.collision import ArmCollisionChecker
 from vs_grasping.planning.pregrasp import (NO_PREGRASP, SUCCESS, HeadModel, PregraspConfig,
                                            PregraspSelector, hand_pose)
 from vs_grasping.sim.camera import CameraIntrinsics
-from vs_grasping.sim.objects import OBJECTS, TableSpec
+from vs_grasping.sim.objects import OBJECTS, TableSpec, visible_surface_point
 from vs_grasping.sim.poses import load_named_poses
 from vs_grasping.sim.simulator import SimConfig
 
@@ -32,11 +33,9 @@ def selector(urdf):
 
 def object_point(selector, object_id, gx, gy):
     """Ground truth stand-in for the perception: the visible surface point at centre height."""
-    spec, go = OBJECTS[object_id], SimConfig().grid_origin
-    centre = np.array([go[0] + gy, go[1] + gx])
-    cam = selector.head.camera_pose(0.0)[:2, 3]
-    d = (centre - cam) / np.linalg.norm(centre - cam)
-    return np.array([*(centre - d * spec.width / 2), TableSpec().height + spec.height / 2])
+    go = SimConfig().grid_origin
+    return visible_surface_point(object_id, (go[0] + gy, go[1] + gx),
+                                 selector.head.camera_pose(0.0)[:2, 3], TableSpec().height)
 
 
 def test_hand_pose_axes():
@@ -100,6 +99,35 @@ def test_all_45_benchmark_placements_get_a_visible_reachable_pregrasp(selector):
             rules[choice.rule] = rules.get(choice.rule, 0) + 1
     print("pregrasp rules over 45 placements:", rules)
     assert sum(rules.values()) == 45
+
+
+def raise_above_centre(selector, choice, object_id, gx, gy):
+    """How far (m) the chosen grasp was raised above the object's centre height, measured at the
+    point the approach would reach without the raise."""
+    spec, go = OBJECTS[object_id], SimConfig().grid_origin
+    centre_z = TableSpec().height + spec.height / 2
+    back = max(0.0, spec.width / 2 - selector.config.max_grasp_depth)
+    return choice.grasp_pose[2, 3] - (centre_z - back * choice.grasp_pose[2, 2])
+
+
+def test_a_round_object_is_grasped_at_its_centre_height_not_raised_over_it(selector):
+    # the orange is low: most hands must be raised to keep the fingers off the table, which
+    # closes them above its centre; the lift cost prefers a hand turned to clear the table
+    spec = OBJECTS["orange"]
+    raised_without_cost = []
+    for gx, gy in GRID:
+        g = object_point(selector, "orange", gx, gy)
+        choice = selector.select(g, half_depth=spec.width / 2)
+        assert choice.success, choice.message
+        assert raise_above_centre(selector, choice, "orange", gx, gy) <= 0.005, choice.message
+        free = selector.config
+        try:
+            selector.config = replace(free, lift_step=0.0)
+            plain = selector.select(g, half_depth=spec.width / 2)
+        finally:
+            selector.config = free
+        raised_without_cost.append(raise_above_centre(selector, plain, "orange", gx, gy))
+    assert max(raised_without_cost) > 0.01      # the cost, not luck, keeps the grasp centred
 
 
 def test_no_pregrasp_with_reason_when_out_of_reach(selector):

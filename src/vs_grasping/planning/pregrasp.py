@@ -29,8 +29,8 @@ Candidates are evaluated by increasing deviation; the first
 deviation level with a qualifying candidate wins, and within it the best score (tag facing
 cosine + 0.5 x normalised joint-limit clearance). A candidate qualifies when
   (a) IK reaches the pregrasp and the final grasp (and `path_checks` points between them, each
-      reached from the previous one within `max_joint_step`) within `limit_margin` of the joint
-      limits,
+      reached from the previous one within `max_joint_step`) and the verification lift
+      `lift_check` straight up from the grasp, within `limit_margin` of the joint limits,
   (b) at least one wrist tag faces the camera (cos of the angle between its z axis and the
       direction to the camera >= min_tag_cos) and projects inside the image with `fov_margin`
       px to spare, with the head aimed as the pipeline aims it (`head_pan_for`), and the object
@@ -44,13 +44,17 @@ cosine + 0.5 x normalised joint-limit clearance). A candidate qualifies when
       the table turns a three-finger grasp into an unstable two-finger one (what squeezes an
       orange out of the hand). For low objects the pregrasp and grasp are raised until the
       fingers clear the table, up to `top_margin` below the object's top (2 g_z - table).
+      Such a raise adds round(raise / lift_step) to the candidate's deviation: fingers closing
+      above the centre squeeze a round object out of the hand (in the contact physics an orange
+      grasped 12 mm high slipped out under 5 mm of hand error, one raised 0-3 mm did not), so a
+      hand turned to clear the table without raising wins over a raised one.
 Head aim: pan = atan2 of the object point seen from the pan axis + head_pan_offset (default
 -0.15 rad: the head turns slightly to the right of the object, towards the arm that comes from
 the robot's right, so the wrist stays in view), clipped to the pan limits.
 """
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Optional, Sequence
 
 import numpy as np
@@ -96,6 +100,9 @@ class PregraspConfig:
     table_clearance: float = 0.005      # m, lowest finger point above the table top
     top_margin: float = 0.01            # m, a grasp raised for table clearance stays this far
                                         # below the object's top
+    lift_step: float = 0.004            # m of that raise per deviation unit (0: raising is free)
+    lift_check: float = 0.06            # m, straight lift above the grasp that must be reachable
+                                        # (grasp.yaml's lift_height)
     finger_max_closure: float = 1.51    # rad, proximal finger joint at closure 100
     finger_tip_ratio: float = 0.4       # tip joint angle / proximal angle (underactuated tip)
     seed: int = 0                       # IK restart seed (deterministic)
@@ -115,6 +122,10 @@ class PregraspConfig:
             raise ValueError("min_tag_cos must be in [-1, 1)")
         if not 0.0 <= self.table_clearance <= 0.05:
             raise ValueError("table_clearance must be in [0, 0.05] m")
+        if not 0.0 <= self.lift_check <= 0.3:
+            raise ValueError("lift_check must be in [0, 0.3] m")
+        if not 0.0 <= self.lift_step <= 0.1:
+            raise ValueError("lift_step must be in [0, 0.1] m (0: no cost)")
         if not (self.yaw_offsets and self.pitch_offsets and self.roll_offsets):
             raise ValueError("yaw/pitch/roll offsets must not be empty")
         return self
@@ -356,6 +367,16 @@ class PregraspSelector:
                 return None, "grasp_branch_jump"
             q = step.q
             path.append(q)
+        # the verification lift goes straight up from the grasp: a grasp it cannot leave would
+        # hold the object at the table
+        q_up = q
+        for s in (0.5, 1.0):
+            pose = grasp_pose.copy()
+            pose[2, 3] += s * cfg.lift_check
+            step = self._ik(pose, q_up, restarts=0)
+            if not step.success or np.max(np.abs(step.q - q_up)) > cfg.max_joint_step:
+                return None, "ik_lift"
+            q_up = step.q
         return (q_pre, q, path), ""
 
     def object_centre(self, object_point, half_depth):
@@ -365,6 +386,38 @@ class PregraspSelector:
         sight = g[:2] - self.head.pan_axis_xy
         sight /= max(np.linalg.norm(sight), 1e-9)
         return g + half_depth * np.r_[sight, 0.0]
+
+    def _placed_candidates(self, g, centre, half_depth, top, excluded, rejections):
+        """[(candidate, pregrasp pose, grasp pose)] of the candidates not excluded and not
+        stopped by the table, sorted by deviation including the table-clearance lift (cheap:
+        no IK). Counts the others in rejections."""
+        cfg = self.config
+        placed = []
+        for cand in self.candidates(g):
+            if any(np.allclose(cand.approach, e, atol=1e-6) for e in excluded):
+                rejections["excluded"] = rejections.get("excluded", 0) + 1
+                continue
+            pre = hand_pose(g, cand.yaw, cand.pitch, cand.roll)
+            a = pre[:3, 2]
+            grasp = pre.copy()
+            pre[:3, 3] = centre - (half_depth + cfg.standoff) * a
+            # wide objects: their near side must stay in front of the finger bases
+            grasp[:3, 3] = centre - max(0.0, half_depth - cfg.max_grasp_depth) * a
+            # low objects: raise the grasp until the fingers clear the table, as long as the
+            # hand still closes below the object's top (height from g: the centre height)
+            lift = max(0.0, cfg.table_height + cfg.table_clearance
+                       - min(self.fingers.lowest(pre), self.fingers.lowest(grasp)))
+            if grasp[2, 3] + lift > top - cfg.top_margin:
+                rejections["fingers_hit_table"] = rejections.get("fingers_hit_table", 0) + 1
+                continue
+            pre[2, 3] += lift
+            grasp[2, 3] += lift
+            if cfg.lift_step > 0.0:
+                # a raised grasp closes above the centre: a round object is squeezed out of it
+                cand = replace(cand, deviation=cand.deviation + round(lift / cfg.lift_step))
+            placed.append((cand, pre, grasp))
+        placed.sort(key=lambda item: item[0].deviation)     # stable: offsets' order kept
+        return placed
 
     # --- choice ----------------------------------------------------------------------------------
     def select(self, object_point, half_depth=0.03, head_pan=None, exclude=()):
@@ -384,30 +437,13 @@ class PregraspSelector:
         evaluated = 0
         level, level_best = None, None
         excluded = [np.asarray(e, float) for e in exclude]
-        for cand in self.candidates(g):
-            if any(np.allclose(cand.approach, e, atol=1e-6) for e in excluded):
-                rejections["excluded"] = rejections.get("excluded", 0) + 1
-                continue
+        for cand, pre, grasp in self._placed_candidates(g, centre, half_depth, top, excluded,
+                                                        rejections):
             if level is not None and cand.deviation != level:
                 if level_best is not None:
                     break
             level = cand.deviation
             evaluated += 1
-            pre = hand_pose(g, cand.yaw, cand.pitch, cand.roll)
-            a = pre[:3, 2]
-            grasp = pre.copy()
-            pre[:3, 3] = centre - (half_depth + cfg.standoff) * a
-            # wide objects: their near side must stay in front of the finger bases
-            grasp[:3, 3] = centre - max(0.0, half_depth - cfg.max_grasp_depth) * a
-            # low objects: raise the grasp until the fingers clear the table, as long as the
-            # hand still closes below the object's top (height from g: the centre height)
-            lift = max(0.0, cfg.table_height + cfg.table_clearance
-                       - min(self.fingers.lowest(pre), self.fingers.lowest(grasp)))
-            if grasp[2, 3] + lift > top - cfg.top_margin:
-                rejections["fingers_hit_table"] = rejections.get("fingers_hit_table", 0) + 1
-                continue
-            pre[2, 3] += lift
-            grasp[2, 3] += lift
             reach, why = self._reach(pre, grasp)
             if reach is None:
                 rejections[why] = rejections.get(why, 0) + 1
@@ -441,8 +477,8 @@ class PregraspSelector:
         choice = level_best[1]
         choice.evaluated, choice.rejections = evaluated, rejections
         c = choice.candidate
-        choice.message = ("%s: yaw %+.2f pitch %.2f roll %+.2f rad, tag %d (cos %.2f), head pan "
-                          "%+.2f rad, %d candidates tried" % (choice.rule, c.yaw, c.pitch, c.roll,
-                                                             choice.tag, choice.tag_cos, pan,
-                                                             evaluated))
+        choice.message = ("%s: yaw %+.2f pitch %.2f roll %+.2f rad (deviation %d), tag %d (cos "
+                          "%.2f), head pan %+.2f rad, %d candidates tried"
+                          % (choice.rule, c.yaw, c.pitch, c.roll, c.deviation, choice.tag,
+                             choice.tag_cos, pan, evaluated))
         return choice
