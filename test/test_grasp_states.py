@@ -30,8 +30,11 @@ class FakeRobot(GraspRobot):
     """Scriptable robot: each list is consumed one entry per call (the last entry repeats)."""
 
     def __init__(self, clock, seen_at=(0.2, -0.3), hand_visible=(True,), servo=("SUCCESS",),
-                 closures=((60.0, 55.0, 55.0),), plan=("ok",), classes=("bottle", "cup")):
+                 closures=((60.0, 55.0, 55.0),), plan=("ok",), classes=("bottle", "cup"),
+                 moves=("ok",)):
         self.clock, self.classes = clock, classes
+        self.moves = list(moves)                  # "ok" or "fail" per move_hand_relative
+        self.hand = G - [0.08, 0.0, 0.0]          # believed hand position (m)
         self.seen_at = list(seen_at)              # pans (rad) where the object is detected
         self.hand_visible, self.servo, self.closures = list(hand_visible), list(servo), \
             list(closures)
@@ -103,7 +106,7 @@ class FakeRobot(GraspRobot):
         return self._next(self.hand_visible)
 
     def believed_hand_position(self):
-        return G - [0.08, 0.0, 0.0]
+        return self.hand.copy()
 
     def set_servo_goal_offset(self, offset):
         self.offset = offset
@@ -132,10 +135,14 @@ class FakeRobot(GraspRobot):
 
     def move_hand_to(self, position, ctx):
         self.calls.append(("move_hand_to", tuple(np.round(position, 3))))
+        self.hand = np.array(position, float)
         return MotionOutcome(True, "")
 
     def move_hand_relative(self, offset, ctx):
         self.calls.append(("move_hand_relative", tuple(np.round(offset, 3))))
+        if self._next(self.moves) != "ok":
+            return MotionOutcome(False, "no IK 83% along the move")
+        self.hand = self.hand + offset
         return MotionOutcome(True, "")
 
     def set_fingers(self, closure, ctx):
@@ -311,6 +318,23 @@ def test_object_dropped_in_the_lift_is_retried(clock):
     code, message, ud, states = run(robot, clock)
     assert code == gs.SUCCESS, message
     assert states.count("LIFT_AND_LOWER") == 2 and "dropped" in ud["recoveries"][0]
+
+
+def test_a_lift_stopped_by_the_arm_is_halved_and_lowered_by_what_it_rose(clock):
+    robot = FakeRobot(clock, moves=("fail", "ok"))
+    code, message, ud, states = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    cfg = GraspConfig()
+    lifts = [c[1][2] for c in robot.calls if c[0] == "move_hand_relative"]
+    assert lifts[:3] == pytest.approx([cfg.lift_height, cfg.lift_height / 2,
+                                       -(cfg.lift_height / 2 - cfg.lower_gap)])
+
+
+def test_a_lift_that_cannot_start_aborts_with_the_reason(clock):
+    robot = FakeRobot(clock, moves=("fail",))
+    code, message, ud, states = run(robot, clock)
+    assert code == gs.ABORTED and "lift: no IK" in message, message
+    assert states[-2:] == ["LIFT_AND_LOWER", "aborted"]
 
 
 def test_open_loop_baseline_goes_to_the_believed_grasp_point(clock):

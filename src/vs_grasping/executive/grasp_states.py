@@ -469,8 +469,16 @@ class LiftAndLower(GraspState):
     name, outcomes = "LIFT_AND_LOWER", ("verified", "empty", "grasp_failed")
 
     def execute(self, ud, ctx):
-        up = self.robot.move_hand_relative(np.array([0.0, 0.0, self.cfg.lift_height]), ctx)
-        if not up.success:
+        start_z = self.robot.believed_hand_position()[2]
+        for height in (self.cfg.lift_height, self.cfg.lift_height / 2):
+            # half the lift still tells a held object from an empty hand; a straight line up
+            # can end at a joint limit where the grasp was chosen close to one
+            up = self.robot.move_hand_relative(np.array([0.0, 0.0, height]), ctx)
+            if up.success:
+                break
+            ctx.log.warning("lift of %.0f mm failed: %s", 1000 * height, up.message)
+        raised = self.robot.believed_hand_position()[2] - start_z
+        if not up.success and raised < self.cfg.lift_height / 4:
             self.fail(ud, ABORTED, "lift: %s" % up.message)
             return "aborted"
         ctx.sleep(self.cfg.lift_hold)
@@ -478,8 +486,9 @@ class LiftAndLower(GraspState):
         held = check.success and not _empty(check.positions, self.cfg.empty_closure)
         # put it back down, stopping lower_gap above where it stood: an object that slipped a
         # little in the fingers touches the table first, and pushing on would only jam the arm
+        raised = self.robot.believed_hand_position()[2] - start_z
         down = self.robot.move_hand_relative(
-            np.array([0.0, 0.0, -(self.cfg.lift_height - self.cfg.lower_gap)]), ctx)
+            np.array([0.0, 0.0, -max(0.0, raised - self.cfg.lower_gap)]), ctx)
         if not held:
             return _regrasp_or_fail(self, ud, ctx, "object dropped during the lift (%s)"
                                     % _fmt(check.positions))
