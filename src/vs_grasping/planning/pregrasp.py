@@ -61,6 +61,7 @@ import numpy as np
 
 from vs_grasping.planning.collision import WRIST_LINK, fixed_transform
 from vs_grasping.planning.kinematics import ArmKinematics
+from vs_grasping.robot_model import FINGER_MAX_CLOSURE, FINGER_TIP_RATIO
 
 TAG_LINKS = ("wrist_tag_0", "wrist_tag_1", "wrist_tag_2")
 
@@ -103,8 +104,8 @@ class PregraspConfig:
     lift_step: float = 0.004            # m of that raise per deviation unit (0: raising is free)
     lift_check: float = 0.06            # m, straight lift above the grasp that must be reachable
                                         # (grasp.yaml's lift_height)
-    finger_max_closure: float = 1.51    # rad, proximal finger joint at closure 100
-    finger_tip_ratio: float = 0.4       # tip joint angle / proximal angle (underactuated tip)
+    finger_max_closure: float = FINGER_MAX_CLOSURE   # rad, proximal finger joint at closure 100
+    finger_tip_ratio: float = FINGER_TIP_RATIO       # tip joint angle / proximal angle
     seed: int = 0                       # IK restart seed (deterministic)
 
     def validate(self):

@@ -28,6 +28,7 @@ import pybullet
 from pybullet_utils import bullet_client
 
 from vs_grasping.geometry import matrix_to_position_quaternion
+from vs_grasping.robot_model import FINGER_MAX_CLOSURE, FINGER_TIP_RATIO
 from vs_grasping.sim.camera import CameraIntrinsics, opengl_view
 from vs_grasping.sim.objects import OBJECTS, TableSpec
 from vs_grasping.sim.poses import load_named_poses
@@ -49,11 +50,11 @@ class SimConfig:
     renderer: str = "auto"                  # "auto" (EGL if it loads, else tiny), "egl", "tiny"
     camera: CameraIntrinsics = field(default_factory=CameraIntrinsics)
     velocity_timeout: float = 0.1           # s, joint velocity command watchdog (Kinova driver)
-    finger_max_closure: float = 1.51        # rad, proximal finger joint at command 100
+    finger_max_closure: float = FINGER_MAX_CLOSURE   # rad, proximal finger joint at command 100
     finger_speed: float = 1.0               # rad/s
     finger_force: float = 1.5               # N m, proximal joint torque limit of fingers 2 and 3
     thumb_force_ratio: float = 2.0          # finger 1 (the thumb) opposes two fingers: twice the torque
-    finger_tip_ratio: float = 0.4           # tip joint target as a fraction of the proximal angle
+    finger_tip_ratio: float = FINGER_TIP_RATIO       # tip joint target / the proximal angle
     head_speed: float = 1.5                 # rad/s
     arm_force_scale: float = 1.0            # x URDF effort limits
     grid_origin: Sequence[float] = (0.50, -0.10)   # m, base_link xy of the grid's near-row centre
@@ -70,8 +71,8 @@ class SimConfig:
             raise ValueError("renderer must be auto, egl or tiny, got %r" % self.renderer)
         if self.velocity_timeout <= 0.0:
             raise ValueError("velocity_timeout must be > 0 s")
-        if not 0.0 < self.finger_max_closure <= 1.51:
-            raise ValueError("finger_max_closure must be in (0, 1.51] rad")
+        if not 0.0 < self.finger_max_closure <= FINGER_MAX_CLOSURE:
+            raise ValueError("finger_max_closure must be in (0, %g] rad" % FINGER_MAX_CLOSURE)
         if len(self.grid_origin) != 2:
             raise ValueError("grid_origin must be [x, y] in m")
         if self.contact_every < 0:
