@@ -23,7 +23,6 @@ import numpy as np
 import rospy
 import actionlib
 import tf2_ros
-from sensor_msgs.msg import JointState
 
 from vs_grasping.executive.episode_log import EpisodeLog
 from vs_grasping.executive.grasp_states import (BUSY, CODE_NAMES, GraspConfig, PREEMPTED,
@@ -32,7 +31,6 @@ from vs_grasping.executive.grasp_states import (BUSY, CODE_NAMES, GraspConfig, P
 from vs_grasping.msg import (GraspObjectAction, GraspObjectFeedback, GraspObjectResult,
                              GraspState, ServoStatus)
 from vs_grasping.nodes.grasp_robot import BASE, HAND, RosGraspRobot
-from vs_grasping.sim.simulator import ARM_JOINTS
 from vs_grasping.srv import GraspObject, GraspObjectResponse
 
 NODE_KEYS = ("log_dir", "log_rate", "arm_speed_fraction", "action_timeout")
@@ -74,12 +72,10 @@ class GraspManagerNode:
         self.episode = None
         self.userdata = None
         self.state_name = ""
-        self.joints = None
         self.servo_error = math.nan
         self.feedback = None
         self.state_pub = rospy.Publisher("~state", GraspState, queue_size=10, latch=True)
         self._publish_state(False, "", "", "", "", "idle", 0)
-        rospy.Subscriber("/joint_states", JointState, self._on_joints, queue_size=1)
         rospy.Subscriber("servo_status", ServoStatus, self._on_servo, queue_size=1)
         rospy.Service("grasp_object", GraspObject, self.on_service)
         self.action = actionlib.ActionServer("grasp", GraspObjectAction, self.on_goal,
@@ -91,12 +87,6 @@ class GraspManagerNode:
                       self.log_dir or "nowhere")
 
     # ------------------------------------------------------------------ inputs
-    def _on_joints(self, msg):
-        if all(n in msg.name for n in ARM_JOINTS):
-            idx = [msg.name.index(n) for n in ARM_JOINTS]
-            self.joints = (np.array(msg.position)[idx],
-                           np.array(msg.velocity)[idx] if len(msg.velocity) else None)
-
     def _on_servo(self, msg):
         self.servo_error = msg.error_norm if msg.active else math.nan
 
@@ -113,7 +103,7 @@ class GraspManagerNode:
             target = np.asarray(ud["target"], float)
             if ud.get("grasp_pose") is not None:
                 target = np.asarray(ud["grasp_pose"])[:3, 3]
-        q, qd = self.joints if self.joints is not None else (None, None)
+        q, qd = self.robot.arm.latest_arm_state()
         episode.sample(rospy.get_time(), self.state_name, eef=eef, target=target,
                        servo_error=self.servo_error, q=q, qd=qd)
 

@@ -73,7 +73,6 @@ class RosGraspRobot(GraspRobot):
         self.object_class = ""
         self.detections = []                # (arrival time s, point base_link)
         self.hand_seen_at = -1.0            # s, arrival of the last OK hand pose
-        self.head_pan = None
         self.offset = None                  # base_link, m: servo goal = g + offset
         self.last_target_cam = None         # g, camera frame (last received)
         self.last_hand_cam = None           # h, camera frame (last OK)
@@ -85,7 +84,6 @@ class RosGraspRobot(GraspRobot):
         rospy.Subscriber("object_localizer/target_point", PointStamped, self._on_target,
                          queue_size=5)
         rospy.Subscriber("marker_tracker/status", HandTracking, self._on_hand, queue_size=5)
-        rospy.Subscriber("/joint_states", JointState, self._on_joints, queue_size=1)
         rospy.Subscriber("servo_status", ServoStatus, self._on_servo_status, queue_size=1)
 
     # ------------------------------------------------------------------ callbacks
@@ -144,9 +142,10 @@ class RosGraspRobot(GraspRobot):
                 self.hand_seen_at = rospy.get_time()
                 self.last_hand_cam = np.array([p.x, p.y, p.z])
 
-    def _on_joints(self, msg):
-        if HEAD_JOINT in msg.name:
-            self.head_pan = msg.position[msg.name.index(HEAD_JOINT)]
+    @property
+    def head_pan(self):
+        """Last reported head pan (rad) or None."""
+        return self.arm.latest_position(HEAD_JOINT)
 
     def _on_servo_status(self, msg):
         self.servo_status = msg

@@ -63,7 +63,8 @@ class KinovaManipulation:
                                  tip=EEF_LINK)
         self.continuous = np.array(self.kin.continuous, dtype=bool)
         self._joint_lock = threading.Lock()
-        self._q = None
+        self._q = self._qd = None
+        self._named = {}            # joint name -> latest position (rad), any driver's
         rospy.Subscriber("/joint_states", JointState, self._on_joints, queue_size=1)
         self.traj_client = actionlib.SimpleActionClient("arm/follow_joint_trajectory",
                                                         FollowJointTrajectoryAction)
@@ -74,10 +75,26 @@ class KinovaManipulation:
                 raise RuntimeError("arm driver action %s not available" % client.action_client.ns)
 
     def _on_joints(self, msg):
-        if all(n in msg.name for n in ARM_JOINTS):
-            q = np.array([msg.position[msg.name.index(n)] for n in ARM_JOINTS])
-            with self._joint_lock:
-                self._q = q
+        # the process's one /joint_states subscriber (arm driver and head driver alike)
+        with self._joint_lock:
+            self._named.update(zip(msg.name, msg.position))
+            if all(n in msg.name for n in ARM_JOINTS):
+                idx = [msg.name.index(n) for n in ARM_JOINTS]
+                self._q = np.array(msg.position)[idx]
+                self._qd = (np.array(msg.velocity)[idx]
+                            if len(msg.velocity) == len(msg.name) else None)
+
+    def latest_arm_state(self):
+        """(q, qd) of the last /joint_states with the arm joints (rad, rad/s; qd None when the
+        driver sends no velocities), or (None, None) before the first; never blocks."""
+        with self._joint_lock:
+            return self._q, self._qd
+
+    def latest_position(self, joint_name):
+        """Last reported position (rad) of any joint on /joint_states (e.g. the head's pan), or
+        None when it was never reported."""
+        with self._joint_lock:
+            return self._named.get(joint_name)
 
     def joint_positions(self, timeout=5.0):
         """Current arm joint positions (rad, j1..j6) from /joint_states."""
