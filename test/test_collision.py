@@ -224,3 +224,19 @@ def test_sphere_lever_arms_bound_each_sphere_motion(urdf, kin):
         bound = np.abs(dq) @ checker.sphere_lever_arms
         assert np.all(moved <= bound + 1e-12)
     assert np.all(checker.sphere_lever_arms.max(axis=0) <= checker.lever_arms.max() + 1e-12)
+
+
+def test_voxels_where_the_arm_is_are_left_out_and_the_rest_kept(urdf, kin):
+    checker = ArmCollisionChecker(urdf)
+    q = POSES["ready"]
+    hand = kin.fk(q)[:3, 3]
+    on_hand = solid_voxels(hand - 0.03, hand + 0.03)
+    far = solid_voxels(np.array([0.9, 0.3, 0.6]), np.array([1.0, 0.4, 0.7]))
+    occ = np.vstack([on_hand, far])
+    checker.set_obstacles(occ, RES)
+    assert not checker.is_valid(q)
+    keep = checker.voxels_away_from(q, occ, RES)
+    assert not keep[:len(on_hand)].any() and keep[len(on_hand):].all()
+    checker.set_obstacles(occ[keep], RES)
+    assert checker.is_valid(q)
+    assert checker.voxels_away_from(q, np.zeros((0, 3)), RES).shape == (0,)

@@ -130,6 +130,18 @@ def test_a_round_object_is_grasped_at_its_centre_height_not_raised_over_it(selec
     assert max(raised_without_cost) > 0.01      # the cost, not luck, keeps the grasp centred
 
 
+def test_behind_the_pregrasp_along_the_approach_or_none(selector):
+    g = object_point(selector, "water_bottle", 0.0, 0.1)
+    choice = selector.select(g, half_depth=OBJECTS["water_bottle"].width / 2)
+    q, offset = selector.behind(choice, 0.06)
+    np.testing.assert_allclose(offset, 0.06 * choice.pregrasp_pose[:3, 2])
+    moved = selector.kin.fk(q)
+    np.testing.assert_allclose(moved[:3, 3] + offset, choice.pregrasp_pose[:3, 3], atol=2e-3)
+    np.testing.assert_allclose(moved[:3, :3], choice.pregrasp_pose[:3, :3], atol=1e-2)
+    assert selector.checker.is_valid(q)
+    assert selector.behind(choice, 2.0) is None          # out of reach
+
+
 def test_no_pregrasp_with_reason_when_out_of_reach(selector):
     choice = selector.select([1.6, -0.1, 0.8], half_depth=0.03)
     assert choice.code == NO_PREGRASP

@@ -168,12 +168,9 @@ class PregraspPlannerNode:
         retract = self.params.execution.approach_retract
         q_goal, approach = choice.q_pregrasp, None
         if retract > 0.0:
-            behind = choice.pregrasp_pose.copy()
-            behind[:3, 3] -= retract * behind[:3, 2]
-            res = self.kin.ik(behind, seed=choice.q_pregrasp)
-            if res.success and self.checker.is_valid(res.q) and \
-                    np.max(np.abs(res.q - choice.q_pregrasp)) < 0.5:
-                q_goal, approach = res.q, retract * behind[:3, 2]
+            behind = self.selector.behind(choice, retract)
+            if behind is not None:
+                q_goal, approach = behind
             else:
                 rospy.logwarn("pregrasp_planner: no free configuration %.2f m behind the "
                               "pregrasp; planning straight to it", retract)
@@ -225,17 +222,9 @@ class PregraspPlannerNode:
         return out
 
     def _clear_around_arm(self, q0, occ, resolution):
-        """Voxels where the arm is now cannot block it (stale, or a surface it touches after a
-        grasp attempt): leave them out so the plan can start; the path away is still checked
-        against everything else."""
-        from scipy.spatial import cKDTree
-        centres = self.checker.sphere_centres(np.asarray(q0, float)[None])[0]
-        reach = float(np.max(self.checker.radii)) + resolution + self.params.collision.margin
-        dist, _ = cKDTree(centres).query(occ, k=1)
-        keep = dist > reach + 0.02
+        keep = self.checker.voxels_away_from(q0, occ, resolution)
         rospy.logwarn("pregrasp_planner: the start configuration is in collision with the map; "
-                      "ignoring the %d voxels within %.3f m of the arm", int(np.sum(~keep)),
-                      reach + 0.02)
+                      "ignoring the %d voxels next to the arm", int(np.sum(~keep)))
         occ = occ[keep]
         self.checker.set_obstacles(occ, resolution)
         return occ

@@ -503,6 +503,20 @@ class ArmCollisionChecker:
             self._outside = 2 * reach - cell * math.sqrt(3)
 
     # --- queries ----------------------------------------------------------------------------------
+    def voxels_away_from(self, q, occupied, resolution, slack=0.02):
+        """Mask (n,) of the occupied voxel centres (n x 3, m) farther than any arm sphere's
+        reach (its radius + resolution + margin + slack, m) from the arm at q (rad): the ones
+        that can still block it. Voxels where the arm already is are stale or a surface it
+        touches after a grasp attempt; leaving them out lets a plan start from there."""
+        from scipy.spatial import cKDTree
+        occupied = np.asarray(occupied, float).reshape(-1, 3)
+        if not len(occupied):
+            return np.zeros(0, dtype=bool)
+        centres = self.sphere_centres(np.asarray(q, float)[None])[0]
+        reach = float(np.max(self.radii)) + resolution + self.config.margin + slack
+        dist, _ = cKDTree(centres).query(occupied, k=1)
+        return dist > reach
+
     def sphere_centres(self, q):
         """(N, S, 3) sphere centres in base_link for joint vectors q (N, 6)."""
         return self._soa_centres(self.fk.poses(q)).transpose(1, 2, 0)

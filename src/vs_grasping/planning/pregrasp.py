@@ -380,6 +380,21 @@ class PregraspSelector:
             q_up = step.q
         return (q_pre, q, path), ""
 
+    def behind(self, choice, distance, max_jump=0.5):
+        """(q, offset) of the hand `distance` m behind the choice's pregrasp along its approach,
+        orientation kept: q (rad) the collision-free configuration there within max_jump (rad)
+        of q_pregrasp, offset (3,) m the straight move from there to the pregrasp; or None when
+        there is none (the planner then goes straight to the pregrasp)."""
+        pose = choice.pregrasp_pose.copy()
+        offset = distance * pose[:3, 2]
+        pose[:3, 3] -= offset
+        res = self.kin.ik(pose, seed=choice.q_pregrasp)
+        if not res.success or np.max(np.abs(res.q - choice.q_pregrasp)) >= max_jump:
+            return None
+        if self.checker is not None and not self.checker.is_valid(res.q):
+            return None
+        return res.q, offset
+
     def object_centre(self, object_point, half_depth):
         """The object's centre (base_link, m): the surface point g moved by half_depth along the
         horizontal line of sight to it (from the head's pan axis, next to the camera)."""
