@@ -59,6 +59,7 @@ planner:
   dense_step: 0.05             # rad, between timed trajectory points
   attempts: 3                  # replans when the final edge check rejects a path
   seed: 1                      # OMPL RNG seed
+  start_escape: 0.15           # rad, largest joint change to a free configuration when the model calls the arm's start in collision (stale voxels, conservative shapes); the plan starts with that move (0 = refuse)
 
 execution:
   goal_tolerance: 0.0175       # rad, max |q - q_goal| at the end (trajectory action)

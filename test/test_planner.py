@@ -136,6 +136,47 @@ def test_planning_failed_with_reasons(kin, checker):
     assert time.perf_counter() - t0 < 2.0
 
 
+class Bubble:
+    """Everything is free except a small box around `centre` (max joint distance < size)."""
+    n_checks = 0
+
+    def __init__(self, centre, size):
+        self.centre, self.size = np.asarray(centre, float), size
+
+    def valid_batch(self, q):
+        return np.max(np.abs(np.atleast_2d(q) - self.centre), axis=1) >= self.size
+
+    def is_valid(self, q):
+        return bool(self.valid_batch(q)[0])
+
+    def edge_valid(self, q0, q1, resolution=None):
+        s = np.linspace(0, 1, 50)[:, None]
+        return bool(np.all(self.valid_batch(q0 + s * (q1 - q0))))
+
+    def path_valid(self, path, resolution=None):
+        return all(self.edge_valid(a, b) for a, b in zip(path[:-1], path[1:]))
+
+
+def test_a_start_the_model_calls_in_collision_is_left_by_a_short_move_first(kin):
+    q0, goal = np.array(POSES["resting"]), np.array(POSES["ready"])
+    planner = JointSpacePlanner(kin, Bubble(q0, 0.04), PlannerConfig(timeout=0.5))
+    res = planner.plan(q0, goal)
+    assert res.code == SUCCESS, res.message
+    assert "start in collision" in res.message
+    np.testing.assert_allclose(res.path[0], q0)
+    step = np.max(np.abs(res.path[1] - q0))
+    assert 0.04 <= step <= planner.config.start_escape
+    assert planner.checker.path_valid(res.path[1:])       # all but the escape is checked
+    np.testing.assert_allclose(res.trajectory.positions[0], q0, atol=1e-9)
+    np.testing.assert_allclose(res.trajectory.goal, goal, atol=1e-9)
+    # no free configuration within start_escape, or escaping switched off: refused
+    for bubble, cfg in ((Bubble(q0, 0.3), PlannerConfig()),
+                        (Bubble(q0, 0.04), PlannerConfig(start_escape=0.0))):
+        res = JointSpacePlanner(kin, bubble, cfg).plan(q0, goal)
+        assert res.code == PLANNING_FAILED
+        assert "start configuration is in collision" in res.message
+
+
 def test_continuous_joints_take_the_short_way(kin, checker):
     planner = JointSpacePlanner(kin, checker, PlannerConfig())
     q0 = np.array(POSES["ready"])

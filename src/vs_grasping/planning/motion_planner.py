@@ -46,7 +46,10 @@ class PlannerConfig:
     round (0 = vertex reduction only; see `simplify`). smooth_steps: corner-cutting passes.
     speed_scale: fraction of the
     joint speed limits. accel_time: s to reach full speed. dense_step: rad between timed points.
-    attempts: RRT-Connect runs if the final check rejects a path. seed: OMPL RNG seed."""
+    attempts: RRT-Connect runs if the final check rejects a path. seed: OMPL RNG seed.
+    start_escape: rad, largest change per joint to a free configuration when the model calls the
+    arm's start in collision (where the real arm stands: a stale voxel, a conservative shape);
+    the plan starts with that short move (0: refuse such a start)."""
     timeout: float = 2.0
     range: float = 1.0
     continuous_slack: float = math.pi / 2
@@ -57,6 +60,7 @@ class PlannerConfig:
     dense_step: float = 0.05
     attempts: int = 3
     seed: int = 1
+    start_escape: float = 0.15
 
     def validate(self):
         if not 0.01 <= self.timeout <= 60.0:
@@ -69,6 +73,8 @@ class PlannerConfig:
             raise ValueError("speed_scale must be in [0.05, 1]")
         if not 0.0 < self.accel_time <= 5.0:
             raise ValueError("accel_time must be in (0, 5] s")
+        if not 0.0 <= self.start_escape <= 0.5:
+            raise ValueError("start_escape must be in [0, 0.5] rad, got %r" % self.start_escape)
         if not 0.005 <= self.dense_step <= 0.5:
             raise ValueError("dense_step must be in [0.005, 0.5] rad")
         if not (0 <= self.simplify_steps <= 1000 and 0 <= self.smooth_steps <= 20):
@@ -254,7 +260,11 @@ class JointSpacePlanner:
         if not self.kin.within_limits(q_goal):
             return fail("goal outside the joint limits")
         if not self.checker.is_valid(q_start):
-            return fail("start configuration is in collision")
+            q_free = self.free_start(q_start)
+            if q_free is None:
+                return fail("start configuration is in collision (no free configuration within "
+                            "%.2f rad)" % cfg.start_escape)
+            return self._plan_from_escape(q_start, q_free, q_goal, timeout, t_begin, checks0)
         if not self.checker.is_valid(q_goal):
             return fail("goal configuration is in collision")
         if self.checker.edge_valid(q_start, q_goal):
@@ -430,6 +440,41 @@ class JointSpacePlanner:
             out.extend([c1[k], c2[k]] if free[k] else [v[k]])
         out.append(path[-1])
         return _dedupe(np.array(out))
+
+    def free_start(self, q_start, samples=64):
+        """The free configuration nearest q_start (max joint change, rad) among random ones in
+        growing boxes up to start_escape around it, or None (deterministic per start)."""
+        cfg = self.config
+        if cfg.start_escape <= 0.0:
+            return None
+        rng = np.random.default_rng([cfg.seed, 7])
+        for radius in np.linspace(0.0, cfg.start_escape, 4)[1:]:
+            q = q_start + rng.uniform(-radius, radius, (samples, len(q_start)))
+            q = q[[self.kin.within_limits(c) for c in q]]
+            if not len(q):
+                continue
+            free = q[np.asarray(self.checker.valid_batch(q), bool)]
+            if len(free):
+                return free[np.argmin(np.max(np.abs(free - q_start), axis=1))]
+        return None
+
+    def _plan_from_escape(self, q_start, q_free, q_goal, timeout, t_begin, checks0):
+        """Plan from q_free and prepend the short move q_start -> q_free, which is the one part
+        of the trajectory not collision-checked (the model says the arm is already in
+        collision there)."""
+        cfg = self.config
+        res = self.plan(q_free, q_goal, timeout)
+        if not res.success:
+            return res
+        path = np.vstack([q_start, res.path])
+        traj = time_path(path, self.kin.max_velocity * cfg.speed_scale, cfg.accel_time,
+                         cfg.dense_step)
+        step = float(np.max(np.abs(q_free - q_start)))
+        return PlanResult(SUCCESS, "start in collision: left it by %.3f rad first; %s"
+                          % (step, res.message), path=path, trajectory=traj,
+                          planning_time=res.planning_time,
+                          total_time=time.perf_counter() - t_begin,
+                          checks=self.checker.n_checks - checks0)
 
     def _finish(self, path, t_plan, t_begin, checks0, message):
         cfg = self.config
