@@ -36,6 +36,8 @@ pregrasp:
   head_pan_offset: -0.15       # rad, head turned this much right of the object (wrist in view)
   min_tag_cos: 0.4             # cos of the largest tag-to-camera angle (0.4 = 66 deg)
   fov_margin: 25.0             # px, tag and object point this far inside the image
+  tag_half_size: 0.025         # m, half the wrist tag plate's edge: all four corners must be in the image
+  tag_corner_margin: 5.0       # px, by this much (the detector drops a tag cut by the image border)
   max_grasp_depth: 0.03        # m, the object's near side at most this far behind hand_tool (finger bases 4.5 cm behind it): wide objects are grasped less deep
   table_clearance: 0.005       # m, lowest finger point (open to half closed) above the table top; low objects' grasps are raised to keep it
   top_margin: 0.01             # m, such a raised grasp stays this far below the object's top

@@ -1,12 +1,15 @@
 """The chosen grasps hold the objects, in the simulator's contact physics (no ROS master): for
 every benchmark placement (5 objects x 3x3 grid), the pregrasp selector's choice, followed by the
-straight approach, closing the fingers and a 6 cm lift, raises the object with the hand.
+straight approach, closing the fingers and a 6 cm lift, raises the object with the hand; and the
+wrist tag the selector counts on is found by the tag detector in the head camera's image there.
 
 This isolates the grasp geometry (depth, height, approach, wrist flip) from perception and
 servoing: the arm is placed at the pregrasp and moved along the believed = true kinematics."""
+import cv2
 import numpy as np
 import pytest
 
+from vs_grasping.perception.tag_detector import TagDetector
 from vs_grasping.planning.pregrasp import PregraspConfig, PregraspSelector
 from vs_grasping.sim.camera import CameraIntrinsics
 from vs_grasping.sim.objects import OBJECTS, TableSpec, visible_surface_point
@@ -75,3 +78,25 @@ def test_the_chosen_grasp_lifts_the_object_at_every_grid_position(world, object_
         else:   # held between the fingers, not closed on nothing
             assert max(closures) < 90.0, (object_id, gx, gy, closures)
     assert not failures, "%s: %s" % (object_id, "; ".join(failures))
+
+
+def test_the_wrist_tag_counted_on_is_detected_at_every_chosen_pregrasp(world):
+    sim, selector = world
+    detector = TagDetector(ids=[0, 1, 2])
+    missed = []
+    for object_id in sorted(OBJECTS):
+        for gx, gy in GRID:
+            g = visible_surface_point(object_id, sim.grid_to_base(gx, gy)[:2],
+                                      selector.head.pan_axis_xy, TableSpec().height)
+            choice = selector.select(g, half_depth=OBJECTS[object_id].width / 2)
+            assert choice.success, choice.message
+            sim.reset(arm_positions=choice.q_pregrasp, remove_objects=True)
+            sim.spawn_object(object_id, gx, gy)
+            sim.set_head_pan(choice.head_pan)
+            sim.run(0.5)
+            rgb, _, _ = sim.render()
+            seen = [d.tag_id for d in detector.detect(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))]
+            if choice.tag not in seen:
+                missed.append("%s (%+.3f, %.2f): tag %d predicted, seen %s (%s)"
+                              % (object_id, gx, gy, choice.tag, seen, choice.message))
+    assert not missed, "; ".join(missed)

@@ -33,7 +33,7 @@ cosine + 0.5 x normalised joint-limit clearance). A candidate qualifies when
       `lift_check` straight up from the grasp, within `limit_margin` of the joint limits,
   (b) at least one wrist tag faces the camera (cos of the angle between its z axis and the
       direction to the camera >= min_tag_cos) and projects inside the image with `fov_margin`
-      px to spare, with the head aimed as the pipeline aims it (`head_pan_for`), and the object
+      px to spare (its plate's corners with `tag_corner_margin`), with the head aimed as the pipeline aims it (`head_pan_for`), and the object
       point is in the image too; and so at every approach point up to the final grasp (the
       servo must see the wrist all the way in: the reference's main failure),
   (c) the pregrasp configuration is collision-free (an ArmCollisionChecker holding the map with
@@ -95,6 +95,8 @@ class PregraspConfig:
     head_pan_offset: float = -0.15      # rad, added to the pan that centres the object
     min_tag_cos: float = 0.4            # cos of the largest tag-to-camera angle (66 deg)
     fov_margin: float = 25.0            # px, tag and object point this far inside the image
+    tag_half_size: float = 0.025        # m, half the tag plate's edge (its corners must be in
+    tag_corner_margin: float = 5.0      # px, the image by this much: cut tags go undetected)
     min_tag_distance: float = 0.3       # m, closest a tag may be to the camera
     max_grasp_depth: float = 0.03       # m, the object's near side at most this far behind
                                         # hand_tool (the finger bases are 4.5 cm behind it)
@@ -275,6 +277,9 @@ class PregraspSelector:
         self.checker = checker
         self.seeds = [np.asarray(s, float) for s in seeds] or [None]
         self._tags = [fixed_transform(urdf_xml, WRIST_LINK, t) for t in TAG_LINKS]
+        h = self.config.tag_half_size
+        self._plate_corners = np.array([[sx * h, sy * h, 0.0, 1.0] for sx in (-1, 1)
+                                        for sy in (-1, 1)]).T
         self.fingers = FingerSweep(urdf_xml, self.config.finger_max_closure,
                                    self.config.finger_tip_ratio)
         self._rng = np.random.default_rng(self.config.seed)
@@ -326,12 +331,17 @@ class PregraspSelector:
             cos = float(tag[:3, 2] @ to_cam / dist)
             if cos < cfg.min_tag_cos or dist < cfg.min_tag_distance:
                 continue
-            if self._in_image(cam_inv, p) and cos > best[1]:
+            if cos <= best[1] or not self._in_image(cam_inv, p):
+                continue
+            # the detector drops a tag cut by the image border: its whole plate must be inside
+            corners = tag @ self._plate_corners
+            if all(self._in_image(cam_inv, c, cfg.tag_corner_margin) for c in corners.T[:, :3]):
                 best = (i, cos)
         return best
 
-    def _in_image(self, cam_inv, point):
-        k, m = self.k, self.config.fov_margin
+    def _in_image(self, cam_inv, point, margin=None):
+        k = self.k
+        m = self.config.fov_margin if margin is None else margin
         pc = cam_inv[:3, :3] @ np.asarray(point, float) + cam_inv[:3, 3]
         if pc[2] <= 0.05:
             return False
