@@ -96,55 +96,12 @@ def test_plans_around_the_box_to_pregrasp_targets(kin, checker):
     assert detours >= 1, "no target needed a detour: the test proves nothing"
 
 
-def test_planning_failed_with_reasons(kin, checker):
-    planner = JointSpacePlanner(kin, checker, PlannerConfig(timeout=0.3, attempts=1))
-    q0 = np.array(POSES["resting"])
-    # goal in the table
-    low = kin.ik([0.6, -0.1, 0.70], seed=POSES["ready"], position_only=True, rng=0)
-    assert low.success
-    res = planner.plan(q0, low.q)
-    assert res.code == PLANNING_FAILED and "goal configuration is in collision" in res.message
-
-    class Islands:
-        """Only small balls around the start and the goal are free: no path exists."""
-        n_checks = 0
-
-        def __init__(self, a, b):
-            self.a, self.b = a, b
-
-        def valid_batch(self, q):
-            q = np.atleast_2d(q)
-            return (np.min([np.max(np.abs(q - self.a), axis=1),
-                            np.max(np.abs(q - self.b), axis=1)], axis=0) < 0.1)
-
-        def is_valid(self, q):
-            return bool(self.valid_batch(q)[0])
-
-        def edge_valid(self, q0, q1, resolution=None):
-            s = np.linspace(0, 1, 50)[:, None]
-            return bool(np.all(self.valid_batch(q0 + s * (q1 - q0))))
-
-        def path_valid(self, path, resolution=None):
-            return all(self.edge_valid(a, b) for a, b in zip(path[:-1], path[1:]))
-
-    goal = np.array(POSES["ready"])
-    islands = JointSpacePlanner(kin, Islands(q0, goal), PlannerConfig(timeout=0.3, attempts=1))
-    t0 = time.perf_counter()
-    res = islands.plan(q0, goal)
-    assert res.code == PLANNING_FAILED
-    assert "no path within 0.30 s" in res.message
-    assert time.perf_counter() - t0 < 2.0
-
-
-class Bubble:
-    """Everything is free except a small box around `centre` (max joint distance < size)."""
+class FakeChecker:
+    """A checker whose free space is valid_batch's; edges sampled at 50 points."""
     n_checks = 0
 
-    def __init__(self, centre, size):
-        self.centre, self.size = np.asarray(centre, float), size
-
     def valid_batch(self, q):
-        return np.max(np.abs(np.atleast_2d(q) - self.centre), axis=1) >= self.size
+        raise NotImplementedError
 
     def is_valid(self, q):
         return bool(self.valid_batch(q)[0])
@@ -155,6 +112,46 @@ class Bubble:
 
     def path_valid(self, path, resolution=None):
         return all(self.edge_valid(a, b) for a, b in zip(path[:-1], path[1:]))
+
+
+class Islands(FakeChecker):
+    """Only small balls around the start and the goal are free: no path exists."""
+
+    def __init__(self, a, b):
+        self.a, self.b = a, b
+
+    def valid_batch(self, q):
+        q = np.atleast_2d(q)
+        return (np.min([np.max(np.abs(q - self.a), axis=1),
+                        np.max(np.abs(q - self.b), axis=1)], axis=0) < 0.1)
+
+
+def test_planning_failed_with_reasons(kin, checker):
+    planner = JointSpacePlanner(kin, checker, PlannerConfig(timeout=0.3, attempts=1))
+    q0 = np.array(POSES["resting"])
+    # goal in the table
+    low = kin.ik([0.6, -0.1, 0.70], seed=POSES["ready"], position_only=True, rng=0)
+    assert low.success
+    res = planner.plan(q0, low.q)
+    assert res.code == PLANNING_FAILED and "goal configuration is in collision" in res.message
+
+    goal = np.array(POSES["ready"])
+    islands = JointSpacePlanner(kin, Islands(q0, goal), PlannerConfig(timeout=0.3, attempts=1))
+    t0 = time.perf_counter()
+    res = islands.plan(q0, goal)
+    assert res.code == PLANNING_FAILED
+    assert "no path within 0.30 s" in res.message
+    assert time.perf_counter() - t0 < 2.0
+
+
+class Bubble(FakeChecker):
+    """Everything is free except a small box around `centre` (max joint distance < size)."""
+
+    def __init__(self, centre, size):
+        self.centre, self.size = np.asarray(centre, float), size
+
+    def valid_batch(self, q):
+        return np.max(np.abs(np.atleast_2d(q) - self.centre), axis=1) >= self.size
 
 
 def test_a_start_the_model_calls_in_collision_is_left_by_a_short_move_first(kin):
