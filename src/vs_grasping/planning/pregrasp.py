@@ -33,9 +33,10 @@ cosine + 0.5 x normalised joint-limit clearance). A candidate qualifies when
       `lift_check` straight up from the grasp, within `limit_margin` of the joint limits,
   (b) at least one wrist tag faces the camera (cos of the angle between its z axis and the
       direction to the camera >= min_tag_cos) and projects inside the image with `fov_margin`
-      px to spare (its plate's corners with `tag_corner_margin`), with the head aimed as the pipeline aims it (`head_pan_for`), and the object
-      point is in the image too; and so at every approach point up to the final grasp (the
-      servo must see the wrist all the way in: the reference's main failure),
+      px to spare (its plate's corners with `tag_corner_margin`), with the head aimed as the
+      pipeline aims it (`head_pan_for`), and the object point is in the image too; and so at
+      every approach point up to the final grasp (the servo must see the wrist all the way in:
+      the reference's main failure),
   (c) the pregrasp configuration is collision-free (an ArmCollisionChecker holding the map with
       the target's neighbourhood excluded),
   (d) no finger point (the corners of the fingers' collision boxes, at closures 0, 25 and 50,
@@ -95,8 +96,9 @@ class PregraspConfig:
     head_pan_offset: float = -0.15      # rad, added to the pan that centres the object
     min_tag_cos: float = 0.4            # cos of the largest tag-to-camera angle (66 deg)
     fov_margin: float = 25.0            # px, tag and object point this far inside the image
-    tag_half_size: float = 0.025        # m, half the tag plate's edge (its corners must be in
-    tag_corner_margin: float = 5.0      # px, the image by this much: cut tags go undetected)
+    tag_half_size: float = 0.025        # m, half the tag plate's edge
+    tag_corner_margin: float = 5.0      # px, the plate's corners this far inside the image (the
+                                        # detector drops a tag cut by the border)
     min_tag_distance: float = 0.3       # m, closest a tag may be to the camera
     max_grasp_depth: float = 0.03       # m, the object's near side at most this far behind
                                         # hand_tool (the finger bases are 4.5 cm behind it)
