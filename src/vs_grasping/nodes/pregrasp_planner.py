@@ -26,7 +26,7 @@ from std_msgs.msg import Float64
 from vs_grasping.msg import (PlanAndExecutePregraspAction, PlanAndExecutePregraspFeedback,
                              PlanAndExecutePregraspResult, PlanningStatus)
 from vs_grasping.nodes.conversions import matrix_to_pose
-from vs_grasping.nodes.manipulation import KinovaManipulation
+from vs_grasping.nodes.manipulation import KinovaManipulation, shortest_goal
 from vs_grasping.nodes.octomap_builder import transform_to_matrix
 from vs_grasping.planning.collision import ArmCollisionChecker
 from vs_grasping.planning.kinematics import ArmKinematics
@@ -197,20 +197,14 @@ class PregraspPlannerNode:
         if preempted():
             return fail(PlanningStatus.PREEMPTED, "preempted while moving; the arm was stopped")
         rospy.sleep(0.2)
-        try:
-            err = float(np.max(np.abs(self.arm.joint_positions() - plan.trajectory.goal)))
-        except RuntimeError:
-            err = float("inf")
+        arrival = plan.trajectory.goal
         if outcome.success and approach is not None:
             outcome = self.arm.move_eef_relative(*approach, preempted=preempted)
             if preempted():
                 return fail(PlanningStatus.PREEMPTED, "preempted while moving; the arm was "
                             "stopped")
-            try:
-                d = self.arm.joint_positions() - choice.q_pregrasp
-                err = float(np.max(np.abs((d + np.pi) % (2 * np.pi) - np.pi)))
-            except RuntimeError:
-                err = float("inf")
+            arrival = choice.q_pregrasp
+        err = self._arrival_error(arrival)
         out["final_error"] = err
         if not outcome.success:
             return fail(PlanningStatus.EXECUTION_FAILED, "trajectory action: %s" % outcome.message)
@@ -220,6 +214,15 @@ class PregraspPlannerNode:
         out["message"] = "%s; executed %s, arrived within %.4f rad" % (choice.message,
                                                                       plan.message, err)
         return out
+
+    def _arrival_error(self, q_goal):
+        """Largest joint distance (rad) from /joint_states to q_goal, whole turns of the
+        continuous joints ignored; inf without joint states."""
+        try:
+            q = self.arm.joint_positions()
+        except RuntimeError:
+            return float("inf")
+        return float(np.max(np.abs(q - shortest_goal(q, q_goal, self.arm.continuous))))
 
     def _clear_around_arm(self, q0, occ, resolution):
         keep = self.checker.voxels_away_from(q0, occ, resolution)
