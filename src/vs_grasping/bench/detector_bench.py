@@ -33,7 +33,7 @@ DEFAULT_MODEL = os.path.join(PACKAGE_ROOT, "models", "vs_grasping_yolo.onnx")
 
 
 def _frames():
-    from vs_grasping.perception import dataset as ds
+    from vs_grasping.training import dataset as ds
     from vs_grasping.sim.simulator import SimConfig, Simulator
     out = []
     with Simulator(SimConfig()) as sim:
@@ -66,7 +66,7 @@ def _time_torch(meta, input_hw, n):
         import torch
     except ImportError:
         return None
-    from vs_grasping.perception.yolo_model import TinyYolo
+    from vs_grasping.training.yolo_model import TinyYolo
     arch = meta.get("architecture", {})
     torch.set_num_threads(1)
     torch.manual_seed(0)

@@ -4,7 +4,7 @@ One command, deterministic for given arguments (fixed seeds, single-process data
 shard, torch deterministic algorithms, fixed thread count):
 
     rosrun vs_grasping train_detector --out models/ [--data DIR] [--epochs N] ...
-    python -m vs_grasping.perception.train_detector --out models/ ...
+    python -m vs_grasping.training.train_detector --out models/ ...
 
 Stages (all by default): `data` renders the training set and a held-out set from unseen seeds
 into --data (kept: a later run with the same data arguments reuses it); `train` trains
@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-from vs_grasping.perception import dataset as ds
+from vs_grasping.training import dataset as ds
 
 LOG = logging.getLogger("train_detector")
 
@@ -239,7 +239,7 @@ class ModelEMA:
 def train_stage(args, ckpt_path):
     import cv2
     import torch
-    from vs_grasping.perception.yolo_model import DetectionLoss, TinyYolo
+    from vs_grasping.training.yolo_model import DetectionLoss, TinyYolo
 
     torch.manual_seed(args.seed)
     torch.set_num_threads(args.threads)
@@ -319,7 +319,7 @@ def export_stage(args, ckpt_path, command, elapsed_s):
 
     import torch
     import yaml
-    from vs_grasping.perception.yolo_model import TinyYolo
+    from vs_grasping.training.yolo_model import TinyYolo
     from vs_grasping.perception import detector as det
 
     state = torch.load(ckpt_path, map_location="cpu")
@@ -362,7 +362,7 @@ def export_stage(args, ckpt_path, command, elapsed_s):
         "imgsz": [h, w],
         "input": "RGB, float32 in [0, 1], NCHW, letterboxed (pad 114), INTER_AREA when shrinking",
         "output": "[1, 4 + nc, N]: cx, cy, w, h (input px), class scores (sigmoid)",
-        "architecture": {"family": "TinyYolo (vs_grasping.perception.yolo_model)",
+        "architecture": {"family": "TinyYolo (vs_grasping.training.yolo_model)",
                          "widths": list(state["widths"]), "head_convs": state["head_convs"],
                          "strides": [8, 16, 32],
                          "parameters": int(sum(p.numel() for p in model.parameters()))},

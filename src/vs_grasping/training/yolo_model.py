@@ -1,7 +1,7 @@
 """A small YOLO-family single-stage detector in PyTorch, written for this package (BSD).
 
 Imported only by training (`train_detector`) and by the PyTorch-vs-ONNX benchmark: the runtime
-detector (`detector.py`) runs the exported ONNX model and never imports torch.
+detector (`perception/detector.py`) runs the exported ONNX model and never imports torch.
 
 Architecture (YOLOv8-like, anchor-free, decoupled head, no DFL):
   backbone  conv stem + four stride-2 stages with C2f blocks (CSP with split/concat) + SPPF;

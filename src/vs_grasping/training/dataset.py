@@ -35,7 +35,8 @@ import cv2
 import numpy as np
 import pybullet
 
-from vs_grasping.sim.camera import opengl_view
+from vs_grasping.robot.fingers import closure_to_angles
+from vs_grasping.sim.camera import opengl_projection, opengl_view
 from vs_grasping.sim.objects import OBJECTS
 
 CLASS_NAMES = ("bottle", "cup", "orange")
@@ -375,7 +376,7 @@ def sample_layout(sim, rng):
 
 def build_layout(sim, layout, rng, kinematics=None, poses=None):
     """Put a layout into the simulator (removing what was there); returns the layout."""
-    from vs_grasping.sim.poses import load_named_poses
+    from vs_grasping.robot.poses import load_named_poses
     poses = poses or load_named_poses()
     c = sim.client
     sim.reset(poses["resting"], remove_objects=True)
@@ -413,7 +414,7 @@ def build_layout(sim, layout, rng, kinematics=None, poses=None):
     sim.reset(q)
     q_f = rng.uniform(0, 60)
     for j in sim.finger_idx:
-        c.resetJointState(sim.robot, j, q_f / 100.0 * sim.config.finger_max_closure, 0.0)
+        c.resetJointState(sim.robot, j, float(closure_to_angles(q_f, sim.config.finger_max_closure)[0]), 0.0)
     return layout
 
 
@@ -444,7 +445,7 @@ def render_lit(sim, light):
     kw = dict(light)
     kw.setdefault("shadow", 0)
     _, _, rgba, _, seg = sim.client.getCameraImage(
-        k.width, k.height, opengl_view(sim.camera_pose()), k.opengl_projection(),
+        k.width, k.height, opengl_view(sim.camera_pose()), opengl_projection(k),
         renderer=sim._renderer, **kw)
     rgb = np.asarray(rgba, dtype=np.uint8).reshape(k.height, k.width, 4)[:, :, :3]
     return np.ascontiguousarray(rgb), np.asarray(seg, dtype=np.int32).reshape(k.height, k.width)
@@ -480,8 +481,8 @@ def generate(out_dir, n_images, seed, renderer="auto", views_per_layout=2, store
     None = full 640x480) plus out_dir/<prefix>.json (list of {file, labels, ignore, renderer,
     scale}); boxes are scaled to the stored size. Deterministic for a given seed and renderer."""
     from vs_grasping.planning.kinematics import ArmKinematics
-    from vs_grasping.robot_model import load_robot_urdf
-    from vs_grasping.sim.poses import load_named_poses
+    from vs_grasping.robot.model import load_robot_urdf
+    from vs_grasping.robot.poses import load_named_poses
     from vs_grasping.sim.simulator import SimConfig, Simulator
 
     os.makedirs(out_dir, exist_ok=True)
