@@ -30,9 +30,17 @@ if(NOT VS_GRASPING_KDL_PARSER_LIBRARY)
   message(FATAL_ERROR "servo_core: the kdl_parser library was not found (install libkdl-parser-dev)")
 endif()
 
+# One source per header of include/vs_grasping/.
+set(_vs_servo_core_dir ${VS_GRASPING_SERVO_ROOT}/src/servo/core)
 add_library(vs_grasping_servo_core
-  ${VS_GRASPING_SERVO_ROOT}/src/servo/core/arm_kinematics.cpp
-  ${VS_GRASPING_SERVO_ROOT}/src/servo/core/servo_core.cpp)
+  ${_vs_servo_core_dir}/arm_kinematics.cpp
+  ${_vs_servo_core_dir}/damped_pseudo_inverse.cpp
+  ${_vs_servo_core_dir}/format_number.cpp
+  ${_vs_servo_core_dir}/servo_controller.cpp
+  ${_vs_servo_core_dir}/servo_law.cpp
+  ${_vs_servo_core_dir}/servo_monitor.cpp
+  ${_vs_servo_core_dir}/servo_params.cpp
+  ${_vs_servo_core_dir}/servo_status.cpp)
 set_target_properties(vs_grasping_servo_core PROPERTIES
   CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON POSITION_INDEPENDENT_CODE ON)
 target_include_directories(vs_grasping_servo_core PUBLIC ${VS_GRASPING_SERVO_ROOT}/include)
@@ -116,7 +124,10 @@ endif()
 # ------------------------------------------------------------------------------------------------
 find_package(tf2_ros REQUIRED)
 
-add_executable(servo_node ${VS_GRASPING_SERVO_ROOT}/src/servo/servo_node.cpp)
+add_executable(servo_node
+  ${VS_GRASPING_SERVO_ROOT}/src/servo/servo_node.cpp
+  ${VS_GRASPING_SERVO_ROOT}/src/servo/node/servo_node_params.cpp
+  ${VS_GRASPING_SERVO_ROOT}/src/servo/node/servo_node_conversions.cpp)
 set_target_properties(servo_node PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
 target_include_directories(servo_node SYSTEM PRIVATE
   ${CATKIN_DEVEL_PREFIX}/include ${catkin_INCLUDE_DIRS} ${tf2_ros_INCLUDE_DIRS})
@@ -134,14 +145,14 @@ if(DEFINED CATKIN_PACKAGE_BIN_DESTINATION)
 endif()
 
 if(CATKIN_ENABLE_TESTING)
-  # The status constants of msg/ServoStatus.msg against the C++ enum (servo_status.h), both ways.
+  # The status constants of msg/ServoStatus.msg against the C++ enum (servo_status.h), both ways;
+  # links the core for toString().
   catkin_add_gtest(test_servo_status_msg ${VS_GRASPING_SERVO_ROOT}/test/servo/test_servo_status_msg.cpp)
   if(TARGET test_servo_status_msg)
     set_target_properties(test_servo_status_msg PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
     target_include_directories(test_servo_status_msg SYSTEM PRIVATE
       ${CATKIN_DEVEL_PREFIX}/include ${catkin_INCLUDE_DIRS})
-    target_include_directories(test_servo_status_msg PRIVATE ${VS_GRASPING_SERVO_ROOT}/include)
-    target_link_libraries(test_servo_status_msg ${catkin_LIBRARIES})
+    target_link_libraries(test_servo_status_msg vs_grasping_servo_core ${catkin_LIBRARIES})
     target_compile_definitions(test_servo_status_msg PRIVATE
       VS_GRASPING_SERVO_STATUS_MSG="${VS_GRASPING_SERVO_ROOT}/msg/ServoStatus.msg")
     add_dependencies(test_servo_status_msg ${PROJECT_NAME}_generate_messages_cpp)

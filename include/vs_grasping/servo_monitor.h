@@ -34,12 +34,7 @@ public:
   /// Ends the run with the given result (e.g. PREEMPTED) unless it already ended.
   void finish(StatusCode code, const std::string& message);
   /// Records a result in place of a run (e.g. INVALID_GOAL), ending any run in progress.
-  void reject(StatusCode code, const std::string& message)
-  {
-    started_ = true;
-    finished_ = true;
-    set(code, message);
-  }
+  void reject(StatusCode code, const std::string& message);
 
   /// One step. error_norm: |h - g| in m, rotation_error: rad (or 0), only read when `measured`
   /// (a new measurement was evaluated; hold ticks pass false). limit_active: a joint limit

@@ -88,14 +88,8 @@ struct ServoGoal
   double timeout = 30.0;            ///< s, > 0
   bool use_rotation = false;        ///< true: FULL_POSE mode, false: TRANSLATION mode
 
-  static ServoGoal fromParams(const ServoParams& p)
-  {
-    ServoGoal g;
-    g.stopping_distance = p.stopping_distance;
-    g.timeout = p.servo_timeout;
-    g.use_rotation = (p.mode == ServoMode::FULL_POSE);
-    return g;
-  }
+  /// The parameters' stopping distance, servo_timeout and mode.
+  static ServoGoal fromParams(const ServoParams& p);
   /// Empty when valid, else a message naming the bad field and its unit.
   std::string validate() const;
 };
