@@ -41,6 +41,7 @@
   <exec_depend>xacro</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>image_geometry</exec_depend>
+  <exec_depend>cv_bridge</exec_depend>
   <exec_depend>python3-pykdl</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>

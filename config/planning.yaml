@@ -32,7 +32,7 @@ pregrasp:
   roll_offsets: [0.0, 3.14159265, 0.35, -0.35, 3.49159265, 2.79159265, 0.7, -0.7]  # rad, wrist roll
   flip_deviation: 2            # deviation units of a wrist flipped by pi (thumb on the other side): tried after the unflipped hand
   limit_margin: 0.1            # rad, IK solutions this far inside the joint limits
-  ik_time_budget: 0.01         # s per IK call
+  ik_time_budget: 0.01         # s of CPU time per IK call
   head_pan_offset: -0.15       # rad, head turned this much right of the object (wrist in view)
   min_tag_cos: 0.4             # cos of the largest tag-to-camera angle (0.4 = 66 deg)
   fov_margin: 25.0             # px, tag and object point this far inside the image

@@ -2,7 +2,7 @@
 import pytest
 
 from vs_grasping.planning.kinematics import ArmKinematics
-from vs_grasping.robot_model import load_robot_urdf
+from vs_grasping.robot.model import load_robot_urdf
 
 
 @pytest.fixture(scope="session")

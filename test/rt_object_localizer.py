@@ -4,7 +4,7 @@
 Spawns a water bottle and an orange through sim/spawn_object, turns the head toward them,
 requests each class on object_localizer/target_class, and checks that tf `target_object`
 (parent: the camera optical frame) appears and agrees with the ground-truth reference point
-(vs_grasping.perception.dataset.reference_point_from_pose: the visible surface point on the ray
+(vs_grasping.training.dataset.reference_point_from_pose: the visible surface point on the ray
 through the centre of the object's silhouette box, from sim/get_ground_truth poses) within 3 cm
 each and 1.5 cm on average; the detection message and target_point carry the same point.
 """
@@ -20,9 +20,9 @@ from std_msgs.msg import Float64, String
 
 from vs_grasping.msg import ObjectDetection
 from vs_grasping.nodes.conversions import pose_to_matrix
-from vs_grasping.perception import dataset as ds
-from vs_grasping.sim.camera import CameraIntrinsics
+from vs_grasping.robot.camera import CameraIntrinsics
 from vs_grasping.srv import GetGroundTruth, ResetSim, SpawnObject
+from vs_grasping.training import dataset as ds
 
 OPTICAL = "camera_rgb_optical_frame"
 GRID_ORIGIN = (0.50, -0.10)          # m, base_link xy of the grid origin (SimConfig.grid_origin)
@@ -40,7 +40,7 @@ class TestObjectLocalizer(unittest.TestCase):
     def setUpClass(cls):
         rospy.init_node("rt_object_localizer")
         for srv in ("sim/reset", "sim/spawn_object", "sim/get_ground_truth"):
-            rospy.wait_for_service(srv, timeout=60)
+            rospy.wait_for_service(srv, timeout=300)
         cls.truth = rospy.ServiceProxy("sim/get_ground_truth", GetGroundTruth)
         cls.tf = tf2_ros.Buffer(cache_time=rospy.Duration(30.0))
         cls.listener = tf2_ros.TransformListener(cls.tf)

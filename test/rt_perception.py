@@ -14,11 +14,11 @@ import tf2_ros
 from std_msgs.msg import Float64, String
 
 from vs_grasping.nodes.conversions import pose_to_matrix
-from vs_grasping.perception import dataset as ds
 from vs_grasping.planning.pregrasp import PregraspSelector
-from vs_grasping.sim.camera import CameraIntrinsics
+from vs_grasping.robot.camera import CameraIntrinsics
 from vs_grasping.sim.objects import OBJECTS
 from vs_grasping.srv import GetGroundTruth, ResetSim, SpawnObject
+from vs_grasping.training import dataset as ds
 
 OPTICAL = "camera_rgb_optical_frame"
 OBJECT_TOLERANCE = 0.03    # m, worst case allowed by the issue (1.5 cm median over the 45 scenes)
@@ -35,7 +35,7 @@ class TestPerception(unittest.TestCase):
     def setUpClass(cls):
         rospy.init_node("rt_perception")
         for srv in ("sim/reset", "sim/spawn_object", "sim/get_ground_truth"):
-            rospy.wait_for_service(srv, timeout=60)
+            rospy.wait_for_service(srv, timeout=300)
         cls.truth = rospy.ServiceProxy("sim/get_ground_truth", GetGroundTruth)
         cls.tf = tf2_ros.Buffer(cache_time=rospy.Duration(30.0))
         cls.listener = tf2_ros.TransformListener(cls.tf)

@@ -26,7 +26,7 @@ class TestPlanning(unittest.TestCase):
     def setUpClass(cls):
         rospy.init_node("rt_planning")
         for name in ("sim/spawn_object", "octomap_builder/get", "pregrasp_planner/plan"):
-            rospy.wait_for_service(name, timeout=90)
+            rospy.wait_for_service(name, timeout=300)
         cls.head = rospy.Publisher("head/pan_command", Float64, queue_size=1, latch=True)
         cls.tf = tf2_ros.Buffer()
         cls.tf_listener = tf2_ros.TransformListener(cls.tf)

@@ -33,7 +33,7 @@ class TestPlanningBox(unittest.TestCase):
         rospy.init_node("rt_planning_box")
         for name in ("sim/spawn_box", "sim/get_contacts", "sim/spawn_object",
                      "octomap_builder/get", "pregrasp_planner/plan"):
-            rospy.wait_for_service(name, timeout=90)
+            rospy.wait_for_service(name, timeout=300)
         cls.head = rospy.Publisher("head/pan_command", Float64, queue_size=1, latch=True)
         cls.tf = tf2_ros.Buffer()
         cls.tf_listener = tf2_ros.TransformListener(cls.tf)

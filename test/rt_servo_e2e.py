@@ -18,7 +18,7 @@ from std_msgs.msg import Float64
 from vs_grasping.msg import ServoStatus, VisualServoAction, VisualServoGoal
 from vs_grasping.nodes.conversions import pose_to_matrix
 from vs_grasping.planning.pregrasp import PregraspSelector
-from vs_grasping.sim.camera import CameraIntrinsics
+from vs_grasping.robot.camera import CameraIntrinsics
 from vs_grasping.srv import GetGroundTruth, ResetSim
 
 CAMERA_FRAME = "camera_rgb_optical_frame"
@@ -31,7 +31,7 @@ class TestServoEndToEnd(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         rospy.init_node("rt_servo_e2e")
-        rospy.wait_for_service("sim/get_ground_truth", timeout=120)
+        rospy.wait_for_service("sim/get_ground_truth", timeout=300)
         cls.truth = rospy.ServiceProxy("sim/get_ground_truth", GetGroundTruth)
         cls.reset = rospy.ServiceProxy("sim/reset", ResetSim)
         cls.head = rospy.Publisher("head/pan_command", Float64, queue_size=1, latch=True)

@@ -7,7 +7,7 @@ from vs_grasping.planning.collision import (ArmCollisionChecker, BatchFk, Collis
                                             collision_shapes, segment_distance, shape_distance,
                                             shape_spheres)
 from vs_grasping.planning.kinematics import ArmKinematics
-from vs_grasping.sim.poses import load_named_poses
+from vs_grasping.robot.poses import load_named_poses
 from vs_grasping.sim.simulator import SimConfig, Simulator
 
 POSES = load_named_poses()

@@ -11,11 +11,11 @@ import pytest
 
 from vs_grasping.perception.tag_detector import TagDetector
 from vs_grasping.planning.pregrasp import PregraspConfig, PregraspSelector
-from vs_grasping.sim.camera import CameraIntrinsics
+from vs_grasping.robot.camera import CameraIntrinsics
 from vs_grasping.sim.objects import OBJECTS, TableSpec, visible_surface_point
-from vs_grasping.sim.poses import load_named_poses
+from vs_grasping.robot.poses import load_named_poses
 from vs_grasping.sim.simulator import SimConfig, Simulator
-from vs_grasping.sim.trajectory import JointTrajectory
+from vs_grasping.robot.trajectory import JointTrajectory
 
 GRID = [(x, y) for x in (-0.125, 0.0, 0.125) for y in (0.0, 0.10, 0.20)]
 LIFT = 0.06          # m, hand lift

@@ -20,7 +20,7 @@ from vs_grasping.perception.hand_tracker import (HandTracker, HandTrackerConfig,
                                                  rotation_distance)
 from vs_grasping.perception.tag_bundle import TagBundle, square_corners
 from vs_grasping.perception.tag_detector import TagDetector
-from vs_grasping.sim.poses import load_named_poses
+from vs_grasping.robot.poses import load_named_poses
 from vs_grasping.sim.simulator import SimConfig, Simulator
 from vs_grasping.sim.tag_textures import tag_image
 

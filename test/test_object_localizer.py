@@ -1,7 +1,7 @@
 """Object localizer core (no master): the 45 benchmark scenes against ground truth, the depth /
 ray arithmetic, and the approach handling (lock, hand mask, outlier gate, hold).
 
-Ground-truth reference point (vs_grasping.perception.dataset.reference_point): the first point of
+Ground-truth reference point (vs_grasping.training.dataset.reference_point): the first point of
 the object's true surface (its primitives at the true pose) on the camera ray through the centre
 of the object's true visible box (the box of its pixels in the simulator's segmentation mask):
 the visible surface point at the box centre. For an upright cylinder that is the front face, a
@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 
 from vs_grasping import PACKAGE_ROOT
-from vs_grasping.perception import dataset as ds
 from vs_grasping.perception import localizer as loc
 from vs_grasping.perception.detector import Detection, Detector
-from vs_grasping.sim.camera import CameraIntrinsics
+from vs_grasping.robot.camera import CameraIntrinsics
 from vs_grasping.sim.simulator import SimConfig, Simulator
+from vs_grasping.training import dataset as ds
 
 MODEL = os.path.join(PACKAGE_ROOT, "models", "vs_grasping_yolo.onnx")
 MEDIAN_TOL, WORST_TOL = 0.015, 0.030     # m

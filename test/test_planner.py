@@ -8,9 +8,9 @@ import pytest
 from vs_grasping.planning.collision import ArmCollisionChecker
 from vs_grasping.planning.motion_planner import (PLANNING_FAILED, SUCCESS, JointSpacePlanner,
                                                  PlannerConfig, sample_trajectory, time_path)
-from vs_grasping.sim.trajectory import JointTrajectory
+from vs_grasping.robot.trajectory import JointTrajectory
 from vs_grasping.sim.objects import TableSpec
-from vs_grasping.sim.poses import load_named_poses
+from vs_grasping.robot.poses import load_named_poses
 
 POSES = load_named_poses()
 RES = 0.015

@@ -14,7 +14,7 @@ from vs_grasping.planning.kinematics import ArmKinematics
 from vs_grasping.planning.motion_planner import JointSpacePlanner, PlannerConfig
 from vs_grasping.planning.pregrasp import PregraspConfig, PregraspSelector
 from vs_grasping.sim.objects import OBJECTS
-from vs_grasping.sim.poses import load_named_poses
+from vs_grasping.robot.poses import load_named_poses
 from vs_grasping.sim.simulator import SimConfig, Simulator
 
 POSES = load_named_poses()

@@ -8,9 +8,9 @@ import pytest
 from vs_grasping.planning.collision import ArmCollisionChecker
 from vs_grasping.planning.pregrasp import (NO_PREGRASP, SUCCESS, HeadModel, PregraspConfig,
                                            PregraspSelector, hand_pose)
-from vs_grasping.sim.camera import CameraIntrinsics
+from vs_grasping.robot.camera import CameraIntrinsics
 from vs_grasping.sim.objects import OBJECTS, TableSpec, visible_surface_point
-from vs_grasping.sim.poses import load_named_poses
+from vs_grasping.robot.poses import load_named_poses
 from vs_grasping.sim.simulator import SimConfig
 
 POSES = load_named_poses()

@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 
 from vs_grasping.sim.objects import OBJECTS
-from vs_grasping.sim.poses import load_named_poses
-from vs_grasping.sim.simulator import ARM_JOINTS, SimConfig, Simulator
+from vs_grasping.robot.poses import load_named_poses
+from vs_grasping.robot.names import ARM_JOINTS
+from vs_grasping.sim.simulator import SimConfig, Simulator
 from vs_grasping.sim.tag_textures import apriltag_dictionary
-from vs_grasping.sim.trajectory import JointTrajectory
+from vs_grasping.robot.trajectory import JointTrajectory
 
 POSES = load_named_poses()
 # Hand horizontal, approaching along +x of base_link, fingers closing along base y.

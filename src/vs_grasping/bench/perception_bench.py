@@ -108,7 +108,7 @@ def pregrasp_views(sim, kin, rolls_deg=range(-180, 180, 20), approach_yaws_deg=(
     the approach from the position and `above_table` m over the table, every wrist roll in
     `rolls_deg` (added to joint 6). kin: ArmKinematics base_link -> hand_tool.
     Raises RuntimeError if IK fails for a pregrasp."""
-    from vs_grasping.sim.poses import load_named_poses
+    from vs_grasping.robot.poses import load_named_poses
     seed = load_named_poses()["ready"] if seed_q is None else seed_q
     table = sim.config.table.height
     views = []
@@ -170,7 +170,7 @@ def render_view(sim, view):
 
 def pose_errors(measured, truth):
     """(position error m, rotation error rad) between two 4x4 poses."""
-    from vs_grasping.planning.kinematics import rotation_angle
+    from vs_grasping.robot.geometry import rotation_angle
     return (float(np.linalg.norm(measured[:3, 3] - truth[:3, 3])),
             rotation_angle(measured[:3, :3].T @ truth[:3, :3]))
 
@@ -228,7 +228,7 @@ class _Sink:
 def hand_tracker_figures(repeats=3):
     """The hand-tracker keys of the benchmark (see the module doc)."""
     from vs_grasping.planning.kinematics import ArmKinematics
-    from vs_grasping.robot_model import load_robot_urdf
+    from vs_grasping.robot.model import load_robot_urdf
     from vs_grasping.sim.simulator import SimConfig, Simulator
 
     urdf = load_robot_urdf()

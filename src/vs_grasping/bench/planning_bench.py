@@ -43,9 +43,9 @@ def main(argv=None):
     from vs_grasping.planning.kinematics import ArmKinematics
     from vs_grasping.planning.motion_planner import JointSpacePlanner, PlannerConfig
     from vs_grasping.planning.pregrasp import PregraspConfig, PregraspSelector
-    from vs_grasping.robot_model import load_robot_urdf
+    from vs_grasping.robot.model import load_robot_urdf
     from vs_grasping.sim.objects import OBJECTS
-    from vs_grasping.sim.poses import load_named_poses
+    from vs_grasping.robot.poses import load_named_poses
     from vs_grasping.sim.simulator import SimConfig, Simulator
 
     out = {}

@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from vs_grasping.sim.poses import load_named_poses
+from vs_grasping.robot.poses import load_named_poses
 from vs_grasping.sim.simulator import SimConfig, Simulator
 
 

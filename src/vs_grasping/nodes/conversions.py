@@ -1,7 +1,7 @@
 """ROS message <-> numpy conversions used by the nodes."""
 from geometry_msgs.msg import Point, Pose, Quaternion
 
-from vs_grasping.geometry import matrix_to_position_quaternion, position_quaternion_to_matrix
+from vs_grasping.robot.geometry import matrix_to_position_quaternion, position_quaternion_to_matrix
 
 
 def matrix_to_pose(m):

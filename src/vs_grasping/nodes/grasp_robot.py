@@ -27,7 +27,7 @@ from std_srvs.srv import SetBool
 from vs_grasping.executive.grasp_states import (GraspRobot, MotionOutcome, Observation,
                                                 PregraspOutcome, ServoOutcome)
 from vs_grasping.executive.state_machine import Preempted
-from vs_grasping.geometry import matrix_to_position_quaternion
+from vs_grasping.robot.geometry import matrix_to_position_quaternion
 from vs_grasping.msg import (HandTracking, ObjectDetection, PlanAndExecutePregraspAction,
                              PlanAndExecutePregraspGoal, PlanningStatus, ServoStatus,
                              VisualServoAction, VisualServoGoal)
@@ -35,7 +35,7 @@ from vs_grasping.nodes.conversions import pose_to_matrix
 from vs_grasping.nodes.manipulation import KinovaManipulation
 from vs_grasping.nodes.octomap_builder import transform_to_matrix
 from vs_grasping.planning.pregrasp import HeadModel
-from vs_grasping.sim.simulator import ARM_JOINTS
+from vs_grasping.robot.names import ARM_JOINTS
 from vs_grasping.srv import OctomapClear
 
 BASE = "base_link"

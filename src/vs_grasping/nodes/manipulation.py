@@ -27,9 +27,9 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg, JointTraj
 from vs_grasping.msg import (FollowJointTrajectoryAction, FollowJointTrajectoryGoal,
                              SetFingerPositionsAction, SetFingerPositionsGoal, SimStatus)
 from vs_grasping.planning.kinematics import ArmKinematics
-from vs_grasping.sim.poses import load_named_poses
-from vs_grasping.sim.simulator import ARM_JOINTS
-from vs_grasping.sim.trajectory import JointTrajectory
+from vs_grasping.robot.poses import load_named_poses
+from vs_grasping.robot.names import ARM_JOINTS
+from vs_grasping.robot.trajectory import JointTrajectory
 
 EEF_LINK = "j2s6s300_end_effector"
 

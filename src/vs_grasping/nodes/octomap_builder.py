@@ -30,7 +30,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from vs_grasping.mapping.octomap_core import OctomapCore
 from vs_grasping.perception.image_codec import depth_from_msg
 from vs_grasping.msg import PlanningStatus
-from vs_grasping.geometry import position_quaternion_to_matrix
+from vs_grasping.robot.geometry import position_quaternion_to_matrix
 from vs_grasping.planning.params import load_params
 from vs_grasping.srv import (OctomapClear, OctomapClearResponse, OctomapExclude,
                              OctomapExcludeResponse, OctomapGet, OctomapGetResponse, OctomapSave,

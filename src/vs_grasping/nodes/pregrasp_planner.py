@@ -33,8 +33,8 @@ from vs_grasping.planning.kinematics import ArmKinematics
 from vs_grasping.planning.motion_planner import JointSpacePlanner
 from vs_grasping.planning.params import load_params
 from vs_grasping.planning.pregrasp import PregraspSelector, centre_height_from_map
-from vs_grasping.sim.camera import CameraIntrinsics
-from vs_grasping.sim.poses import load_named_poses
+from vs_grasping.robot.camera import CameraIntrinsics
+from vs_grasping.robot.poses import load_named_poses
 from vs_grasping.srv import OctomapGet, PlanPregrasp, PlanPregraspResponse
 
 FRAME = "base_link"

@@ -36,12 +36,13 @@ from vs_grasping.msg import (FollowJointTrajectoryAction, FollowJointTrajectoryF
 from vs_grasping.srv import (GetContacts, GetContactsResponse, GetGroundTruth,
                              GetGroundTruthResponse, ResetSim, ResetSimResponse, SpawnBox,
                              SpawnBoxResponse, SpawnObject, SpawnObjectResponse)
-from vs_grasping.geometry import position_quaternion_to_matrix
+from vs_grasping.robot.geometry import position_quaternion_to_matrix
 from vs_grasping.nodes.conversions import matrix_to_pose
-from vs_grasping.sim.camera import CameraIntrinsics
-from vs_grasping.sim.poses import load_named_poses
-from vs_grasping.sim.simulator import ARM_JOINTS, SimConfig, Simulator
-from vs_grasping.sim.trajectory import JointTrajectory
+from vs_grasping.robot.camera import CameraIntrinsics
+from vs_grasping.robot.poses import load_named_poses
+from vs_grasping.robot.names import ARM_JOINTS
+from vs_grasping.sim.simulator import SimConfig, Simulator
+from vs_grasping.robot.trajectory import JointTrajectory
 
 OPTICAL_FRAME = "camera_rgb_optical_frame"
 

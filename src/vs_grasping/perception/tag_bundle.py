@@ -21,11 +21,10 @@ from dataclasses import dataclass
 from typing import Mapping
 
 import numpy as np
-import PyKDL as kdl
 import yaml
 
-from vs_grasping.geometry import matrix_to_position_quaternion, position_quaternion_to_matrix
-from vs_grasping.planning.kinematics import frame_to_matrix, urdf_to_chain
+from vs_grasping.robot.geometry import matrix_to_position_quaternion, position_quaternion_to_matrix
+from vs_grasping.robot.chain import fixed_transform
 
 DEFAULT_TAG_LINKS = {0: "wrist_tag_0", 1: "wrist_tag_1", 2: "wrist_tag_2"}
 DEFAULT_MOUNT_LINK = "j2s6s300_link_6"
@@ -46,19 +45,6 @@ def _check_pose(name, t):
     if np.abs(r.T @ r - np.eye(3)).max() > 1e-6 or np.linalg.det(r) < 0:
         raise ValueError("%s: rotation block is not a rotation matrix" % name)
     return t
-
-
-def fixed_transform(urdf_xml, parent, child):
-    """Pose of link `child` in link `parent` (4x4, m) through fixed URDF joints only.
-    Raises ValueError if the links are not connected (child below parent) or a joint between
-    them moves: a tag bundle must be rigid."""
-    chain = urdf_to_chain(urdf_xml, parent, child)
-    if chain.joints:
-        raise ValueError("%s -> %s is not rigid: joints %s move"
-                         % (parent, child, [j.name for j in chain.joints]))
-    frame = kdl.Frame()
-    kdl.ChainFkSolverPos_recursive(chain.chain).JntToCart(kdl.JntArray(0), frame)
-    return frame_to_matrix(frame)
 
 
 @dataclass(frozen=True)
@@ -102,12 +88,12 @@ class TagBundle:
         tag_links = dict(DEFAULT_TAG_LINKS if tag_links is None else tag_links)
         if main_id not in tag_links:
             raise ValueError("main tag %d has no link in %s" % (main_id, tag_links))
-        mount_t_main = fixed_transform(urdf_xml, mount_link, tag_links[main_id])
+        mount_t_main = fixed_transform(urdf_xml, mount_link, tag_links[main_id], rigid=True)
         main_t_mount = np.linalg.inv(mount_t_main)
-        poses = {i: main_t_mount @ fixed_transform(urdf_xml, mount_link, link)
+        poses = {i: main_t_mount @ fixed_transform(urdf_xml, mount_link, link, rigid=True)
                  for i, link in tag_links.items()}
         poses[main_id] = np.eye(4)
-        tool = main_t_mount @ fixed_transform(urdf_xml, mount_link, tool_link)
+        tool = main_t_mount @ fixed_transform(urdf_xml, mount_link, tool_link, rigid=True)
         return cls(float(tag_size), poses, tool, main_id)
 
     @classmethod

@@ -46,7 +46,7 @@ import numpy as np
 import PyKDL as kdl
 from scipy.spatial import cKDTree
 
-from vs_grasping.planning.kinematics import frame_to_matrix, urdf_to_chain
+from vs_grasping.robot.chain import fixed_transform, frame_to_matrix, urdf_to_chain
 
 ARM_LINKS = tuple("j2s6s300_link_%d" % i for i in range(1, 7))
 HAND_LINKS = tuple(["j2s6s300_link_finger_%d" % i for i in range(1, 4)]
@@ -99,14 +99,6 @@ def collision_shapes(urdf_xml, links=None):
                 out.setdefault(name, []).append(
                     Shape(name, "sphere", (float(geom.find("sphere").get("radius")),), t))
     return out
-
-
-def fixed_transform(urdf_xml, root, tip):
-    """Pose of link `tip` in link `root` (4x4, m) with every movable joint between them at 0."""
-    chain = urdf_to_chain(urdf_xml, root, tip).chain
-    frame = kdl.Frame()
-    kdl.ChainFkSolverPos_recursive(chain).JntToCart(kdl.JntArray(chain.getNrOfJoints()), frame)
-    return frame_to_matrix(frame)
 
 
 def shape_spheres(shape, spacing_factor=1.0):

@@ -9,44 +9,19 @@ nominal range [-continuous_range, +continuous_range] (default [-2*pi, 2*pi]); `c
 marks them. IK returns continuous joints inside that range, wrapped to the turn nearest the seed,
 and `within_limits` enforces it, so joint values stay bounded for planners and drivers.
 
-The URDF -> KDL conversion is done here (Debian has no kdl_parser_py): `urdf_to_chain`.
+The URDF -> KDL conversion is `vs_grasping.robot.chain.urdf_to_chain`.
 KDL solvers keep internal state: use one ArmKinematics per thread.
 """
 import logging
 import math
 import time
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
 import numpy as np
 import PyKDL as kdl
 
-_MOVABLE = ("revolute", "continuous", "prismatic")
-_ROTARY = ("revolute", "continuous")
-
-
-@dataclass(frozen=True)
-class JointSpec:
-    """One movable URDF joint of a chain: name, URDF type, range (rad or m), speed (rad/s or m/s).
-
-    lower/upper of a continuous joint are NaN here; ArmKinematics gives it a nominal range.
-    """
-    name: str
-    type: str
-    lower: float
-    upper: float
-    velocity: float
-
-
-@dataclass(frozen=True)
-class UrdfChain:
-    """A KDL chain from `root` to `tip`; `links[i]` is the child link of segment i."""
-    chain: kdl.Chain
-    root: str
-    tip: str
-    links: tuple
-    joints: tuple
-
+from vs_grasping.robot.chain import ROTARY_TYPES, frame_to_matrix, matrix_to_frame, urdf_to_chain
+from vs_grasping.robot.geometry import rotation_angle
 
 @dataclass
 class IkResult:
@@ -66,113 +41,10 @@ class IkResult:
     message: str
 
 
-def _floats(text, n, default, what):
-    if text is None:
-        return list(default)
-    values = [float(v) for v in text.split()]
-    if len(values) != n:
-        raise ValueError("%s: expected %d numbers, got %r" % (what, n, text))
-    return values
-
-
-def _joint_to_segment(joint):
-    """KDL segment (named after the child link) and JointSpec (None if fixed) of a URDF joint."""
-    name, jtype = joint.get("name"), joint.get("type")
-    child = joint.find("child").get("link")
-    origin = joint.find("origin")
-    xyz = _floats(None if origin is None else origin.get("xyz"), 3, (0, 0, 0), name + " origin xyz")
-    rpy = _floats(None if origin is None else origin.get("rpy"), 3, (0, 0, 0), name + " origin rpy")
-    f_origin = kdl.Frame(kdl.Rotation.RPY(*rpy), kdl.Vector(*xyz))
-    if jtype == "fixed":
-        return kdl.Segment(child, kdl.Joint(name, kdl.Joint.Fixed), f_origin), None
-    if jtype not in _MOVABLE:
-        raise ValueError("joint %r: type %r is not supported (fixed, revolute, continuous, "
-                         "prismatic)" % (name, jtype))
-    axis_el = joint.find("axis")
-    axis = np.array(_floats(None if axis_el is None else axis_el.get("xyz"), 3, (1, 0, 0),
-                            name + " axis"))
-    norm = np.linalg.norm(axis)
-    if norm < 1e-12:
-        raise ValueError("joint %r: zero axis" % name)
-    # KDL joints take origin and axis in the parent link's frame (as kdl_parser does).
-    axis_parent = f_origin.M * kdl.Vector(*(axis / norm))
-    kdl_type = kdl.Joint.TransAxis if jtype == "prismatic" else kdl.Joint.RotAxis
-    kjoint = kdl.Joint(name, f_origin.p, axis_parent, kdl_type)
-    limit = joint.find("limit")
-    if jtype == "continuous":
-        lower = upper = math.nan
-    else:
-        if limit is None or limit.get("lower") is None or limit.get("upper") is None:
-            raise ValueError("joint %r: a %s joint needs <limit lower= upper=>" % (name, jtype))
-        lower, upper = float(limit.get("lower")), float(limit.get("upper"))
-        if not lower < upper:
-            raise ValueError("joint %r: limit lower %g is not below upper %g"
-                             % (name, lower, upper))
-    velocity = math.inf
-    if limit is not None and limit.get("velocity") is not None:
-        velocity = float(limit.get("velocity"))
-    return kdl.Segment(child, kjoint, f_origin), JointSpec(name, jtype, lower, upper, velocity)
-
-
-def urdf_to_chain(urdf_xml, root, tip):
-    """Convert the joints from link `root` to link `tip` of a URDF XML string into a KDL chain.
-
-    Supports fixed, revolute, continuous and prismatic joints with any origin and axis.
-    Raises ValueError naming the link that is missing or the link where the path from `tip`
-    towards the root ends without reaching `root`.
-    """
-    robot = ET.fromstring(urdf_xml)
-    links = {link.get("name") for link in robot.findall("link")}
-    for role, name in (("root", root), ("tip", tip)):
-        if name not in links:
-            raise ValueError("%s link %r is not in the URDF" % (role, name))
-    parent_joint = {j.find("child").get("link"): j for j in robot.findall("joint")}
-    path, link = [], tip
-    while link != root:
-        joint = parent_joint.get(link)
-        if joint is None:
-            raise ValueError("root link %r is not an ancestor of tip link %r: the path up from "
-                             "the tip ends at %r" % (root, tip, link))
-        path.append(joint)
-        link = joint.find("parent").get("link")
-    chain, names, specs = kdl.Chain(), [], []
-    for joint in reversed(path):
-        segment, spec = _joint_to_segment(joint)
-        chain.addSegment(segment)
-        names.append(segment.getName())
-        if spec is not None:
-            specs.append(spec)
-    return UrdfChain(chain, root, tip, tuple(names), tuple(specs))
-
-
-def frame_to_matrix(frame):
-    """4x4 numpy matrix of a KDL Frame."""
-    t = np.eye(4)
-    for i in range(3):
-        for j in range(3):
-            t[i, j] = frame.M[i, j]
-        t[i, 3] = frame.p[i]
-    return t
-
-
-def matrix_to_frame(t):
-    """KDL Frame of a 4x4 matrix (its rotation block must be orthonormal)."""
-    t = np.asarray(t, dtype=float)
-    return kdl.Frame(kdl.Rotation(*t[:3, :3].ravel()), kdl.Vector(*t[:3, 3]))
-
-
-def rotation_angle(r):
-    """Angle (rad, 0..pi) of a 3x3 rotation matrix, accurate near 0 and pi."""
-    s = 0.5 * math.sqrt((r[2, 1] - r[1, 2]) ** 2 + (r[0, 2] - r[2, 0]) ** 2
-                        + (r[1, 0] - r[0, 1]) ** 2)
-    c = 0.5 * (r[0, 0] + r[1, 1] + r[2, 2] - 1.0)
-    return math.atan2(s, c)
-
-
 class ArmKinematics:
     """Kinematics of the chain `root` -> `tip` of a URDF.
 
-    urdf_xml: URDF XML string (e.g. vs_grasping.robot_model.load_robot_urdf()).
+    urdf_xml: URDF XML string (e.g. vs_grasping.robot.model.load_robot_urdf()).
     root, tip: link names; poses are of chain links in `root`, m.
     continuous_range: continuous joints get the range [-continuous_range, continuous_range], rad.
     logger: a logging.Logger-like object (debug/info/warning); default: this module's logger.
@@ -190,7 +62,7 @@ class ArmKinematics:
         self._n = len(specs)
         self._names = tuple(s.name for s in specs)
         self._continuous = np.array([s.type == "continuous" for s in specs], dtype=bool)
-        self._rotary = np.array([s.type in _ROTARY for s in specs], dtype=bool)
+        self._rotary = np.array([s.type in ROTARY_TYPES for s in specs], dtype=bool)
         self._lower = np.array([-continuous_range if c else s.lower
                                 for s, c in zip(specs, self._continuous)], dtype=float)
         self._upper = np.array([continuous_range if c else s.upper
@@ -311,13 +183,15 @@ class ArmKinematics:
         max_restarts: random restarts (uniform within the limits) after the seed attempt.
         tol_pos (m), tol_rot (rad): accepted errors. limit_margin (rad / m): solutions must lie
             within [lower + margin, upper - margin].
-        time_budget: seconds before giving up (None: only max_restarts bounds the search).
+        time_budget: seconds of this thread's CPU time before giving up (None: only
+            max_restarts bounds the search). CPU time, not the wall clock, so a loaded machine
+            gets the same search, only later.
         rng: numpy Generator or int seed for the restarts (None: fresh entropy).
         prefer: "speed" returns the first valid solution; "distance" keeps searching until the
             budget or the restarts are spent and returns the valid solution nearest the seed.
         Returns an IkResult; never raises for unreachable targets (ValueError for bad inputs).
         """
-        start = time.perf_counter()
+        start = time.thread_time()
         if prefer not in ("speed", "distance"):
             raise ValueError("prefer must be 'speed' or 'distance', got %r" % (prefer,))
         target = np.asarray(target, dtype=float)
@@ -360,13 +234,13 @@ class ArmKinematics:
                 if best_fail is None or cost < best_fail[0]:
                     best_fail = (cost, q if q is not None else q_raw, pos_err, rot_err,
                                  restarts)
-            elapsed = time.perf_counter() - start
+            elapsed = time.thread_time() - start
             if restarts >= max_restarts or (time_budget is not None and elapsed >= time_budget):
                 break
             restarts += 1
             q_start = rng.uniform(lo, hi)
 
-        elapsed = time.perf_counter() - start
+        elapsed = time.thread_time() - start
         if best is not None:
             _, q, pos_err, rot_err, used = best
             return IkResult(True, q, pos_err, rot_err, used,

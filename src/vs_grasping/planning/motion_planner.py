@@ -32,7 +32,7 @@ from typing import Optional
 
 import numpy as np
 
-from vs_grasping.sim.trajectory import JointTrajectory
+from vs_grasping.robot.trajectory import JointTrajectory
 
 SUCCESS = 0
 PLANNING_FAILED = -4

@@ -60,9 +60,10 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from vs_grasping.planning.collision import WRIST_LINK, fixed_transform
+from vs_grasping.planning.collision import WRIST_LINK
+from vs_grasping.robot.chain import fixed_transform
 from vs_grasping.planning.kinematics import ArmKinematics
-from vs_grasping.robot_model import FINGER_MAX_CLOSURE, FINGER_TIP_RATIO
+from vs_grasping.robot.fingers import FINGER_MAX_CLOSURE, FINGER_TIP_RATIO, closure_to_angles
 
 TAG_LINKS = ("wrist_tag_0", "wrist_tag_1", "wrist_tag_2")
 
@@ -90,7 +91,7 @@ class PregraspConfig:
                                         # light object out of the hand
     max_pitch: float = 1.5708           # rad, steepest approach allowed (pi/2: top-down)
     limit_margin: float = 0.1           # rad, IK solutions this far inside the joint limits
-    ik_time_budget: float = 0.01        # s per IK call
+    ik_time_budget: float = 0.01        # s of CPU time per IK call (load does not shrink the search)
     path_checks: int = 3                # IK points between pregrasp and grasp
     max_joint_step: float = 0.6         # rad, largest joint change between those points
     head_pan_offset: float = -0.15      # rad, added to the pan that centres the object
@@ -242,8 +243,7 @@ class FingerSweep:
             kin = ArmKinematics(urdf_xml, root=WRIST_LINK, tip=tip)
             shapes = collision_shapes(urdf_xml, links=(proximal, tip))
             for c in closures:
-                angle = c / 100.0 * max_closure
-                q = np.array([angle, tip_ratio * angle])
+                q = np.array(closure_to_angles(c, max_closure, tip_ratio))
                 for link, frame in ((proximal, kin.fk_frame(q, proximal)), (tip, kin.fk(q))):
                     for shape in shapes.get(link, []):
                         if shape.kind != "box":

@@ -27,19 +27,18 @@ import numpy as np
 import pybullet
 from pybullet_utils import bullet_client
 
-from vs_grasping.geometry import matrix_to_position_quaternion
-from vs_grasping.robot_model import FINGER_MAX_CLOSURE, FINGER_TIP_RATIO
-from vs_grasping.sim.camera import CameraIntrinsics, opengl_view
+from vs_grasping.robot.geometry import matrix_to_position_quaternion
+from vs_grasping.robot.fingers import (FINGER_MAX_CLOSURE, FINGER_TIP_RATIO, angle_to_closure,
+                                       closure_to_angles)
+from vs_grasping.robot.names import (ARM_JOINTS, FINGER_JOINTS, FINGER_TIP_JOINTS, HEAD_JOINT,
+                                     WRIST_TAG_LINKS)
+from vs_grasping.robot.camera import CameraIntrinsics
+from vs_grasping.sim.camera import depth_from_zbuffer, opengl_projection, opengl_view
 from vs_grasping.sim.objects import OBJECTS, TableSpec
-from vs_grasping.sim.poses import load_named_poses
+from vs_grasping.robot.poses import load_named_poses
 from vs_grasping.sim.tag_textures import write_tag_textures
-from vs_grasping.sim.trajectory import JointTrajectory
+from vs_grasping.robot.trajectory import JointTrajectory
 
-ARM_JOINTS = tuple("j2s6s300_joint_%d" % i for i in range(1, 7))
-FINGER_JOINTS = tuple("j2s6s300_joint_finger_%d" % i for i in range(1, 4))
-FINGER_TIP_JOINTS = tuple("j2s6s300_joint_finger_tip_%d" % i for i in range(1, 4))
-HEAD_JOINT = "head_pan_joint"
-WRIST_TAG_LINKS = ("wrist_tag_0", "wrist_tag_1", "wrist_tag_2")
 
 
 @dataclass
@@ -178,7 +177,7 @@ class Simulator:
     def _build_world(self, urdf_xml):
         c = self.client
         if urdf_xml is None:
-            from vs_grasping.robot_model import load_robot_urdf
+            from vs_grasping.robot.model import load_robot_urdf
             urdf_xml = load_robot_urdf()
         from vs_grasping import PACKAGE_ROOT
         urdf_xml = self._with_own_tag_meshes(urdf_xml.replace("package://vs_grasping/",
@@ -421,7 +420,7 @@ class Simulator:
     def finger_positions(self):
         """Current finger closure, 0 open .. 100 closed."""
         q = [s[0] for s in self.client.getJointStates(self.robot, self.finger_idx)]
-        return np.clip(np.array(q) / self.config.finger_max_closure * 100.0, 0.0, 100.0)
+        return angle_to_closure(q, self.config.finger_max_closure)
 
     def head_pan(self):
         return self.client.getJointState(self.robot, self.head_idx)[0]
@@ -598,13 +597,13 @@ class Simulator:
                                         targetPositions=ctrl["hold"], targetVelocities=[0.0] * 6,
                                         forces=forces, positionGains=[0.3] * 6,
                                         velocityGains=[1.0] * 6)
-        closure = ctrl["fingers"] / 100.0 * cfg.finger_max_closure
+        closure, tip = closure_to_angles(ctrl["fingers"], cfg.finger_max_closure, cfg.finger_tip_ratio)
         finger_forces = [cfg.finger_force * cfg.thumb_force_ratio, cfg.finger_force, cfg.finger_force]
         c.setJointMotorControlArray(self.robot, self.finger_idx, pybullet.POSITION_CONTROL,
                                     targetPositions=closure, forces=finger_forces,
                                     positionGains=[0.2] * 3)
         c.setJointMotorControlArray(self.robot, self.tip_idx, pybullet.POSITION_CONTROL,
-                                    targetPositions=closure * cfg.finger_tip_ratio,
+                                    targetPositions=tip,
                                     forces=[f * 0.5 for f in finger_forces], positionGains=[0.2] * 3)
         c.setJointMotorControl2(self.robot, self.head_idx, pybullet.POSITION_CONTROL,
                                 targetPosition=ctrl["head"], force=5.0,
@@ -635,10 +634,10 @@ class Simulator:
         flags = 0 if segmentation else pybullet.ER_NO_SEGMENTATION_MASK
         with _c_stdout_to_stderr():
             _, _, rgba, zbuf, seg = self.client.getCameraImage(
-                k.width, k.height, opengl_view(self.camera_pose()), k.opengl_projection(),
+                k.width, k.height, opengl_view(self.camera_pose()), opengl_projection(k),
                 renderer=self._renderer, flags=flags, shadow=0)
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(k.height, k.width, 4)[:, :, :3]
-        depth = k.depth_from_zbuffer(np.asarray(zbuf).reshape(k.height, k.width))
+        depth = depth_from_zbuffer(k, np.asarray(zbuf).reshape(k.height, k.width))
         if self.config.depth_noise:
             sigma = 0.0012 + 0.0019 * (np.nan_to_num(depth) - 0.4) ** 2
             depth = depth + self._rng.normal(0.0, 1.0, depth.shape).astype(np.float32) * sigma

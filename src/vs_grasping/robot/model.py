@@ -23,13 +23,6 @@ ROBOT_XACRO = os.path.join(PACKAGE_ROOT, "urdf", "mbot_kinova.urdf.xacro")
 
 _FIND_SELF = "$(find vs_grasping)"
 
-FINGER_MAX_CLOSURE = 1.51
-"""rad, the proximal finger joint at closure command 100 (fully closed; the URDF's limit)."""
-FINGER_TIP_RATIO = 0.4
-"""The underactuated tip joint's angle as a fraction of the proximal joint's (what the simulator
-commands and the pregrasp's finger-sweep model assumes)."""
-
-
 def format_pose_error(value, name="pose error"):
     """Return `value` as the xacro string "x y z roll pitch yaw" (m, rad).
 

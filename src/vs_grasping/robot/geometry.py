@@ -1,4 +1,6 @@
 """Homogeneous transforms (4x4 numpy, m) <-> position + quaternion (x, y, z, w), via PyKDL."""
+import math
+
 import numpy as np
 import PyKDL
 
@@ -15,3 +17,11 @@ def position_quaternion_to_matrix(position, quaternion_xyzw):
     m[:3, :3] = np.array([[r[i, j] for j in range(3)] for i in range(3)])
     m[:3, 3] = position
     return m
+
+
+def rotation_angle(r):
+    """Angle (rad, 0..pi) of a 3x3 rotation matrix, accurate near 0 and pi."""
+    s = 0.5 * math.sqrt((r[2, 1] - r[1, 2]) ** 2 + (r[0, 2] - r[2, 0]) ** 2
+                        + (r[1, 0] - r[0, 1]) ** 2)
+    c = 0.5 * (r[0, 0] + r[1, 1] + r[2, 2] - 1.0)
+    return math.atan2(s, c)

@@ -1,0 +1,149 @@
+"""The one place where ROS messages meet the ROS-free cores: message <-> numpy converters, the
+cores' logger over rosconsole, and the parameter reader. Nodes import from here; nothing below
+`nodes/` imports rospy.
+
+Frames and units are the messages' own: poses and transforms in m, images as numpy arrays
+(RGB HxWx3 uint8, mono HxW uint8, depth HxW float32 in m with NaN where invalid, REP-118).
+"""
+import numpy as np
+import rospy
+from cv_bridge import CvBridge, CvBridgeError
+from geometry_msgs.msg import Point, Pose, Quaternion, Transform, Vector3
+
+from vs_grasping.params import fill_dataclass
+from vs_grasping.robot.camera import CameraIntrinsics
+from vs_grasping.robot.geometry import matrix_to_position_quaternion, position_quaternion_to_matrix
+
+_bridge = CvBridge()
+
+
+# ----------------------------------------------------------------------------- poses
+def matrix_to_pose(m):
+    """geometry_msgs/Pose of a 4x4 transform (m)."""
+    p, q = matrix_to_position_quaternion(m)
+    return Pose(position=Point(*p.tolist()), orientation=Quaternion(*q.tolist()))
+
+
+def pose_to_matrix(pose):
+    """4x4 transform (m) of a geometry_msgs/Pose."""
+    o, p = pose.orientation, pose.position
+    return position_quaternion_to_matrix([p.x, p.y, p.z], [o.x, o.y, o.z, o.w])
+
+
+def transform_to_matrix(tf_msg):
+    """4x4 transform (m) of a geometry_msgs/TransformStamped (or Transform)."""
+    t = getattr(tf_msg, "transform", tf_msg)
+    return position_quaternion_to_matrix([t.translation.x, t.translation.y, t.translation.z],
+                                         [t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w])
+
+
+def matrix_to_transform(m):
+    """geometry_msgs/Transform of a 4x4 transform (m)."""
+    p, q = matrix_to_position_quaternion(m)
+    return Transform(translation=Vector3(*p.tolist()), rotation=Quaternion(*q.tolist()))
+
+
+# ----------------------------------------------------------------------------- images
+def rgb_from_image(msg):
+    """HxWx3 uint8 RGB of a colour (rgb8, bgr8, rgba8, bgra8) or mono8 Image; ValueError
+    naming the encoding for anything else."""
+    return _to_numpy(msg, "rgb8")
+
+
+def mono_from_image(msg):
+    """HxW uint8 of a mono8 (or colour, converted to grey) Image."""
+    return _to_numpy(msg, "mono8")
+
+
+def depth_from_image(msg):
+    """HxW float32 depth in m of a 32FC1 (m) or 16UC1 / mono16 (mm) Image; 0 and NaN (no
+    reading) become NaN."""
+    enc = msg.encoding.upper()
+    if enc not in ("32FC1", "16UC1", "MONO16"):
+        raise ValueError("unsupported depth encoding '%s' (32FC1 in m, 16UC1 in mm)" % msg.encoding)
+    depth = _to_numpy(msg, "passthrough").astype(np.float32, copy=True)
+    if enc != "32FC1":
+        depth *= np.float32(0.001)
+    depth[~(depth > 0)] = np.nan
+    return depth
+
+
+def image_to_numpy(msg):
+    """The tracker's input: RGB for colour images, grey for mono8, depth in m for 32FC1/16UC1."""
+    enc = msg.encoding.lower()
+    if enc == "mono8":
+        return mono_from_image(msg)
+    if enc in ("32fc1", "16uc1", "mono16"):
+        return depth_from_image(msg)
+    return rgb_from_image(msg)
+
+
+def numpy_to_image(array, encoding, header=None):
+    """sensor_msgs/Image of a numpy array: "rgb8" (HxWx3 uint8), "mono8", "32FC1" (m)."""
+    msg = _bridge.cv2_to_imgmsg(np.ascontiguousarray(array), encoding=encoding)
+    if header is not None:
+        msg.header = header
+    return msg
+
+
+def _to_numpy(msg, encoding):
+    try:
+        return np.asarray(_bridge.imgmsg_to_cv2(msg, desired_encoding=encoding))
+    except (CvBridgeError, TypeError, AttributeError) as e:
+        raise ValueError("cannot convert a '%s' image (%dx%d) to %s: %s"
+                         % (msg.encoding, msg.width, msg.height, encoding, e)) from None
+
+
+# ----------------------------------------------------------------------------- camera
+def intrinsics_from_camera_info(info, min_range=CameraIntrinsics.min_range,
+                                max_range=CameraIntrinsics.max_range):
+    """robot.camera.CameraIntrinsics of a sensor_msgs/CameraInfo (its projection matrix P:
+    the rectified image's, which is what a registered RGB-D driver publishes)."""
+    p = info.P if any(info.P) else [info.K[0], 0, info.K[2], 0, 0, info.K[4], info.K[5], 0, 0, 0, 1, 0]
+    if not (info.width > 0 and info.height > 0 and p[0] > 0 and p[5] > 0):
+        raise ValueError("camera_info without a valid size or focal length (%dx%d, fx %g, fy %g)"
+                         % (info.width, info.height, p[0], p[5]))
+    return CameraIntrinsics(width=info.width, height=info.height, fx=p[0], fy=p[5], cx=p[2],
+                            cy=p[6], min_range=min_range, max_range=max_range)
+
+
+# ----------------------------------------------------------------------------- logging
+class RosLogger:
+    """logging.Logger-like facade over rosconsole for the ROS-free cores (debug, info, warning,
+    error, exception), every line prefixed with the node's name. warn_throttle (s): at most one
+    warning per that period (a core that warns per camera frame would flood the log)."""
+
+    def __init__(self, prefix="", warn_throttle=0.0):
+        self.prefix = prefix + ": " if prefix else ""
+        self.warn_throttle = warn_throttle
+
+    def _text(self, msg, args):
+        return self.prefix + (msg % args if args else msg)
+
+    def debug(self, msg, *args):
+        rospy.logdebug(self._text(msg, args))
+
+    def info(self, msg, *args):
+        rospy.loginfo(self._text(msg, args))
+
+    def warning(self, msg, *args):
+        if self.warn_throttle > 0:
+            rospy.logwarn_throttle(self.warn_throttle, self._text(msg, args))
+        else:
+            rospy.logwarn(self._text(msg, args))
+
+    def error(self, msg, *args):
+        rospy.logerr(self._text(msg, args))
+
+    exception = error
+
+
+# ----------------------------------------------------------------------------- parameters
+def read_params(cls, namespace="~", exclude=()):
+    """The dataclass `cls` filled from the ROS parameters under `namespace` (default: the
+    node's private ones) and validated; unknown or mistyped keys raise ValueError by name.
+    exclude: keys under the namespace that belong to someone else (e.g. a nested section
+    another reader takes)."""
+    values = rospy.get_param(namespace, {}) if rospy.has_param(namespace) else {}
+    values = {k: v for k, v in dict(values).items() if k not in exclude}
+    return fill_dataclass(cls, values, rospy.resolve_name(namespace).rstrip("/"))
