@@ -112,12 +112,17 @@ class GraspCases(unittest.TestCase):
 
     # ------------------------------------------------------------------ cases
     def test_unknown_class(self):
-        t0 = time.monotonic()
+        type(self).states = []
+        t0 = rospy.get_time()
         reply = self.grasp(object_class="banana")
         self.assertEqual(reply.code, R.UNKNOWN_CLASS, reply.message)
         self.assertFalse(reply.success)
         self.assertIn("banana", reply.message)
-        self.assertLess(time.monotonic() - t0, 5.0)       # at once: no sweep, no motion
+        # At once: no sweep (4 s), no motion. Sim time, which a loaded machine slows together
+        # with the stack, not this process's wall clock.
+        self.assertLess(rospy.get_time() - t0, 2.0)
+        rospy.sleep(0.2)
+        self.assertNotIn("SWEEP_HEAD", self.states)
 
     def test_not_detected(self):
         self.place("", 0.0, 0.0)                          # empty table

@@ -24,7 +24,7 @@ from geometry_msgs.msg import PointStamped, PoseStamped, Quaternion
 from sensor_msgs.msg import JointState
 
 from vs_grasping.msg import ServoStatus, VisualServoAction, VisualServoGoal
-from vs_grasping.geometry import matrix_to_position_quaternion
+from vs_grasping.robot.geometry import matrix_to_position_quaternion
 from vs_grasping.nodes.conversions import matrix_to_pose, pose_to_matrix
 from vs_grasping.srv import GetGroundTruth, ResetSim
 
@@ -147,7 +147,7 @@ class TestServoNode(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         rospy.init_node("rt_servo_node")
-        rospy.wait_for_service("sim/get_ground_truth", timeout=120)
+        rospy.wait_for_service("sim/get_ground_truth", timeout=300)
         cls.reset = rospy.ServiceProxy("sim/reset", ResetSim)
         cls.camera = FakeCamera()
         cls.commands = Recorder("arm/joint_velocity_command", JointState)
@@ -221,8 +221,7 @@ class TestServoNode(unittest.TestCase):
                       "sent)", what, t_zero - t_arr, t_zero - t_last)
         # The node keeps commanding zero at the control rate while it waits (> 60 Hz: clearly the
         # 100 Hz timer, not the 15 Hz measurements; under CPU load roscpp skips late ticks).
-        n = len([1 for t, _ in after if t > t_zero])
-        self.assertGreater(n, 0.6 * (rospy.get_time() - 0.02 - t_zero) / PERIOD)
+        self.assert_control_rate([t for t, _ in after if t >= t_zero], "while the %s is stale" % what)
         st = self.status.between(t_zero + 0.02)
         self.assertTrue(st)
         seen = sorted({(m.code_name, m.active, m.message) for _, m in st})
@@ -267,6 +266,17 @@ class TestServoNode(unittest.TestCase):
         late = ["%+.4f" % (t - t_event) for t, m in after[first_zero:] if moving(m)]
         self.assertFalse(late, "non-zero commands after the %s, at %s s" % (what, late[:5]))
         return after[first_zero][0]
+
+    def assert_control_rate(self, stamps, what):
+        """Commands at the 100 Hz control rate, by their stamps (servo_node's clock): the median
+        interval is one control period (a clearly slower timer, or one driven by the 15 Hz
+        measurements, fails). Ticks roscpp skips while the node is starved on a loaded machine
+        only make single intervals longer, so they are not counted against the node."""
+        gaps = np.diff(np.sort(stamps))
+        gaps = gaps[gaps > 1e-6]      # a measurement-driven command can share a tick's instant
+        self.assertGreater(len(gaps), 10, "%s: only %d commands" % (what, len(stamps)))
+        self.assertAlmostEqual(float(np.median(gaps)), PERIOD, delta=CLOCK_STEP + 1e-6,
+                               msg="%s: median command interval %.4f s" % (what, np.median(gaps)))
 
     def assert_prompt(self, t_zero, t_due, commands, what):
         """The zero command (t_zero) came within one control period (+ one clock step) of t_due,
@@ -321,8 +331,8 @@ class TestServoNode(unittest.TestCase):
         self.assertLess(true_error, 0.01, "true |h - g| = %.4f m" % true_error)
         # Commands at the control rate during the run, none non-zero after the result.
         cmds = self.commands.between(t0, t1)
+        self.assert_control_rate([t for t, _ in cmds], "during the run")
         rate = len(cmds) / max(r.duration, 1e-3)
-        self.assertGreater(rate, 60.0)   # the 100 Hz timer (roscpp skips late ticks under load)
         self.assertLess(rate, 140.0)   # 100 Hz ticks + one per hand and per target message
         done = [t for t, m in self.status.between(t0 - CLOCK_SKEW) if m.code == ServoStatus.SUCCESS]
         self.assertTrue(done, "no SUCCESS status")
@@ -368,14 +378,20 @@ class TestServoNode(unittest.TestCase):
         rospy.sleep(2.0 / CAMERA_RATE)
         t_last = self.camera.last_hand_time
         self.assertTrue(self.client.wait_for_result(rospy.Duration(LOST_ABORT + 3.0)))
-        t_end = rospy.get_time()
         r = self.client.get_result()
         self.assertEqual(self.client.get_state(), GoalStatus.ABORTED)
         self.assertEqual(r.code, ServoStatus.MARKER_LOST, r.message)
-        # Stale TIMEOUT after the last hand pose arrived, aborted lost_abort_time later; nothing
-        # but zeros once stale.
+        # Stale TIMEOUT after the last hand pose arrived, aborted lost_abort_time later, both by
+        # servo_node's own clock (its first inactive status); nothing but zeros once stale.
         t_arr = self.last_arrival(t_last, "hand")
-        self.assertAlmostEqual(t_end - t_arr, TIMEOUT + LOST_ABORT, delta=0.15)
+        rospy.sleep(0.1)   # the inactive status goes out on the next control tick, on its own topic
+        ended = [t for t, m in self.status.between(t_arr) if not m.active]
+        self.assertTrue(ended, "no inactive status after the abort")
+        late = ended[0] - t_arr - (TIMEOUT + LOST_ABORT)
+        # Two control ticks (stale, then aborted) of up to a period and a clock step each, plus
+        # what a starved node catches up late; never early.
+        self.assertGreater(late, -CLOCK_STEP - 1e-6)
+        self.assertLess(late, 2 * (PERIOD + CLOCK_STEP) + MAX_STARVATION, "aborted %.3f s late" % late)
         self.assertAlmostEqual(r.duration, t_arr + TIMEOUT + LOST_ABORT - t0, delta=0.15)
         self.assertFalse([t for t, m in self.commands.between(t_arr + TIMEOUT + 1e-5) if moving(m)])
         self.assertIn("aborted", r.message)
@@ -395,7 +411,8 @@ class TestServoNode(unittest.TestCase):
         self.assertTrue(pre, "no PREEMPTED status after cancel")
         t_pre = pre[0]
         self.assertGreater(t_pre - t_cancel, -CLOCK_SKEW)
-        self.assertLess(t_pre - t_cancel, 0.1, "servo_node took %.3f s to handle the cancel" % (t_pre - t_cancel))
+        # Between two processes' clocks (sim time, which the loaded machine slows as well).
+        self.assertLess(t_pre - t_cancel, 0.3, "servo_node took %.3f s to handle the cancel" % (t_pre - t_cancel))
         zeros = [self.assert_stopped_at(t_pre, "cancel")]
         rospy.loginfo("cancel: handled %.4f s after the request (clocks of two processes), zero command at once",
                       t_pre - t_cancel)

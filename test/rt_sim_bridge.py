@@ -12,38 +12,45 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 import actionlib
 from vs_grasping.msg import FollowJointTrajectoryAction, FollowJointTrajectoryGoal, SimStatus
 from vs_grasping.nodes.manipulation import KinovaManipulation
-from vs_grasping.sim.simulator import ARM_JOINTS
+from vs_grasping.robot.names import ARM_JOINTS
 from vs_grasping.srv import GetGroundTruth, ResetSim, SpawnObject
 
 
 class StampRecorder:
-    """Records the sim-time stamps of a topic's messages."""
+    """Records the sim-time stamps and sequence numbers of a topic's messages.
+
+    The publisher numbers every message it sends (rospy's header.seq), so the rate it published
+    is judged from (stamp, seq) pairs: a message this subscriber missed on a loaded machine
+    leaves a gap in seq, not a slower rate.
+    """
 
     def __init__(self, topic, msg_type):
-        self.stamps = []
+        self.stamps, self.seqs = [], []
         self.last = None
         self.sub = rospy.Subscriber(topic, msg_type, self._cb, queue_size=None)
 
     def _cb(self, msg):
         self.last = msg
-        self.stamps.append(msg.clock.to_sec() if isinstance(msg, Clock) else msg.header.stamp.to_sec())
+        if isinstance(msg, Clock):
+            self.stamps.append(msg.clock.to_sec())
+        else:
+            self.stamps.append(msg.header.stamp.to_sec())
+            self.seqs.append(msg.header.seq)
 
-    def rate(self):
-        """Mean rate in sim time over the recording."""
-        s = np.array(self.stamps)
-        return (len(s) - 1) / (s[-1] - s[0])
+    def published_rate(self):
+        """Messages published per second of sim time over the recording (first to last received)."""
+        self.assert_ordered()
+        return (self.seqs[-1] - self.seqs[0]) / (self.stamps[-1] - self.stamps[0])
 
-    def step(self):
-        """Median interval between stamps (s): robust to a dropped message."""
-        return float(np.median(np.diff(self.stamps)))
+    def published_periods(self):
+        """Sim-time intervals between messages published one after the other (s)."""
+        self.assert_ordered()
+        consecutive = np.diff(self.seqs) == 1
+        return np.diff(self.stamps)[consecutive]
 
-    def bins(self, period):
-        """(filled, duplicated, total) period-long bins of sim time over the recording. A topic
-        published once per period fills each bin exactly once; a message this busy subscriber
-        drops leaves a bin empty, a faster topic puts two in one."""
-        k = np.floor(np.array(self.stamps) / period + 1e-6).astype(int)
-        counts = np.bincount(k - k[0])
-        return int(np.count_nonzero(counts)), int(np.count_nonzero(counts > 1)), len(counts)
+    def assert_ordered(self):
+        if len(self.seqs) < 2 or np.any(np.diff(self.seqs) <= 0) or np.any(np.diff(self.stamps) <= 0):
+            raise AssertionError("need >= 2 messages with increasing seq and stamps, got %d" % len(self.seqs))
 
     def stop(self):
         self.sub.unregister()
@@ -53,7 +60,7 @@ class TestSimBridge(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         rospy.init_node("rt_sim_bridge")
-        rospy.wait_for_service("sim/reset", timeout=60)
+        rospy.wait_for_service("sim/reset", timeout=300)
         cls.arm = KinovaManipulation(speed_fraction=1.0)
 
     def test_1_rates_in_sim_time(self):
@@ -63,24 +70,23 @@ class TestSimBridge(unittest.TestCase):
         rospy.sleep(2.0)   # sim time
         for r in rec.values():
             r.stop()
-        self.assertAlmostEqual(rec["clock"].step(), 1.0 / 240.0, delta=1e-5)   # every physics step
-        filled, duplicated, total = rec["joints"].bins(0.01)        # 100 Hz
-        self.assertEqual(duplicated, 0)                              # not faster
-        # A loaded CI machine (another rostest's simulator beside this one) can make this
-        # subscriber miss messages, so the period is judged on the gaps between consecutive
-        # messages (at most one period plus a 1/240 s physics step; a drop makes a longer gap):
-        # they average 10 ms at 100 Hz, 12.5 ms at 75 Hz, and there are none at 50 Hz.
-        gaps = np.diff(rec["joints"].stamps)
-        consecutive = gaps[gaps < 0.01 + 1.0 / 240.0 + 1e-6]
-        self.assertGreater(len(consecutive), 0.5 * len(gaps))
-        self.assertAlmostEqual(float(np.mean(consecutive)), 0.01, delta=0.0015)
-        self.assertGreater(filled, 0.5 * total, "joint states in %d of %d 10 ms bins" % (filled, total))
+        # A clock message every physics step: every interval a whole number of 1/240 s steps
+        # (longer ones are messages this subscriber missed), the shortest exactly one.
+        steps = np.diff(rec["clock"].stamps) * 240.0
+        self.assertTrue(np.all(np.abs(steps - np.round(steps)) < 1e-3) and steps.min() > 0.5, steps)
+        self.assertAlmostEqual(steps.min(), 1.0, delta=1e-3)
+        # 100 Hz as published (75 Hz or 50 Hz fail both checks), whatever this subscriber missed.
+        self.assertAlmostEqual(rec["joints"].published_rate(), 100.0, delta=3.0)
+        periods = rec["joints"].published_periods()
+        self.assertGreater(len(periods), 10)
+        self.assertAlmostEqual(float(np.mean(periods)), 0.01, delta=0.0015)   # 2 or 3 physics steps
+        self.assertLess(periods.max(), 0.01 + 1.0 / 240.0 + 1e-6, "a published gap over one period")
         rec.update({name: StampRecorder(topic, t) for name, topic, t in (
             ("rgb", "camera/rgb/image_raw", Image), ("depth", "camera/depth_registered/image_raw", Image),
             ("info", "camera/rgb/camera_info", CameraInfo))})
         rospy.sleep(3.0)
         for name in ("rgb", "depth", "info"):
-            self.assertAlmostEqual(rec[name].rate(), 15.0, delta=1.0, msg=name)
+            self.assertAlmostEqual(rec[name].published_rate(), 15.0, delta=1.0, msg=name)
         rgb, depth = rec["rgb"].last, rec["depth"].last
         self.assertEqual((rgb.encoding, rgb.width, rgb.height), ("rgb8", 640, 480))
         self.assertEqual(depth.encoding, "32FC1")

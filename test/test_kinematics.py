@@ -1,4 +1,4 @@
-"""Unit tests of vs_grasping.planning.kinematics and vs_grasping.robot_model (no ROS master).
+"""Unit tests of vs_grasping.planning.kinematics and vs_grasping.robot.model (no ROS master).
 
 Run: cd <repo> && . .venv/bin/activate && PYTHONPATH=src python -m pytest test/test_kinematics.py -q
 The reference forward kinematics here is an independent numpy model written from the joint table
@@ -10,8 +10,10 @@ import time
 import numpy as np
 import pytest
 
-from vs_grasping.planning.kinematics import ArmKinematics, rotation_angle, urdf_to_chain
-from vs_grasping.robot_model import load_robot_urdf
+from vs_grasping.planning.kinematics import ArmKinematics
+from vs_grasping.robot.chain import urdf_to_chain
+from vs_grasping.robot.geometry import rotation_angle
+from vs_grasping.robot.model import load_robot_urdf
 
 PI = math.pi
 ARM_ROOT, ARM_EE = "j2s6s300_link_base", "j2s6s300_end_effector"
@@ -290,9 +292,9 @@ def test_ik_unreachable_fails_fast(arm):
     # along -y of base_link; the arm spans 0.985 m from the shoulder, 0.119 m along that axis):
     # the time budget stops the search
     near = arm.link_frames(np.zeros(6))["j2s6s300_link_1"][:3, 3] + [1.05, 0.0, 0.0]
-    t0 = time.perf_counter()
+    t0 = time.process_time()    # this process's CPU time: other jobs on the machine do not count
     res = arm.ik(near, position_only=True, time_budget=0.02, rng=0)
-    assert time.perf_counter() - t0 < 0.2
+    assert time.process_time() - t0 < 0.2
     assert not res.success and res.message and res.position_error > 1e-3
 
 

@@ -5,6 +5,7 @@
 // believes a robot model that may carry an arm mount error: it only enters T_c^0.
 #include <algorithm>
 #include <chrono>
+#include <ctime>
 #include <cmath>
 #include <deque>
 #include <fstream>
@@ -479,15 +480,15 @@ TEST(ServoLoop, ControlStepTime)
     in.T_0_c = T_0_c;
     const int N = 20000;
     double sink = 0.0;
-    const auto t0 = std::chrono::steady_clock::now();
+    // CPU time of this process, not the wall clock: other jobs on a loaded machine do not count.
+    const std::clock_t t0 = std::clock();
     for (int i = 0; i < N; ++i)
     {
       in.now = in.joint_stamp = in.hand_stamp = in.target_stamp = i * 1e-3;
       in.q(5) = s.q(5) + 1e-6 * (i % 7);
       sink += ctl.update(in).qdot(0);
     }
-    const double us =
-        std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count() / N;
+    const double us = 1e6 * double(std::clock() - t0) / CLOCKS_PER_SEC / N;
     EXPECT_TRUE(std::isfinite(sink));
     EXPECT_EQ(StatusCode::RUNNING, ctl.code()) << ctl.message();
     const char* mode = rotation ? "full_pose" : "translation";
