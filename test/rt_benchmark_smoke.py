@@ -14,7 +14,7 @@ import unittest
 import rospy
 import rostest
 
-from vs_grasping.bench.benchmark import RESULT_KEYS
+from vs_grasping.bench.scoring import RESULT_KEYS
 
 NUMBER = (int, float)
 

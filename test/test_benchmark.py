@@ -1,17 +1,33 @@
-"""Benchmark core and runner without a ROS master (vs_grasping.bench.benchmark, _runner).
+"""Benchmark core and runner without a ROS master (vs_grasping.bench: scenario, scoring, report,
+result_store, benchmark_runner, the ROS-free part of benchmark_worker).
 
 The runner tests replace the ROS worker by this file run as a fake worker (`--fake-worker`):
 same JSON-lines protocol, synthetic measurements derived from the trial seed, so parallel and
 serial runs, resume and a dying worker can be checked in seconds.
 """
+import argparse
 import copy
 import json
 import math
 import os
+import signal
+import subprocess
 import sys
+import time
 
 import pytest
 import yaml
+
+from vs_grasping.bench.benchmark_worker import GroundTruth, ServiceFailure, Worker
+from vs_grasping.bench.report import summary_markdown, write_heatmap
+from vs_grasping.bench.result_store import ResultStore
+from vs_grasping.bench.scenario import (SCENARIO_DIR, load_scenario, parse_scenario,
+                                        resolve_scenario, table_limits, trial_seed)
+from vs_grasping.bench.scoring import (ABORTED, ERL_LIFT, RESULT_KEYS, center_height,
+                                       center_point, ground_truth_measurements,
+                                       ground_truth_sample, is_lifted, lift_height, make_result,
+                                       summarize, wilson_interval)
+from vs_grasping.bench.trial import Trial
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 SCENARIOS = os.path.join(HERE, "..", "config", "scenarios")
@@ -21,13 +37,8 @@ GRID = {"objects": ["water_bottle", "tall_mug", "coffee_cup", "espresso_cup", "o
         "x": [-0.125, 0.0, 0.125], "y": [0.0, 0.10, 0.20]}
 
 
-def _bm():
-    from vs_grasping.bench import benchmark
-    return benchmark
-
-
 def parse(data):
-    return _bm().parse_scenario(data, "test", origin=ORIGIN)
+    return parse_scenario(data, "test", origin=ORIGIN)
 
 
 def error_of(data):
@@ -49,19 +60,18 @@ def fake_raw(trial, worker="w0"):
 
 # ------------------------------------------------------------------------------ validation
 def test_shipped_scenarios_load_with_the_planned_trials():
-    bm = _bm()
-    erl = bm.load_scenario(os.path.join(SCENARIOS, "erl_grasping.yaml"), ORIGIN)
+    erl = load_scenario(os.path.join(SCENARIOS, "erl_grasping.yaml"), ORIGIN)
     assert len(erl.trials) == 45
     assert {t.position for t in erl.trials} == {(x, y) for x in GRID["x"] for y in GRID["y"]}
     assert [t.object for t in erl.trials[::9]] == GRID["objects"]
-    tol = bm.load_scenario(os.path.join(SCENARIOS, "tolerance_8cm.yaml"), ORIGIN)
+    tol = load_scenario(os.path.join(SCENARIOS, "tolerance_8cm.yaml"), ORIGIN)
     assert tol.groups == ["open_loop", "visual_servo", "grid"]
     assert len(tol.trials) == 3 + 3 + 45
     assert all(t.stack.arm_mount_error == (0.0, -0.08, 0.0, 0.0, 0.0, 0.0) for t in tol.trials)
     assert [t.stack.visual_feedback for t in tol.trials[:6]] == [False] * 3 + [True] * 3
     assert [t.object for t in tol.trials[:3]] == ["water_bottle", "tall_mug", "orange"]
     assert len({t.stack for t in tol.trials}) == 2          # two stacks for the whole scenario
-    smoke = bm.load_scenario(os.path.join(SCENARIOS, "smoke.yaml"), ORIGIN)
+    smoke = load_scenario(os.path.join(SCENARIOS, "smoke.yaml"), ORIGIN)
     assert len(smoke.trials) == 3 and len({t.stack for t in smoke.trials}) == 1
 
 
@@ -118,14 +128,23 @@ def test_load_scenario_reports_bad_yaml(tmp_path):
     p = tmp_path / "bad.yaml"
     p.write_text("trials: [ {object: orange\n")
     with pytest.raises(ValueError, match="not valid YAML"):
-        _bm().load_scenario(str(p), ORIGIN)
+        load_scenario(str(p), ORIGIN)
 
 
 def test_table_limits_match_the_simulator_spawn_rule():
     # water bottle: 6.5 cm wide -> 4.25 cm margin; table x 0.36..1.16 m, y -0.70..0.50 m (base)
-    x0, x1, y0, y1 = _bm().table_limits("water_bottle", ORIGIN)
+    x0, x1, y0, y1 = table_limits("water_bottle", ORIGIN)
     assert (x0, x1) == pytest.approx((-0.6 + 0.0425, 0.6 - 0.0425))
     assert (y0, y1) == pytest.approx((0.36 + 0.0425 - 0.5, 1.16 - 0.0425 - 0.5))
+
+
+def test_resolve_scenario_takes_a_path_or_a_built_in_name(tmp_path):
+    assert resolve_scenario("smoke") == os.path.join(SCENARIO_DIR, "smoke.yaml")
+    p = tmp_path / "mine.yaml"
+    p.write_text("trials: []\n")
+    assert resolve_scenario(str(p)) == str(p)
+    with pytest.raises(ValueError, match="no such file .built-in: .*erl_grasping"):
+        resolve_scenario("nonexistent")
 
 
 # ------------------------------------------------------------------------------ expansion
@@ -137,7 +156,7 @@ def test_expansion_is_ordered_deterministic_and_seeds_depend_on_index():
     assert [t.index for t in a.trials] == list(range(90))
     assert [t.repetition for t in a.trials[:4]] == [0, 1, 0, 1]
     assert len({t.seed for t in a.trials}) == 90
-    assert a.trials[7].seed == _bm().trial_seed(5, 7)
+    assert a.trials[7].seed == trial_seed(5, 7)
     c = parse(dict(data, seed=6))
     assert [t.seed for t in c.trials] != [t.seed for t in a.trials]
     # positions: object-major, then near row first, x left to right... (x from -0.125)
@@ -170,36 +189,33 @@ def test_overrides_inherit_scenario_then_group_then_trial():
 
 
 def test_trial_round_trips_through_json():
-    bm = _bm()
     t = parse({"distractors": [{"object": "orange", "position": [0.3, 0.3], "yaw": 0.5}],
                "trials": [{"object": "tall_mug", "position": [0, 0.1]}]}).trials[0]
-    t2 = bm.Trial.from_dict(json.loads(json.dumps(t.to_dict())))
+    t2 = Trial.from_dict(json.loads(json.dumps(t.to_dict())))
     assert t2 == t and t2.key() == t.key()
     assert t.dirname == "000_tall_mug_0.000_0.100"
 
 
 # ------------------------------------------------------------------------------ scoring
 def test_lift_height_and_success_criteria():
-    bm = _bm()
-    assert bm.lift_height([0.80, 0.801, 0.84, 0.83, 0.80], 0.80) == pytest.approx(0.04)
-    assert bm.lift_height([0.79, float("nan"), 0.78], 0.80) == 0.0
-    assert bm.is_lifted(0.025, 0.02) and not bm.is_lifted(0.025, bm.ERL_LIFT)
-    assert not bm.is_lifted(0.02, 0.02)                 # "more than 2 cm"
+    assert lift_height([0.80, 0.801, 0.84, 0.83, 0.80], 0.80) == pytest.approx(0.04)
+    assert lift_height([0.79, float("nan"), 0.78], 0.80) == 0.0
+    assert is_lifted(0.025, 0.02) and not is_lifted(0.025, ERL_LIFT)
+    assert not is_lifted(0.02, 0.02)                    # "more than 2 cm"
 
 
 def test_center_height_drops_when_the_object_tips_over():
-    bm = _bm()
     h = 0.21                                             # water bottle
-    assert bm.center_height((0, 0, 0.74), (0, 0, 0, 1), "water_bottle") == pytest.approx(
+    assert center_height((0, 0, 0.74), (0, 0, 0, 1), "water_bottle") == pytest.approx(
         0.74 + h / 2)
     s = math.sin(math.pi / 4)                            # lying on its side: axis horizontal
-    assert bm.center_height((0, 0, 0.74 + 0.0325), (s, 0, 0, s), "water_bottle") == \
+    assert center_height((0, 0, 0.74 + 0.0325), (s, 0, 0, s), "water_bottle") == \
         pytest.approx(0.74 + 0.0325)
 
 
 def test_center_point_follows_the_object_axis():
     s = math.sin(math.pi / 4)                            # +90 deg about x: body z -> -y
-    c = _bm().center_point((0.6, -0.1, 0.74), (s, 0, 0, s), "tall_mug")
+    c = center_point((0.6, -0.1, 0.74), (s, 0, 0, s), "tall_mug")
     assert c == pytest.approx((0.6, -0.1 - 0.06, 0.74))
 
 
@@ -207,29 +223,42 @@ def test_center_point_follows_the_object_axis():
     (8, 10, 0.4902, 0.9433), (37, 45, 0.6867, 0.9071), (0, 3, 0.0, 0.5615),
     (3, 3, 0.4385, 1.0), (5, 10, 0.2366, 0.7634), (1, 9, 0.0199, 0.4350)])
 def test_wilson_interval_known_values(k, n, lo, hi):
-    got = _bm().wilson_interval(k, n)
+    got = wilson_interval(k, n)
     assert got == pytest.approx((lo, hi), abs=1e-4)
-    assert _bm().wilson_interval(0, 0) == (0.0, 1.0)
+    assert wilson_interval(0, 0) == (0.0, 1.0)
 
 
 def test_make_result_has_the_design_schema_and_decides_success_by_lift():
-    bm = _bm()
     t = parse({"trials": [{"object": "orange", "position": [0, 0.1]}]}).trials[0]
     raw = fake_raw(t)
     raw["grasp"].update(success=True, code=0, code_name="SUCCESS", final_error=float("nan"))
     raw["lift_height"] = 0.01                           # the manager claims success; it was not
-    r = bm.make_result(t, raw)
-    assert set(bm.RESULT_KEYS) <= set(r)
+    r = make_result(t, raw)
+    assert set(RESULT_KEYS) <= set(r)
     assert (r["success"], r["reported_success"], r["final_error"]) == (False, True, None)
-    ab = bm.make_result(t, {"abort": "the grasp stack died", "worker": "w1"})
-    assert (ab["success"], ab["code"], ab["code_name"]) == (False, bm.ABORTED, "ABORTED")
+    ab = make_result(t, {"abort": "the grasp stack died", "worker": "w1"})
+    assert (ab["success"], ab["code"], ab["code_name"]) == (False, ABORTED, "ABORTED")
     assert ab["message"] == "benchmark: the grasp stack died" and ab["aborted_by_benchmark"]
+
+
+def test_ground_truth_samples_give_the_lift_and_the_closest_hand_distance():
+    upright = (0.0, 0.0, 0.0, 1.0)
+    hand_above = (0.6, -0.1, 0.74 + 0.105 + 0.05)       # 5 cm over the bottle's centre
+    samples = [ground_truth_sample(10.0, (0.6, -0.1, 0.74), upright, hand_above, "water_bottle"),
+               ground_truth_sample(12.0, (0.6, -0.1, 0.77), upright, (0.6, -0.1, 0.875),
+                                   "water_bottle"),
+               ground_truth_sample(13.0, (0.6, -0.1, 0.75), upright, hand_above, "water_bottle")]
+    assert samples[0] == pytest.approx((10.0, 0.6, -0.1, 0.74, 0.845, 0.05))
+    m = ground_truth_measurements(samples, sim_start=9.5)   # spawned 0.5 s before settling
+    assert m["lift_height"] == pytest.approx(0.03)
+    assert m["sim_time"] == pytest.approx(3.5)
+    assert m["min_hand_object_distance"] == pytest.approx(0.0)
+    assert (m["n_ground_truth_samples"], m["final_position"]) == (3, [0.6, -0.1, 0.75])
 
 
 # ------------------------------------------------------------------------------ summary
 def _grid_results(successes):
     """45 erl trials, `successes(trial)` -> bool."""
-    bm = _bm()
     out = []
     for t in parse({"grid": GRID}).trials:
         raw = fake_raw(t)
@@ -237,18 +266,17 @@ def _grid_results(successes):
         raw["lift_height"] = 0.05 if ok else 0.0
         raw["grasp"].update(success=ok, code=0 if ok else -7,
                             code_name="SUCCESS" if ok else "KINEMATIC_LIMIT")
-        out.append(bm.make_result(t, raw))
+        out.append(make_result(t, raw))
     return out
 
 
 def test_summary_tables_by_position_and_object():
-    bm = _bm()
     # the reference's result pattern: far row fails for espresso cup and orange, plus 2 more
     fail = lambda t: ((t.object in ("espresso_cup", "orange") and t.position[1] == 0.2)
                       or (t.object == "tall_mug" and t.position == (-0.125, 0.0))
                       or (t.object == "water_bottle" and t.position == (0.0, 0.0)))
     results = _grid_results(lambda t: not fail(t))
-    s = bm.summarize(results)
+    s = summarize(results)
     assert (s["n_trials"], s["n_success"]) == (45, 37)
     assert s["success_rate"] == pytest.approx(37 / 45)
     assert s["success_rate_ci95"] == pytest.approx([0.6867, 0.9071], abs=1e-4)
@@ -260,8 +288,8 @@ def test_summary_tables_by_position_and_object():
     assert s["by_object"]["coffee_cup"]["class"] == "cup"
     assert s["failure_codes"] == {"KINEMATIC_LIMIT": 8}
     assert s["outcome_codes"] == {"SUCCESS": 37, "KINEMATIC_LIMIT": 8}
-    md = bm.summary_markdown("erl", s, {"wall_time_s": 100.0, "workers": 2,
-                                        "real_time_factor": 0.9})
+    md = summary_markdown("erl", s, {"wall_time_s": 100.0, "workers": 2,
+                                     "real_time_factor": 0.9})
     assert "| y (m) \\ x (m) | -0.125 | 0.000 | 0.125 |" in md
     rows = [l for l in md.splitlines() if l.startswith("| 0.200 |")]
     assert rows and rows[0].count("60.0% (3/5)") == 3
@@ -270,7 +298,6 @@ def test_summary_tables_by_position_and_object():
 
 
 def test_summary_groups_and_failure_codes():
-    bm = _bm()
     s = parse({"groups": [{"name": "open_loop", "visual_feedback": False,
                            "trials": [{"object": "orange", "position": [0, 0.1]}] * 2},
                           {"name": "vs", "trials": [{"object": "orange", "position": [0, 0.1]}]}]})
@@ -280,20 +307,19 @@ def test_summary_groups_and_failure_codes():
         ok = t.stack.visual_feedback
         raw["lift_height"] = 0.05 if ok else 0.0
         raw["grasp"].update(code=0 if ok else -8, code_name="SUCCESS" if ok else "GRASP_FAILED")
-        results.append(bm.make_result(t, raw))
-    summ = bm.summarize(results)
+        results.append(make_result(t, raw))
+    summ = summarize(results)
     assert summ["by_group"]["open_loop"]["success_rate"] == 0.0
     assert summ["by_group"]["vs"]["success_rate"] == 1.0
     assert summ["failure_codes"] == {"GRASP_FAILED": 2}
     assert "by_group" not in summ["by_group"]["vs"]
-    md = bm.summary_markdown("tol", summ, {})
+    md = summary_markdown("tol", summ, {})
     assert "## Group `open_loop`" in md and "| GRASP_FAILED | 2 |" in md
 
 
 def test_heatmap_png_is_written(tmp_path):
-    bm = _bm()
-    s = bm.summarize(_grid_results(lambda t: t.position[1] < 0.2))
-    path = bm.write_heatmap(s, str(tmp_path / "heat.png"))
+    s = summarize(_grid_results(lambda t: t.position[1] < 0.2))
+    path = write_heatmap(s, str(tmp_path / "heat.png"))
     with open(path, "rb") as f:
         assert f.read(8) == b"\x89PNG\r\n\x1a\n"
     assert os.path.getsize(path) > 5000
@@ -301,18 +327,17 @@ def test_heatmap_png_is_written(tmp_path):
 
 # ------------------------------------------------------------------------------ store / resume
 def test_store_writes_schema_and_resume_skips_finished_trials(tmp_path):
-    bm = _bm()
     scen = parse({"trials": [{"object": o, "position": [0, 0.1]} for o in
                              ("water_bottle", "tall_mug", "orange")]})
-    store = bm.ResultStore(str(tmp_path), scen)
+    store = ResultStore(str(tmp_path), scen)
     assert [t.index for t in store.pending()] == [0, 1, 2]
     for t in (scen.trials[2], scen.trials[0]):                  # finish out of order
-        store.record(bm.make_result(t, fake_raw(t)))
+        store.record(make_result(t, fake_raw(t)))
     doc = json.loads((tmp_path / "results.json").read_text())
     assert set(doc) >= {"scenario", "trials", "summary"}
     assert [r["index"] for r in doc["trials"]] == [0, 2]         # ordered by index
     for r in doc["trials"]:
-        assert set(bm.RESULT_KEYS) <= set(r)
+        assert set(RESULT_KEYS) <= set(r)
         assert isinstance(r["success"], bool) and isinstance(r["code"], int)
         assert isinstance(r["position"], list) and len(r["position"]) == 2
     assert {"success_rate", "by_position", "by_object", "success_rate_3cm"} <= set(doc["summary"])
@@ -322,24 +347,99 @@ def test_store_writes_schema_and_resume_skips_finished_trials(tmp_path):
     # "interrupted" here; a trial line cut short by the kill is ignored and its trial redone
     with open(tmp_path / "trials.jsonl", "a") as f:
         f.write('{"index": 1, "key": "trunc')
-    again = bm.ResultStore(str(tmp_path), scen)
+    again = ResultStore(str(tmp_path), scen)
     assert [t.index for t in again.pending()] == [1]
     assert sorted(again.results) == [0, 2]
     # an edited scenario: trials whose definition changed are run again
     scen2 = parse({"trials": [{"object": o, "position": [0, 0.1]} for o in
                               ("water_bottle", "tall_mug", "coffee_cup")]})
-    assert [t.index for t in bm.ResultStore(str(tmp_path), scen2).pending()] == [1, 2]
+    assert [t.index for t in ResultStore(str(tmp_path), scen2).pending()] == [1, 2]
 
 
 def test_retry_aborted_reruns_only_harness_aborts(tmp_path):
-    bm = _bm()
     scen = parse({"trials": [{"object": "orange", "position": [0, 0.1]}] * 2})
-    store = bm.ResultStore(str(tmp_path), scen)
-    store.record(bm.make_result(scen.trials[0], {"abort": "stack died", "worker": "w0"}))
-    store.record(bm.make_result(scen.trials[1], fake_raw(scen.trials[1])))
-    assert bm.ResultStore(str(tmp_path), scen).pending() == []
-    assert [t.index for t in bm.ResultStore(str(tmp_path), scen, retry_aborted=True).pending()] \
+    store = ResultStore(str(tmp_path), scen)
+    store.record(make_result(scen.trials[0], {"abort": "stack died", "worker": "w0"}))
+    store.record(make_result(scen.trials[1], fake_raw(scen.trials[1])))
+    assert ResultStore(str(tmp_path), scen).pending() == []
+    assert [t.index for t in ResultStore(str(tmp_path), scen, retry_aborted=True).pending()] \
         == [0]
+
+
+# ------------------------------------------------------------------------------ worker
+class FakeRos:
+    """The worker's ROS side (nodes/benchmark_worker.RosLink) without ROS: sim time advances
+    0.1 s per ground-truth read; the grasp lifts the object 5 cm and replies with a log file."""
+
+    SERVICES = ()
+
+    def __init__(self, log_path, fail=None):
+        self.log_path, self.fail = log_path, fail
+        self.t, self.lifted, self.spawned = 100.0, False, []
+
+    def reset(self):
+        if self.fail:
+            raise self.fail
+        return 0, ""
+
+    def spawn(self, object_id, name, x, y, yaw):
+        self.spawned.append((object_id, name))
+        return 0, ""
+
+    def ground_truth_reader(self):
+        def read(name):
+            self.t += 0.1
+            z = 0.74 + (0.05 if self.lifted else 0.0)
+            return GroundTruth(0, "", self.t, (0.6, -0.1, z), (0, 0, 0, 1), (0.6, -0.1, z + 0.1))
+        return read
+
+    def grasp(self, object_class):
+        time.sleep(0.3)                                  # the poller samples meanwhile
+        self.lifted = True
+        time.sleep(0.2)
+        return {"success": True, "code": 0, "code_name": "SUCCESS", "message": "held",
+                "final_error": 0.004, "duration": 20.0, "servo_time": 5.0, "recoveries": 0,
+                "recovery_log": [], "log": self.log_path, "plot": ""}
+
+
+def _worker_on_fake_ros(tmp_path, trial, ros):
+    args = argparse.Namespace(work_dir=str(tmp_path / "w0"), out=str(tmp_path), name="w0")
+    w = Worker(args, ros)
+    # a stand-in for a running stack with the trial's configuration: no launch needed
+    w.stack, w.stack_config = subprocess.Popen(["sleep", "60"]), trial.stack
+    try:
+        return w.run_trial(trial)
+    finally:
+        w.stack.kill()
+        w.stack.wait()
+
+
+def test_worker_runs_a_trial_scores_the_lift_and_keeps_the_files(tmp_path):
+    trial = parse({"distractors": [{"object": "orange", "position": [0.3, 0.3]}],
+                   "trials": [{"object": "water_bottle", "position": [0, 0.1]}]}).trials[0]
+    episodes = tmp_path / "episodes"
+    episodes.mkdir()
+    (episodes / "0001_bottle.csv").write_text("t\n")
+    (episodes / "0001_bottle_events.csv").write_text("state\n")
+    ros = FakeRos(str(episodes / "0001_bottle.csv"))
+    raw = _worker_on_fake_ros(tmp_path, trial, ros)
+    assert raw["abort"] is None and not raw["stack_launched"]
+    assert ros.spawned == [("water_bottle", "water_bottle"), ("orange", "distractor0_orange")]
+    assert raw["grasp"]["code_name"] == "SUCCESS" and raw["lift_height"] == pytest.approx(0.05)
+    assert raw["sim_time"] > trial.settle_time
+    trial_dir = tmp_path / "trials" / trial.dirname
+    assert raw["log"] == os.path.join("trials", trial.dirname, "0001_bottle.csv")
+    assert (trial_dir / "0001_bottle_events.csv").exists()
+    assert (trial_dir / "ground_truth.csv").read_text().startswith("sim_time_s,x_m,y_m,z_m")
+    r = make_result(trial, raw)
+    assert r["success"] and r["code"] == 0
+
+
+def test_worker_reports_a_failed_service_call_as_an_abort(tmp_path):
+    trial = parse({"trials": [{"object": "orange", "position": [0, 0.1]}]}).trials[0]
+    raw = _worker_on_fake_ros(tmp_path, trial, FakeRos("", fail=ServiceFailure("no reply")))
+    assert raw["abort"] == "reset call failed: no reply"
+    assert make_result(trial, raw)["code_name"] == "ABORTED"
 
 
 # ------------------------------------------------------------------------------ runner
@@ -411,9 +511,6 @@ def test_runner_resumes_and_marks_a_dead_worker_aborted(tmp_path):
 
 def test_runner_ctrl_c_keeps_finished_trials_and_waits_for_workers(tmp_path):
     """SIGINT while trial 2 runs: exit 130, trials 0-1 kept, the worker's cleanup finished."""
-    import signal
-    import subprocess
-    import time
     scen, out = _write_scenario(tmp_path), tmp_path / "run"
     code = ("import sys; from vs_grasping.bench import benchmark_runner as r; "
             "sys.exit(r.main(sys.argv[1:], worker_argv=[sys.executable, %r, '--fake-worker']))"
@@ -434,7 +531,7 @@ def test_runner_ctrl_c_keeps_finished_trials_and_waits_for_workers(tmp_path):
     doc = json.loads((out / "results.json").read_text())
     assert [r["index"] for r in doc["trials"]] == [0, 1] and not doc["complete"]
     assert doc["summary"]["runs"][-1]["interrupted"]
-    assert [t.index for t in _bm().ResultStore(str(out), _bm().load_scenario(scen)).pending()] \
+    assert [t.index for t in ResultStore(str(out), load_scenario(scen)).pending()] \
         == [2, 3, 4, 5]
 
 
@@ -448,13 +545,9 @@ def test_runner_refuses_a_bad_scenario(tmp_path, capsys):
 # ------------------------------------------------------------------------------ fake worker
 def _fake_worker(argv):
     """The worker protocol without ROS (see benchmark_worker): answers each trial at once."""
-    import argparse
     ap = argparse.ArgumentParser()
     ap.add_argument("--name")
     args, _ = ap.parse_known_args(argv)
-    import signal
-    import time
-    bm = _bm()
 
     def on_term(signum, _frame):
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
@@ -470,7 +563,7 @@ def _fake_worker(argv):
         msg = json.loads(line)
         if msg["cmd"] == "quit":
             break
-        t = bm.Trial.from_dict(msg["trial"])
+        t = Trial.from_dict(msg["trial"])
         if os.environ.get("FAKE_LOG"):
             with open(os.environ["FAKE_LOG"], "a") as f:
                 f.write("%d\n" % t.index)

@@ -2,12 +2,12 @@
 
   rosrun vs_grasping benchmark --scenario FILE|NAME --out DIR [--workers N]
 
-FILE is a scenario YAML (`vs_grasping.bench.benchmark`); a bare NAME such as `erl_grasping` is
+FILE is a scenario YAML (`vs_grasping.bench.scenario`); a bare NAME such as `erl_grasping` is
 looked up in the package's config/scenarios/. Each worker is a subprocess
-(`benchmark_worker`) with its own ROS master (port --base-port + k, skipping ports in use), its
-own simulator and grasp stack; trials that share a stack configuration (mount errors, visual
-feedback, target tracking, stopping distance, servo gain) run on one launched stack. Workers
-take the next trial with their current configuration first, so stacks restart rarely.
+(`nodes/benchmark_worker`) with its own ROS master (port --base-port + k, skipping ports in
+use), its own simulator and grasp stack; trials that share a stack configuration (mount errors,
+visual feedback, target tracking, stopping distance, servo gain) run on one launched stack.
+Workers take the next trial with their current configuration first, so stacks restart rarely.
 
 Outputs in DIR: results.json (DESIGN.md schema + extra keys), trials.jsonl (one line per
 finished trial, appended at once), summary.md (the reference's two tables with 95% Wilson
@@ -33,23 +33,12 @@ import sys
 import threading
 import time
 
-from vs_grasping.bench import benchmark as bm
+from vs_grasping.bench.result_store import RESULTS_FILE, ResultStore
+from vs_grasping.bench.scenario import load_scenario, resolve_scenario
+from vs_grasping.bench.scoring import make_result
 
-PACKAGE_ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
-SCENARIO_DIR = os.path.join(PACKAGE_ROOT, "config", "scenarios")
+WORKER_MODULE = "vs_grasping.nodes.benchmark_worker"
 MAX_START_FAILURES = 3         # consecutive stack start failures before the run gives up
-
-
-def resolve_scenario(name):
-    """A path as given, else config/scenarios/NAME(.yaml) of the package."""
-    if os.path.exists(name):
-        return name
-    for cand in (os.path.join(SCENARIO_DIR, name), os.path.join(SCENARIO_DIR, name + ".yaml")):
-        if os.path.exists(cand):
-            return cand
-    raise ValueError("scenario %r: no such file (built-in: %s)" % (
-        name, ", ".join(sorted(f[:-5] for f in os.listdir(SCENARIO_DIR) if f.endswith(".yaml")))
-        if os.path.isdir(SCENARIO_DIR) else "none"))
 
 
 def parse_indices(spec, n):
@@ -221,7 +210,7 @@ class Run:
                     w = None
                 else:
                     raw = msg["raw"]
-                result = bm.make_result(trial, raw)
+                result = make_result(trial, raw)
                 with self.lock:
                     self.start_failures = (self.start_failures + 1
                                            if raw.get("stack_start_failed") else 0)
@@ -320,7 +309,7 @@ def main(argv=None, worker_argv=None):
         ap.error("--workers must be >= 1")
     try:
         path = resolve_scenario(args.scenario)
-        scenario = bm.load_scenario(path)
+        scenario = load_scenario(path)
         subset = parse_indices(args.trials, len(scenario.trials)) if args.trials else None
     except ValueError as e:
         print("benchmark: %s" % e, file=sys.stderr)
@@ -332,7 +321,7 @@ def main(argv=None, worker_argv=None):
                 " ".join(t.stack.launch_args())))
         return 0
     out = os.path.abspath(args.out)
-    store = bm.ResultStore(out, scenario, args.retry_aborted, logger=say)
+    store = ResultStore(out, scenario, args.retry_aborted, logger=say)
     pending = [t for t in store.pending() if subset is None or t.index in subset]
     say("benchmark %s: %d trials, %d finished before, %d to run with %d worker(s) -> %s"
         % (scenario.name, len(scenario.trials), len(store.results), len(pending),
@@ -343,7 +332,7 @@ def main(argv=None, worker_argv=None):
     for a in args.launch_arg:
         worker_args += ["--launch-arg", a]
     run = Run(scenario, store, args.workers, args.base_port,
-              worker_argv or [sys.executable, "-m", "vs_grasping.bench.benchmark_worker"],
+              worker_argv or [sys.executable, "-m", WORKER_MODULE],
               worker_args, say)
     def on_term(_signum, _frame):
         raise KeyboardInterrupt                      # SIGTERM: stop like Ctrl-C
@@ -375,7 +364,7 @@ def main(argv=None, worker_argv=None):
                 "%.1f mm" % (1e3 * s["median_final_error_m"]),
                 "n/a" if s["mean_episode_time_s"] is None else "%.1f" % s["mean_episode_time_s"],
                 s["wall_time_s"], s["real_time_factor"] or 0.0,
-                os.path.join(out, bm.RESULTS_FILE)))
+                os.path.join(out, RESULTS_FILE)))
     if run.gave_up:
         print("benchmark: stopped: %s" % run.gave_up, file=sys.stderr)
     if interrupted:

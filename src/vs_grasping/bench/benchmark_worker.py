@@ -1,15 +1,17 @@
 """One benchmark worker: its own ROS master, its own simulated robot + grasp stack, trials in turn.
 
-Started by the runner (`benchmark_runner`) as a subprocess, with ROS_MASTER_URI and ROS_HOME
-set for this worker; rospy can init once per process with one master, hence one process per
-worker. It starts `roscore -p PORT` (which outlives stack restarts, so this process stays
-registered), then launches the grasp stack (`sim_grasp.launch` with the trial's stack
-configuration, `real_time_factor:=0`, episode logs into WORKDIR/episodes) and relaunches it when
-a trial needs another configuration or the stack died.
+This module is the ROS-free part (processes, trial orchestration, the protocol); the ROS side
+(the master and the service calls) is `nodes/benchmark_worker.RosLink`. The runner
+(`benchmark_runner`) starts that node module as a subprocess, with ROS_MASTER_URI and ROS_HOME set
+for this worker; rospy can init once per process with one master, hence one process per worker.
+It starts `roscore -p PORT` (which outlives stack restarts, so this process stays registered),
+then launches the grasp stack (`sim_grasp.launch` with the trial's stack configuration,
+`real_time_factor:=0`, episode logs into WORKDIR/episodes) and relaunches it when a trial needs
+another configuration or the stack died.
 
 Protocol, one JSON object per line: the runner writes `{"cmd": "trial", "trial": {...}}` (a
-`benchmark.Trial` as dict) or `{"cmd": "quit"}` on stdin; the worker answers
-`{"type": "result", "index": i, "raw": {...}}` (raw measurements for `benchmark.make_result`)
+`trial.Trial` as dict) or `{"cmd": "quit"}` on stdin; the worker answers
+`{"type": "result", "index": i, "raw": {...}}` (raw measurements for `scoring.make_result`)
 on the protocol stream (the original stdout; everything else printed goes to stderr).
 
 A trial (scoring reads ground truth, like a motion-capture referee; the stack never does):
@@ -20,11 +22,10 @@ plot named in the reply (and files beside the log that share its name, e.g. <log
 into DIR/trials/<index>_<object>_<x>_<y>/, with ground_truth.csv (the polled samples).
 
 Usage (normally only through the runner):
-  python -m vs_grasping.bench.benchmark_worker --port 11711 --out DIR --name w0
+  python -m vs_grasping.nodes.benchmark_worker --port 11711 --out DIR --name w0
 """
 import argparse
 import json
-import math
 import os
 import shutil
 import signal
@@ -33,12 +34,29 @@ import sys
 import threading
 import time
 import traceback
+from dataclasses import dataclass
+from typing import Optional, Tuple
 
-from vs_grasping.bench.benchmark import (Trial, center_point, lift_height,
-                                         write_ground_truth_csv)
+from vs_grasping.bench.scoring import (ground_truth_measurements, ground_truth_sample,
+                                       write_ground_truth_csv)
+from vs_grasping.bench.trial import Trial
 
-SERVICES = ("sim/reset", "sim/spawn_object", "sim/get_ground_truth", "/grasp_object")
 POLL_PERIOD = 0.05          # s wall, ground-truth polling during a grasp (~20 Hz)
+
+
+class ServiceFailure(Exception):
+    """A call to the simulator or the grasp stack failed (the ROS side raises it)."""
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """sim/get_ground_truth for one object, as plain numbers (m, base_link)."""
+    status_code: int                                    # 0 = ok
+    status_message: str = ""
+    sim_time: float = 0.0                               # s
+    position: Optional[Tuple[float, float, float]] = None         # the object's bottom centre
+    orientation: Optional[Tuple[float, float, float, float]] = None   # quaternion x, y, z, w
+    hand_position: Optional[Tuple[float, float, float]] = None    # true hand_tool origin
 
 
 def _log(msg):
@@ -50,7 +68,7 @@ class Aborted(Exception):
     """The trial cannot be scored (stack died, timeout, simulator refused a request)."""
 
 
-def _stop_group(proc, grace=15.0):
+def stop_process_group(proc, grace=15.0):
     """SIGINT the process group of `proc` (roslaunch shuts its nodes down), SIGKILL after
     `grace` s."""
     if proc is None or proc.poll() is not None:
@@ -73,8 +91,14 @@ def _stop_group(proc, grace=15.0):
 
 
 class Worker:
-    def __init__(self, args):
-        self.args = args
+    """Runs trials on its own master and grasp stack. `ros` is the ROS side (see
+    nodes/benchmark_worker.RosLink): master_online(), init_node(name), SERVICES,
+    wait_for_service(name, timeout) -> bool, reset() and spawn(...) -> (status code, message),
+    ground_truth_reader() -> read(name) -> GroundTruth, grasp(object_class) -> the reply's fields
+    as a dict; its calls raise ServiceFailure."""
+
+    def __init__(self, args, ros):
+        self.args, self.ros = args, ros
         self.work_dir = os.path.abspath(args.work_dir)
         self.out = os.path.abspath(args.out)
         self.episodes = os.path.join(self.work_dir, "episodes")
@@ -92,28 +116,21 @@ class Worker:
         self.master = subprocess.Popen(["roscore", "-p", str(self.args.port)], stdout=log,
                                        stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                        start_new_session=True)
-        import rosgraph
         t0 = time.monotonic()
-        while not rosgraph.is_master_online():
+        while not self.ros.master_online():
             if self.master.poll() is not None or time.monotonic() - t0 > 60:
                 raise RuntimeError("roscore -p %d did not start (see %s)"
                                    % (self.args.port, log.name))
             time.sleep(0.2)
-        import rospy
         # Before any launch sets /use_sim_time: this process keeps wall time (it needs none).
-        rospy.init_node("benchmark_worker_%s" % self.args.name, anonymous=False,
-                        disable_signals=True)
-        from vs_grasping.srv import GetGroundTruth, ResetSim, SpawnObject, GraspObject
-        self.rospy = rospy
-        self.srv_types = dict(reset=ResetSim, spawn=SpawnObject, truth=GetGroundTruth,
-                              grasp=GraspObject)
+        self.ros.init_node("benchmark_worker_%s" % self.args.name)
 
     def stack_alive(self):
         return self.stack is not None and self.stack.poll() is None
 
     def stop_stack(self):
         if self.stack is not None:
-            _stop_group(self.stack)
+            stop_process_group(self.stack)
             _log("stack stopped (exit code %s)" % self.stack.returncode)
         self.stack, self.stack_config = None, None
 
@@ -137,7 +154,7 @@ class Worker:
                                           stdin=subprocess.DEVNULL, start_new_session=True)
         self.stack_config = trial.stack
         t0 = time.monotonic()
-        for name in SERVICES:
+        for name in self.ros.SERVICES:
             while True:
                 if not self.stack_alive():
                     code = self.stack.returncode
@@ -148,39 +165,31 @@ class Worker:
                     self.stop_stack()
                     raise Aborted("the grasp stack did not offer %s within %.0f s; see %s"
                                   % (name, self.args.startup_timeout, self.stack_log))
-                try:
-                    self.rospy.wait_for_service(name, timeout=1.0)
+                if self.ros.wait_for_service(name, timeout=1.0):
                     break
-                except self.rospy.ROSException:
-                    pass
-        self.proxies = {k: self.rospy.ServiceProxy(n, self.srv_types[k]) for k, n in
-                        (("reset", "sim/reset"), ("spawn", "sim/spawn_object"),
-                         ("truth", "sim/get_ground_truth"), ("grasp", "/grasp_object"))}
         _log("stack up in %.1f s" % (time.monotonic() - t0))
         return True
 
     def shutdown(self):
         self.stop_stack()
-        _stop_group(self.master, grace=10.0)
+        stop_process_group(self.master, grace=10.0)
 
     # ------------------------------------------------------------------ a trial
-    def _call(self, which, **kw):
+    def _call(self, which, call, **kw):
         try:
-            return self.proxies[which](**kw)
-        except (self.rospy.ServiceException, self.rospy.ROSException, OSError) as e:
+            return call(**kw)
+        except ServiceFailure as e:
             raise Aborted("%s call failed: %s%s" % (which, e, "" if self.stack_alive() else
                                                     " (the grasp stack died; see %s)"
                                                     % self.stack_log))
 
-    def _truth(self, proxy, name, object_id):
-        gt = proxy(names=[name])
-        if gt.status.code != 0:
-            raise Aborted("sim/get_ground_truth: %s" % gt.status.message)
-        p, q = gt.object_poses[0].position, gt.object_poses[0].orientation
-        c = center_point((p.x, p.y, p.z), (q.x, q.y, q.z, q.w), object_id)
-        h = gt.hand_tool_pose.position
-        hand = math.sqrt((h.x - c[0]) ** 2 + (h.y - c[1]) ** 2 + (h.z - c[2]) ** 2)
-        return (gt.sim_time, p.x, p.y, p.z, c[2], hand)
+    @staticmethod
+    def _truth(read, name, object_id):
+        gt = read(name)
+        if gt.status_code != 0:
+            raise Aborted("sim/get_ground_truth: %s" % gt.status_message)
+        return ground_truth_sample(gt.sim_time, gt.position, gt.orientation, gt.hand_position,
+                                   object_id)
 
     def run_trial(self, trial: Trial) -> dict:
         wall0 = time.monotonic()
@@ -204,19 +213,19 @@ class Worker:
         return raw
 
     def _run(self, trial, raw):
-        r = self._call("reset", arm_pose="", arm_positions=[], remove_objects=True)
-        if r.status.code != 0:
-            raise Aborted("sim/reset: %s" % r.status.message)
+        code, message = self._call("reset", self.ros.reset)
+        if code != 0:
+            raise Aborted("sim/reset: %s" % message)
         target = trial.object
         placements = [(trial.object, target, trial.position, trial.yaw)] + [
             (d.object, "distractor%d_%s" % (i, d.object), d.position, d.yaw)
             for i, d in enumerate(trial.distractors)]
         for oid, name, (x, y), yaw in placements:
-            r = self._call("spawn", object_id=oid, name=name, x=x, y=y, yaw=yaw)
-            if r.status.code != 0:
-                raise Aborted("sim/spawn_object %s at (%.3f, %.3f): %s"
-                              % (oid, x, y, r.status.message))
-        truth = self.proxies["truth"]
+            code, message = self._call("spawn", self.ros.spawn, object_id=oid, name=name, x=x,
+                                       y=y, yaw=yaw)
+            if code != 0:
+                raise Aborted("sim/spawn_object %s at (%.3f, %.3f): %s" % (oid, x, y, message))
+        truth = self.ros.ground_truth_reader()
         try:
             s0 = self._truth(truth, target, trial.object)
             t_settle = time.monotonic()
@@ -228,18 +237,18 @@ class Worker:
                     raise Aborted("the simulator did not advance %.1f s of sim time"
                                   % trial.settle_time)
                 time.sleep(0.02)
-        except (self.rospy.ServiceException, self.rospy.ROSException, OSError) as e:
+        except ServiceFailure as e:
             raise Aborted("sim/get_ground_truth failed: %s" % e)
-        sim_start, z0 = s0[0], s[4]
+        sim_start = s0[0]
         raw["initial_position"] = list(s[1:4])
         samples = [s]
         stop = threading.Event()
 
         def poll():
-            proxy = self.rospy.ServiceProxy("sim/get_ground_truth", self.srv_types["truth"])
+            read = self.ros.ground_truth_reader()            # its own proxy, in this thread
             while not stop.is_set():
                 try:
-                    samples.append(self._truth(proxy, target, trial.object))
+                    samples.append(self._truth(read, target, trial.object))
                 except Exception:                           # the stack died: the main loop sees it
                     pass
                 stop.wait(POLL_PERIOD)
@@ -248,7 +257,7 @@ class Worker:
 
         def grasp():
             try:
-                reply["response"] = self.proxies["grasp"](object_class=trial.class_name)
+                reply["response"] = self.ros.grasp(trial.class_name)
             except Exception as e:                          # noqa: BLE001 (reported as abort)
                 reply["error"] = e
 
@@ -288,36 +297,35 @@ class Worker:
         except Exception:                                   # noqa: BLE001
             pass
         resp = reply["response"]
-        raw["grasp"] = {"success": bool(resp.success), "code": int(resp.code),
-                        "code_name": resp.code_name, "message": resp.message,
-                        "final_error": float(resp.final_error), "duration": float(resp.duration),
-                        "servo_time": float(resp.servo_time), "recoveries": int(resp.recoveries),
-                        "recovery_log": list(resp.recovery_log)}
-        raw["lift_height"] = lift_height([x[4] for x in samples], z0)
-        raw["sim_time"] = samples[-1][0] - sim_start
-        raw["n_ground_truth_samples"] = len(samples)
-        raw["min_hand_object_distance"] = min(x[5] for x in samples)
-        raw["final_position"] = list(samples[-1][1:4])
+        raw["grasp"] = {"success": bool(resp["success"]), "code": int(resp["code"]),
+                        "code_name": resp["code_name"], "message": resp["message"],
+                        "final_error": float(resp["final_error"]),
+                        "duration": float(resp["duration"]),
+                        "servo_time": float(resp["servo_time"]),
+                        "recoveries": int(resp["recoveries"]),
+                        "recovery_log": list(resp["recovery_log"])}
+        raw.update(ground_truth_measurements(samples, sim_start))
         trial_dir = os.path.join(self.out, "trials", trial.dirname)
         os.makedirs(trial_dir, exist_ok=True)
         gt_path = os.path.join(trial_dir, "ground_truth.csv")
         write_ground_truth_csv(gt_path, samples)
         raw["ground_truth"] = os.path.relpath(gt_path, self.out)
-        for key, src in (("log", resp.log), ("plot", resp.plot)):
+        for key, src in (("log", resp["log"]), ("plot", resp["plot"])):
             raw[key] = ""
             if src and os.path.isfile(src):
                 dst = os.path.join(trial_dir, os.path.basename(src))
                 shutil.copyfile(src, dst)
                 raw[key] = os.path.relpath(dst, self.out)
-        if resp.log and os.path.isfile(resp.log):          # sidecars: <log stem>_events.csv, ...
-            folder, stem = os.path.split(os.path.splitext(resp.log)[0])
+        if resp["log"] and os.path.isfile(resp["log"]):    # sidecars: <log stem>_events.csv, ...
+            folder, stem = os.path.split(os.path.splitext(resp["log"])[0])
             for f in sorted(os.listdir(folder)):
                 dst = os.path.join(trial_dir, f)
                 if f.startswith(stem + "_") and not os.path.exists(dst):
                     shutil.copyfile(os.path.join(folder, f), dst)
 
 
-def main(argv=None):
+def parse_args(argv=None):
+    """The worker's command line (see the module docstring)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--port", type=int, required=True, help="this worker's ROS master port")
     ap.add_argument("--out", required=True, help="the run's output folder (trial files)")
@@ -334,7 +342,11 @@ def main(argv=None):
     args = ap.parse_args(argv)
     args.work_dir = args.work_dir or os.path.join(args.out, "workers", args.name)
     os.makedirs(args.work_dir, exist_ok=True)
+    return args
 
+
+def serve(args, ros) -> int:
+    """Start the master, then answer the runner's trials on stdin until quit or EOF."""
     # The protocol gets the real stdout; anything else printed (PyBullet, rospy) goes to stderr.
     proto = os.fdopen(os.dup(1), "w", buffering=1)
     os.dup2(2, 1)
@@ -345,7 +357,7 @@ def main(argv=None):
     signal.signal(signal.SIGTERM, on_term)
     signal.signal(signal.SIGINT, on_term)
 
-    w = Worker(args)
+    w = Worker(args, ros)
     try:
         w.start_master()
         proto.write(json.dumps({"type": "ready", "port": args.port}) + "\n")
@@ -362,7 +374,3 @@ def main(argv=None):
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         w.shutdown()
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

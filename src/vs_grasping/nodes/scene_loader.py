@@ -5,29 +5,16 @@ ready for `rosservice call /grasp_object`. Simulator only (sim/spawn_object); ex
 Parameters: ~scenario (path of a scenario YAML, or a name under config/scenarios/),
 ~trial (index of the trial to place, default 0).
 """
-import os
-
 import rospy
-import rospkg
 
-from vs_grasping.bench.benchmark import load_scenario
+from vs_grasping.bench.scenario import load_scenario, resolve_scenario
 from vs_grasping.srv import SpawnObject
-
-
-def resolve(path):
-    if os.path.exists(path):
-        return path
-    named = os.path.join(rospkg.RosPack().get_path("vs_grasping"), "config", "scenarios",
-                         path if path.endswith(".yaml") else path + ".yaml")
-    if os.path.exists(named):
-        return named
-    raise ValueError("scenario '%s' not found (nor %s)" % (path, named))
 
 
 def main():
     rospy.init_node("scene_loader")
     try:
-        scenario = load_scenario(resolve(rospy.get_param("~scenario")))
+        scenario = load_scenario(resolve_scenario(rospy.get_param("~scenario")))
         index = int(rospy.get_param("~trial", 0))
         if not 0 <= index < len(scenario.trials):
             raise ValueError("~trial %d: the scenario has %d trials" % (index,

@@ -1,0 +1,119 @@
+"""Benchmark reporting: the Markdown summary (the reference's Tables 6.1 / 6.2 with 95% Wilson
+intervals, failure codes, errors and times) and the heat map of success on the table grid, both
+from a `scoring.summarize` summary."""
+from typing import List
+
+from vs_grasping.bench.scoring import position_key
+from vs_grasping.sim.objects import OBJECTS
+
+
+def _pct(rate):
+    return "n/a" if rate is None else "%.1f%%" % (100 * rate)
+
+
+def _cell(entry):
+    if not entry or not entry["n"]:
+        return "-"
+    return "%s (%d/%d) [%.0f-%.0f%%]" % (_pct(entry["success_rate"]), entry["successes"],
+                                         entry["n"], 100 * entry["ci95_low"],
+                                         100 * entry["ci95_high"])
+
+
+def position_table_md(summary: dict) -> str:
+    """Markdown table like the reference's Table 6.1: rows y (far first), columns x (m)."""
+    bp = summary["by_position"]
+    xs = sorted({v["x"] for v in bp.values()})
+    ys = sorted({v["y"] for v in bp.values()}, reverse=True)
+    lines = ["| y (m) \\ x (m) | " + " | ".join("%.3f" % x for x in xs) + " |",
+             "|---|" + "---|" * len(xs)]
+    for y in ys:
+        lines.append("| %.3f | " % y + " | ".join(_cell(bp.get(position_key((x, y))))
+                                                  for x in xs) + " |")
+    return "\n".join(lines)
+
+
+def object_table_md(summary: dict) -> str:
+    """Markdown table like the reference's Table 6.2: one column per object."""
+    bo = summary["by_object"]
+    order = [o for o in OBJECTS if o in bo] + [o for o in bo if o not in OBJECTS]
+    return "\n".join(["| " + " | ".join(order) + " |", "|" + "---|" * len(order),
+                      "| " + " | ".join(_cell(bo[o]) for o in order) + " |"])
+
+
+def _fmt(v, scale=1.0, unit=""):
+    return "n/a" if v is None else "%.1f%s" % (v * scale, unit)
+
+
+def _summary_md_block(s: dict, heading: str) -> List[str]:
+    lines = [heading, "",
+             "Success (object raised > success_lift): **%s** (%d/%d), 95%% Wilson interval "
+             "[%.1f%%, %.1f%%]; ERL 3 cm criterion: %s." % (
+                 _pct(s["success_rate"]), s["n_success"], s["n_trials"],
+                 100 * s["success_rate_ci95"][0], 100 * s["success_rate_ci95"][1],
+                 _pct(s["success_rate_3cm"])), "",
+             "By table position (cf. reference Table 6.1; success, count, 95% interval):", "",
+             position_table_md(s), "",
+             "By object (cf. reference Table 6.2):", "", object_table_md(s), "",
+             "| metric | value |", "|---|---|",
+             "| median final error (camera, mm) | %s |" % _fmt(s["median_final_error_m"], 1e3),
+             "| mean final error (camera, mm) | %s |" % _fmt(s["mean_final_error_m"], 1e3),
+             "| mean servo time (sim, s) | %s |" % _fmt(s["mean_servo_time_s"]),
+             "| mean episode time (sim, s) | %s |" % _fmt(s["mean_episode_time_s"]),
+             "| mean lift height (mm) | %s |" % _fmt(s["mean_lift_height_m"], 1e3),
+             "| median closest hand point - object centre (ground truth, mm) | %s |"
+             % _fmt(s["median_min_hand_object_distance_m"], 1e3),
+             "| reported success but not lifted, or the reverse | %d |"
+             % s["reported_vs_scored_disagreements"],
+             "| aborted by the benchmark (stack died, timeout) | %d |"
+             % s["aborted_by_benchmark"], ""]
+    if s["failure_codes"]:
+        lines += ["Failures by code:", "", "| code | count |", "|---|---|"]
+        lines += ["| %s | %d |" % kv for kv in sorted(s["failure_codes"].items(),
+                                                       key=lambda kv: -kv[1])]
+        lines.append("")
+    return lines
+
+
+def summary_markdown(scenario_name: str, summary: dict, run: dict) -> str:
+    """The Markdown summary: overall tables, then one block per group when there are several."""
+    lines = ["# Benchmark `%s`" % scenario_name, "",
+             "%d trials; wall time %.0f s with %s worker(s); sim time in trials %.0f s; "
+             "real-time factor %.2f (sim s per wall s, all workers together)." % (
+                 summary["n_trials"], run.get("wall_time_s", 0.0), run.get("workers", "?"),
+                 summary["trial_sim_time_s"], run.get("real_time_factor") or 0.0), ""]
+    lines += _summary_md_block(summary, "## All trials")
+    for g, gs in summary.get("by_group", {}).items():
+        lines += _summary_md_block(gs, "## Group `%s`" % g)
+    return "\n".join(lines) + "\n"
+
+
+def write_heatmap(summary: dict, path: str, title: str = "") -> str:
+    """PNG heat map of the success rate on the table grid (x to the robot's left, far row on
+    top), each cell annotated with successes/n; returns `path`."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    bp = summary["by_position"]
+    xs = sorted({v["x"] for v in bp.values()})
+    ys = sorted({v["y"] for v in bp.values()}, reverse=True)
+    grid = np.full((max(1, len(ys)), max(1, len(xs))), np.nan)
+    fig, ax = plt.subplots(figsize=(1.6 * len(xs) + 2.0, 1.4 * len(ys) + 1.4))
+    for i, y in enumerate(ys):
+        for j, x in enumerate(xs):
+            e = bp.get(position_key((x, y)))
+            if e and e["n"]:
+                grid[i, j] = e["success_rate"]
+                ax.text(j, i, "%d/%d\n%.0f%%" % (e["successes"], e["n"], 100 * e["success_rate"]),
+                        ha="center", va="center", fontsize=11)
+    im = ax.imshow(grid, cmap="RdYlGn", vmin=0.0, vmax=1.0)
+    ax.set_xticks(range(len(xs)), ["%.3f" % x for x in xs])
+    ax.set_yticks(range(len(ys)), ["%.3f" % y for y in ys])
+    ax.set_xlabel("x (m, table grid frame, robot's left)")
+    ax.set_ylabel("y (m, away from the robot)")
+    ax.set_title(title or "grasp success by position")
+    fig.colorbar(im, ax=ax, label="success rate")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

@@ -1,0 +1,128 @@
+"""The output folder of a benchmark run: results.json, trials.jsonl, summary.md, the heat map and
+scenario.yaml; reopening a folder resumes the run (`ResultStore`)."""
+import json
+import math
+import os
+from typing import Dict, List, Optional
+
+import yaml
+
+from vs_grasping.bench.report import summary_markdown, write_heatmap
+from vs_grasping.bench.scenario import Scenario
+from vs_grasping.bench.scoring import summarize
+from vs_grasping.bench.trial import Trial
+
+RESULTS_FILE = "results.json"
+TRIALS_JSONL = "trials.jsonl"          # one finished trial per line, appended as they finish
+SUMMARY_MD = "summary.md"
+HEATMAP_PNG = "grid_heatmap.png"
+SCENARIO_COPY = "scenario.yaml"
+
+
+def _json_safe(o):
+    """NaN/inf -> None recursively (results.json is strict JSON)."""
+    if isinstance(o, float):
+        return o if math.isfinite(o) else None
+    if isinstance(o, dict):
+        return {k: _json_safe(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_json_safe(v) for v in o]
+    return o
+
+
+class ResultStore:
+    """The output folder of one run: finished trials in trials.jsonl (appended as they finish,
+    so an interrupted run keeps them), results.json, summary.md and the heat map rewritten after
+    each. Reopening the same folder with the same scenario resumes: `pending()` leaves out the
+    trials already finished (matched by index and definition key)."""
+
+    def __init__(self, out_dir: str, scenario: Scenario, retry_aborted: bool = False,
+                 logger=None):
+        self.out_dir, self.scenario = out_dir, scenario
+        self.log = logger or (lambda msg: None)
+        os.makedirs(os.path.join(out_dir, "trials"), exist_ok=True)
+        self.results: Dict[int, dict] = {}
+        self.run_info: dict = {}
+        by_index = {t.index: t for t in scenario.trials}
+        path = os.path.join(out_dir, TRIALS_JSONL)
+        stale = 0
+        if os.path.exists(path):
+            with open(path) as f:
+                for line in f:
+                    line = line.strip()
+                    if not line:
+                        continue
+                    try:
+                        r = json.loads(line)
+                    except ValueError:             # a line cut short by a kill: redo that trial
+                        stale += 1
+                        continue
+                    t = by_index.get(r.get("index"))
+                    if t is None or r.get("key") != t.key():
+                        stale += 1
+                    elif retry_aborted and r.get("aborted_by_benchmark"):
+                        continue
+                    else:
+                        self.results[t.index] = r
+            if stale:
+                self.log("%s: %d finished trial(s) do not match this scenario; they are "
+                         "run again" % (path, stale))
+            self._rewrite_jsonl()
+        with open(os.path.join(out_dir, SCENARIO_COPY), "w") as f:
+            yaml.safe_dump(scenario.source, f, sort_keys=False)
+
+    def previous_runs(self) -> List[dict]:
+        """The `runs` list (started, wall_time_s, workers, ...) of the results.json in the folder,
+        so the wall time of a resumed run adds up; [] when there is none."""
+        try:
+            with open(os.path.join(self.out_dir, RESULTS_FILE)) as f:
+                runs = json.load(f)["summary"].get("runs", [])
+            return [r for r in runs if isinstance(r, dict) and "wall_time_s" in r]
+        except (OSError, ValueError, KeyError, TypeError):
+            return []
+
+    def pending(self) -> List[Trial]:
+        return [t for t in self.scenario.trials if t.index not in self.results]
+
+    def _rewrite_jsonl(self):
+        path = os.path.join(self.out_dir, TRIALS_JSONL)
+        with open(path + ".tmp", "w") as f:
+            for i in sorted(self.results):
+                f.write(json.dumps(_json_safe(self.results[i])) + "\n")
+        os.replace(path + ".tmp", path)
+
+    def record(self, result: dict, write_outputs: bool = True):
+        """Keep one finished trial (appended to trials.jsonl at once), then rewrite outputs."""
+        self.results[result["index"]] = result
+        with open(os.path.join(self.out_dir, TRIALS_JSONL), "a") as f:
+            f.write(json.dumps(_json_safe(result)) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+        if write_outputs:
+            self.write_outputs()
+
+    def ordered(self) -> List[dict]:
+        return [self.results[i] for i in sorted(self.results)]
+
+    def write_outputs(self, run_info: Optional[dict] = None) -> dict:
+        """Rewrite results.json, summary.md and the heat map from the trials finished so far."""
+        if run_info is not None:
+            self.run_info = dict(run_info)
+        results = self.ordered()
+        summary = summarize(results)
+        summary.update(self.run_info)
+        doc = {"scenario": self.scenario.name, "description": self.scenario.description,
+               "seed": self.scenario.seed, "n_planned": len(self.scenario.trials),
+               "complete": len(results) == len(self.scenario.trials),
+               "trials": results, "summary": summary}
+        path = os.path.join(self.out_dir, RESULTS_FILE)
+        with open(path + ".tmp", "w") as f:
+            json.dump(_json_safe(doc), f, indent=1)
+        os.replace(path + ".tmp", path)
+        if results:
+            with open(os.path.join(self.out_dir, SUMMARY_MD), "w") as f:
+                f.write(summary_markdown(self.scenario.name, summary, self.run_info))
+            write_heatmap(summary, os.path.join(self.out_dir, HEATMAP_PNG),
+                          "%s: success by position (%d trials)" % (self.scenario.name,
+                                                                    len(results)))
+        return doc
