@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from vs_grasping.mapping.octomap_core import OctomapConfig, OctomapCore, depth_to_points
-from vs_grasping.planning.collision import shape_distance
+from vs_grasping.robot.shapes import shape_distance
 from vs_grasping.robot.poses import load_named_poses
 from vs_grasping.sim.simulator import SimConfig, Simulator
 

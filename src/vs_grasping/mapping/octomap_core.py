@@ -29,7 +29,7 @@ from typing import Dict, Sequence
 import numpy as np
 import octomap
 
-from vs_grasping.planning.collision import collision_shapes, shape_distance
+from vs_grasping.robot.shapes import collision_shapes, shape_distance
 
 
 @dataclass
