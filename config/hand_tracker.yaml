@@ -1,7 +1,7 @@
 # marker_tracker: the wrist tag bundle tracker (vs_grasping.nodes.marker_tracker, core in
-# vs_grasping.perception.hand_tracker). Loaded into the node's private namespace by
-# launch/marker_tracker.launch. Read once at start and validated; a bad value stops the node
-# with a message naming it.
+# vs_grasping.perception.hand_stream and .hand_tracker). Loaded into the node's private namespace
+# by launch/marker_tracker.launch. Read once at start into hand_stream.MarkerTrackerParams and
+# validated; a bad value, an unknown key or a mistyped one stops the node with a message naming it.
 
 # --- the tag bundle -----------------------------------------------------------------------
 tag_size: 0.04                  # m, edge of each tag's black square (urdf/wrist_tags.xacro tag_size)

@@ -1,5 +1,6 @@
 # object_localizer parameters (private; loaded by launch files with <rosparam>). Read once at
-# start and validated; a bad value or a missing/malformed model stops the node with a message.
+# start into vs_grasping/perception/object_stream.py's LocalizerParams and validated; a bad value,
+# an unknown or mistyped key, or a missing/malformed model stops the node with a message.
 # Algorithm: vs_grasping/perception/localizer.py; detector: vs_grasping/perception/detector.py.
 
 # --- detector

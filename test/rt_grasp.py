@@ -22,7 +22,7 @@ from actionlib_msgs.msg import GoalStatus
 from sensor_msgs.msg import JointState
 
 from vs_grasping.msg import GraspObjectAction, GraspObjectGoal, GraspState
-from vs_grasping.nodes.conversions import pose_to_matrix
+from vs_grasping.nodes.ros_io import pose_to_matrix
 from vs_grasping.srv import (GetGroundTruth, GraspObject, GraspObjectResponse as R, ResetSim,
                              SpawnObject)
 

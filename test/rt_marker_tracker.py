@@ -18,7 +18,7 @@ import tf2_ros
 from geometry_msgs.msg import PoseStamped
 
 from vs_grasping.msg import HandTracking
-from vs_grasping.nodes.conversions import pose_to_matrix
+from vs_grasping.nodes.ros_io import pose_to_matrix, transform_to_matrix
 from vs_grasping.nodes.manipulation import KinovaManipulation
 from vs_grasping.perception.tag_bundle import TagBundle
 from vs_grasping.srv import GetGroundTruth
@@ -44,15 +44,6 @@ class Recorder:
         with self.lock:
             out, self.msgs, self.latency = self.msgs, [], []
         return out
-
-
-def transform_to_matrix(t):
-    from geometry_msgs.msg import Pose
-    p = Pose()
-    p.position.x, p.position.y, p.position.z = (t.translation.x, t.translation.y,
-                                                t.translation.z)
-    p.orientation = t.rotation
-    return pose_to_matrix(p)
 
 
 class TestMarkerTracker(unittest.TestCase):

@@ -19,7 +19,7 @@ from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Float64, String
 
 from vs_grasping.msg import ObjectDetection
-from vs_grasping.nodes.conversions import pose_to_matrix
+from vs_grasping.nodes.ros_io import pose_to_matrix
 from vs_grasping.robot.camera import CameraIntrinsics
 from vs_grasping.srv import GetGroundTruth, ResetSim, SpawnObject
 from vs_grasping.training import dataset as ds

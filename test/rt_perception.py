@@ -13,7 +13,7 @@ import rostest
 import tf2_ros
 from std_msgs.msg import Float64, String
 
-from vs_grasping.nodes.conversions import pose_to_matrix
+from vs_grasping.nodes.ros_io import pose_to_matrix
 from vs_grasping.planning.pregrasp import PregraspSelector
 from vs_grasping.robot.camera import CameraIntrinsics
 from vs_grasping.sim.objects import OBJECTS

@@ -16,7 +16,7 @@ from geometry_msgs.msg import PointStamped, PoseStamped
 from std_msgs.msg import Float64
 
 from vs_grasping.msg import ServoStatus, VisualServoAction, VisualServoGoal
-from vs_grasping.nodes.conversions import pose_to_matrix
+from vs_grasping.nodes.ros_io import pose_to_matrix
 from vs_grasping.planning.pregrasp import PregraspSelector
 from vs_grasping.robot.camera import CameraIntrinsics
 from vs_grasping.srv import GetGroundTruth, ResetSim

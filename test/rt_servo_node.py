@@ -25,7 +25,7 @@ from sensor_msgs.msg import JointState
 
 from vs_grasping.msg import ServoStatus, VisualServoAction, VisualServoGoal
 from vs_grasping.robot.geometry import matrix_to_position_quaternion
-from vs_grasping.nodes.conversions import matrix_to_pose, pose_to_matrix
+from vs_grasping.nodes.ros_io import matrix_to_pose, pose_to_matrix
 from vs_grasping.srv import GetGroundTruth, ResetSim
 
 CAMERA_FRAME = "camera_rgb_optical_frame"

@@ -14,8 +14,10 @@ import pytest
 import yaml
 
 from vs_grasping.bench.perception_bench import (HAND_CONFIG, HandView, head_pan_towards,
-                                                load_hand_tracker, pose_errors, pregrasp_views,
-                                                render_view)
+                                                load_hand_stream, load_hand_tracker, pose_errors,
+                                                pregrasp_views, render_view)
+from vs_grasping.params import fill_dataclass
+from vs_grasping.perception.hand_stream import MarkerTrackerParams
 from vs_grasping.perception.hand_tracker import (HandTracker, HandTrackerConfig, TrackingStatus,
                                                  rotation_distance)
 from vs_grasping.perception.tag_bundle import TagBundle, square_corners
@@ -365,8 +367,8 @@ def test_settings_are_validated_and_documented():
         HandTrackerConfig(max_reprojection_error=-1.0).validate()
     with pytest.raises(ValueError, match="corner_refinement"):
         HandTrackerConfig(corner_refinement="magic").validate()
-    with pytest.raises(ValueError, match="unknown hand tracker settings"):
-        HandTrackerConfig.from_dict({"max_reprojection_eror": 1.0})
+    with pytest.raises(ValueError, match="tracker.max_reprojection_eror"):
+        fill_dataclass(HandTrackerConfig, {"max_reprojection_eror": 1.0}, "tracker")
     with pytest.raises(ValueError, match="camera_matrix"):
         HandTracker(TagBundle(0.04, {0: np.eye(4)}, np.eye(4)), np.zeros((3, 3)))
     with open(HAND_CONFIG) as f:
@@ -375,12 +377,14 @@ def test_settings_are_validated_and_documented():
                     not l.rstrip().endswith(":")]
     assert not undocumented, "hand_tracker.yaml keys without a unit comment: %s" % undocumented
     with open(HAND_CONFIG) as f:
-        HandTrackerConfig.from_dict(yaml.safe_load(f)["tracker"])
+        params = fill_dataclass(MarkerTrackerParams, yaml.safe_load(f), "marker_tracker")
+    assert params.tracker.corner_refinement == "edges" and params.tag_links[0] == "wrist_tag_0"
 
 
 def test_node_image_conversion_without_a_master():
+    """The node's input (nodes.ros_io.image_to_numpy over cv_bridge): RGB, grey, depth in m."""
     from sensor_msgs.msg import Image
-    from vs_grasping.nodes.marker_tracker import image_to_numpy
+    from vs_grasping.nodes.ros_io import image_to_numpy
     rgb = np.arange(4 * 5 * 3, dtype=np.uint8).reshape(4, 5, 3)
     padded = np.zeros((4, 16), np.uint8)
     padded[:, :15] = rgb.reshape(4, 15)
@@ -388,6 +392,11 @@ def test_node_image_conversion_without_a_master():
     np.testing.assert_array_equal(image_to_numpy(msg), rgb)
     msg = Image(height=4, width=5, encoding="bgr8", step=15, data=rgb[:, :, ::-1].tobytes())
     np.testing.assert_array_equal(image_to_numpy(msg), rgb)
+    grey = rgb[:, :, 0].copy()
+    msg = Image(height=4, width=5, encoding="mono8", step=5, data=grey.tobytes())
+    out = image_to_numpy(msg)
+    assert out.shape == (4, 5) and out.dtype == np.uint8
+    np.testing.assert_array_equal(out, grey)
     mm = np.array([[0, 1000], [1500, 65535]], np.uint16)
     msg = Image(height=2, width=2, encoding="16UC1", step=4, data=mm.tobytes())
     out = image_to_numpy(msg)
@@ -403,7 +412,6 @@ def test_node_image_conversion_without_a_master():
 
 def test_node_parameters_are_validated_without_a_master():
     from vs_grasping.msg import HandTracking
-    from vs_grasping.nodes.marker_tracker import MarkerTrackerParams
     for name in ("OK", "NOT_SEEN", "REJECTED", "INVALID_INPUT"):       # one set of codes
         assert getattr(HandTracking, name) == getattr(TrackingStatus, name)
     params = MarkerTrackerParams().validate()
@@ -416,3 +424,92 @@ def test_node_parameters_are_validated_without_a_master():
         MarkerTrackerParams(tag_family="42h0").validate()
     with pytest.raises(ValueError, match="sync_slop"):
         MarkerTrackerParams(sync_slop=5.0).validate()
+    # the node's reader refuses unknown and mistyped keys by name, at any depth
+    with pytest.raises(ValueError, match="marker_tracker.tag_sise"):
+        fill_dataclass(MarkerTrackerParams, {"tag_sise": 0.04}, "marker_tracker")
+    with pytest.raises(ValueError, match="marker_tracker.use_depth"):
+        fill_dataclass(MarkerTrackerParams, {"use_depth": "yes"}, "marker_tracker")
+    with pytest.raises(ValueError, match="marker_tracker.tracker.roi_margn"):
+        fill_dataclass(MarkerTrackerParams, {"tracker": {"roi_margn": 0.5}}, "marker_tracker")
+    p = fill_dataclass(MarkerTrackerParams, {"tag_family": "25h9", "tracker": {"roi_margin": 1}})
+    assert p.tracker.tag_family == "25h9" and p.tracker.roi_margin == 1.0
+
+
+# ---------------------------------------------------------------------------- the node's core
+def camera_info(k, width=640, height=480, d=(0.0, 0.0, 0.0, 0.0, 0.0)):
+    from sensor_msgs.msg import CameraInfo
+    p = np.c_[k, np.zeros(3)]
+    return CameraInfo(width=width, height=height, distortion_model="plumb_bob", D=list(d),
+                      K=k.reshape(-1).tolist(), R=np.eye(3).reshape(-1).tolist(),
+                      P=p.reshape(-1).tolist())
+
+
+def test_hand_stream_reports_missing_camera_and_unusable_images(urdf, camera):
+    stream = load_hand_stream(urdf)
+    rgb = np.zeros((480, 640, 3), np.uint8)
+
+    def undecodable():
+        raise ValueError("unsupported colour encoding 'yuv422'")
+
+    for images in ((rgb, None), undecodable):               # no camera_info: nothing decoded
+        result = stream.process(images, stamp=1.0)
+        assert result.status == TrackingStatus.INVALID_INPUT
+        assert result.message == "no camera_info yet" and math.isnan(result.reprojection_error)
+    assert stream.set_camera_info(camera_info(camera)) and stream.tracker is not None
+    assert not stream.set_camera_info(camera_info(camera))          # unchanged: kept
+    np.testing.assert_array_equal(stream.tracker.K, camera)
+    result = stream.process(undecodable, stamp=1.0)
+    assert result.status == TrackingStatus.INVALID_INPUT and "yuv422" in result.message
+    result = stream.process((rgb, np.zeros((480, 640, 3), np.float32)), stamp=1.0)
+    assert result.status == TrackingStatus.INVALID_INPUT and "depth" in result.message
+    result = stream.process((rgb.astype(np.float32), None), stamp=1.0)
+    assert result.status == TrackingStatus.INVALID_INPUT and stream.image is None
+    result = stream.process((rgb, None), stamp=1.0)
+    assert result.status == TrackingStatus.NOT_SEEN
+    with pytest.raises(ValueError, match="camera_matrix"):
+        stream.set_camera_info(camera_info(np.zeros((3, 3))))
+    np.testing.assert_array_equal(stream.tracker.K, camera)        # the bad one is not taken
+    # a new calibration reaches the tracker (distortion included), an empty D is rectified
+    assert stream.set_camera_info(camera_info(camera, d=(0.1, 0.0, 0.0, 0.0, 0.0)))
+    assert stream.tracker.D[0] == pytest.approx(0.1)
+    assert stream.set_camera_info(camera_info(camera, d=()))
+    assert not np.any(stream.tracker.D)
+
+
+def test_hand_stream_tracks_like_the_tracker_and_draws(urdf, camera, rendered):
+    view, rgb, depth, truth = next(r for r in rendered if r[3]["facing"])
+    stream = load_hand_stream(urdf)
+    stream.set_camera_info(camera_info(camera))
+    result = stream.process(lambda: (rgb, depth), stamp=2.0)
+    direct = tracker_for(urdf, camera).process(rgb, depth, stamp=2.0)
+    assert result.ok and direct.ok
+    np.testing.assert_allclose(result.pose, direct.pose, atol=1e-9)
+    assert pose_errors(result.pose, truth["tool"])[0] < 0.01
+    img = stream.debug_image(result)
+    assert img.shape == rgb.shape and img.dtype == np.uint8 and np.any(img != rgb)
+    grey = stream.debug_image(result, rgb[:, :, 0])
+    assert grey.shape == rgb.shape
+
+
+def test_hand_tracking_message_of_a_result():
+    """nodes.ros_io.hand_tracking_to_msg: every field of the status; identity pose unless OK."""
+    from std_msgs.msg import Header
+    from vs_grasping.nodes.ros_io import hand_tracking_to_msg, pose_to_matrix
+    from vs_grasping.perception.hand_tracker import HandTrackingResult
+    header = Header(frame_id="camera_rgb_optical_frame")
+    msg = hand_tracking_to_msg(HandTrackingResult(TrackingStatus.INVALID_INPUT, "no camera_info "
+                                                  "yet"), header)
+    assert msg.code == TrackingStatus.INVALID_INPUT and msg.message == "no camera_info yet"
+    assert math.isnan(msg.reprojection_error) and msg.pose.orientation.w == 1.0
+    assert msg.header.frame_id == "camera_rgb_optical_frame" and msg.processing_time == 0.0
+    pose = np.eye(4)
+    pose[:3, :3] = cv2.Rodrigues(np.array([0.1, -0.2, 0.3]))[0]
+    pose[:3, 3] = [0.1, -0.05, 0.6]
+    ok = HandTrackingResult(TrackingStatus.OK, "tags [1]", pose=pose, tag_ids=[1], n_corners=4,
+                            reprojection_error=0.4, flip_check="depth", depth_correction=0.002,
+                            time_ms=12.0)
+    msg = hand_tracking_to_msg(ok, header)
+    assert list(msg.tag_ids) == [1] and msg.n_corners == 4 and msg.flip_check == "depth"
+    assert msg.reprojection_error == 0.4 and msg.depth_correction == 0.002
+    assert msg.processing_time == pytest.approx(0.012)
+    np.testing.assert_allclose(pose_to_matrix(msg.pose), pose, atol=1e-12)

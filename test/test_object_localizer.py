@@ -17,7 +17,9 @@ import pytest
 
 from vs_grasping import PACKAGE_ROOT
 from vs_grasping.perception import localizer as loc
+from vs_grasping.params import fill_dataclass
 from vs_grasping.perception.detector import Detection, Detector
+from vs_grasping.perception.object_stream import FramePairs, LocalizerParams, ObjectStream
 from vs_grasping.robot.camera import CameraIntrinsics
 from vs_grasping.sim.simulator import SimConfig, Simulator
 from vs_grasping.training import dataset as ds
@@ -167,8 +169,27 @@ def test_config_validation():
         loc.LocalizerConfig(central_fraction=0.0).validate()
     with pytest.raises(ValueError, match="depth_percentile"):
         loc.LocalizerConfig(depth_percentile=120).validate()
-    with pytest.raises(ValueError, match="unknown"):
-        loc.LocalizerConfig.from_dict({"gate": 1.0})
+    with pytest.raises(ValueError, match="object_localizer.gate"):
+        fill_dataclass(LocalizerParams, {"gate": 1.0}, "object_localizer")
+
+
+def test_node_parameters_refuse_unknown_and_mistyped_keys():
+    """The node's parameters (read once by ros_io.read_params -> params.fill_dataclass): the
+    shipped config loads, unknown and mistyped keys are refused by name."""
+    import yaml
+    with open(os.path.join(PACKAGE_ROOT, "config", "object_localizer.yaml")) as f:
+        p = fill_dataclass(LocalizerParams, yaml.safe_load(f), "object_localizer")
+    assert p.model_path() == MODEL and p.hand_frames == ["hand_visual", "hand_tool"]
+    assert p.localizer_config() == loc.LocalizerConfig()
+    for bad, name in (({"threads": 1.5}, "threads"), ({"target_tracking": "no"}, "target_tracking"),
+                      ({"hand_spheres": [[0, 0, 0, "r"]]}, r"hand_spheres\[0\]\[3\]"),
+                      ({"score_treshold": 0.3}, "score_treshold")):
+        with pytest.raises(ValueError, match="object_localizer." + name):
+            fill_dataclass(LocalizerParams, bad, "object_localizer")
+    with pytest.raises(ValueError, match="nms_iou"):
+        fill_dataclass(LocalizerParams, {"nms_iou": 0.0})
+    with pytest.raises(ValueError, match="hand_spheres"):
+        fill_dataclass(LocalizerParams, {"hand_spheres": [[0, 0, 0]]})
 
 
 # ------------------------------------------------------------------------ approach handling
@@ -362,28 +383,113 @@ def test_tracking_off_locks_the_point_when_the_hand_approaches(cup_scene):
     assert core.update(dets, depth, cam, 0.5).status == loc.DETECTED
 
 
+# ------------------------------------------------------------------------ the node's core
+def test_frame_pairs_match_rgb_and_depth_by_stamp():
+    pairs = FramePairs(keep=4)
+    assert pairs.take() is None
+    for t in (1, 2, 3):
+        pairs.add_rgb(t, "rgb%d" % t)
+    pairs.add_depth(2, "depth2")
+    pairs.add_depth(4, "depth4")
+    assert pairs.take() == ("rgb2", "depth2")            # newest common stamp
+    assert sorted(pairs.rgb) == [3] and sorted(pairs.depth) == [4]    # it and older dropped
+    assert pairs.take() is None
+    for t in range(10, 20):
+        pairs.add_rgb(t, t)
+    assert sorted(pairs.rgb) == [16, 17, 18, 19]          # the last `keep`
+
+
+def test_object_stream_localizes_and_reports_missing_camera_and_bad_input(detector, cup_scene):
+    rgb, depth, _, ref = cup_scene
+    stream = ObjectStream(LocalizerParams(), detector=detector)
+    assert stream.set_target("cup") == (True, "localizing 'cup'")
+    cam = geometry()
+
+    def undecodable():
+        raise ValueError("unsupported colour encoding 'mono8'")
+
+    frame = stream.process(undecodable, None, 0.0)       # no camera_info: nothing decoded
+    assert frame.localization.status == loc.NO_CAMERA_INFO and frame.rgb is None
+    assert frame.localization.class_name == "cup"
+    frame = stream.process(undecodable, cam, 0.0)
+    assert frame.localization.status == loc.BAD_INPUT and "mono8" in frame.localization.message
+    frame = stream.process((rgb, depth[:100]), cam, 0.0)
+    assert frame.localization.status == loc.BAD_INPUT and "differ" in frame.localization.message
+    far = [loc.HandSphere(np.array([0.3, 0.3, 0.5]), 0.05)]
+    frame = stream.process(lambda: (rgb, depth), cam, 0.1, hand=lambda: far)
+    res = frame.localization
+    assert res.status == loc.DETECTED and frame.detector_ms > 0 and frame.hand == far
+    assert np.linalg.norm(res.point - ref) < WORST_TOL
+    img = stream.debug_image(frame, cam)
+    assert img.shape == rgb.shape and np.any(img != rgb)
+    stream.set_target("")
+    frame = stream.process((rgb, depth), cam, 0.2)
+    assert frame.localization.status == loc.IDLE and frame.detector_ms == 0.0
+
+
+def test_object_detection_message_of_a_localization():
+    """nodes.ros_io.object_detection_to_msg: every field, NaN depth as 0, no point no box."""
+    from std_msgs.msg import Header
+    from vs_grasping.msg import ObjectDetection
+    from vs_grasping.nodes.ros_io import object_detection_to_msg
+    header = Header(frame_id="camera_rgb_optical_frame")
+    msg = object_detection_to_msg(loc.Localization(loc.NO_CAMERA_INFO, "no camera_info received "
+                                                   "yet", "cup", target_tracking=True), header)
+    assert msg.status == ObjectDetection.NO_CAMERA_INFO and msg.class_name == "cup"
+    assert msg.target_tracking and not msg.has_point and msg.depth == 0.0
+    assert list(msg.bbox) == [0.0] * 4 and msg.header.frame_id == "camera_rgb_optical_frame"
+    res = loc.Localization(loc.HELD, "holding", "cup", 0.75, np.array([1.0, 2.0, 3.0, 4.0]),
+                           np.array([0.1, -0.2, 0.9]), 0.88, 321, held=True, hand_occluding=True,
+                           occluded_fraction=0.4, point_age=0.3)
+    msg = object_detection_to_msg(res, header, detector_ms=42.0)
+    assert msg.status == ObjectDetection.HELD and msg.has_point and msg.held
+    assert (msg.point.x, msg.point.y, msg.point.z) == (0.1, -0.2, 0.9)
+    assert list(msg.bbox) == [1.0, 2.0, 3.0, 4.0] and msg.depth == 0.88
+    assert msg.depth_pixels == 321 and msg.hand_occluding and msg.occluded_fraction == 0.4
+    assert msg.point_age == 0.3 and msg.detector_ms == 42.0 and msg.score == 0.75
+    for name in ("DETECTED", "HELD", "LOCKED", "IDLE", "NOT_DETECTED", "NO_VALID_DEPTH",
+                 "UNKNOWN_CLASS", "NO_CAMERA_INFO", "BAD_INPUT"):          # one set of codes
+        assert getattr(ObjectDetection, name) == getattr(loc, name)
+
+
 # ------------------------------------------------------------------------ node image decoding
-def test_image_messages_decode_without_cv_bridge():
-    from types import SimpleNamespace as Msg
-    from vs_grasping.perception.image_codec import depth_from_msg, rgb_from_msg
+def test_image_messages_decode_through_ros_io():
+    """nodes.ros_io's cv_bridge converters: rgb8 (row padding), bgr8, mono8, 32FC1 (either byte
+    order), 16UC1 (mm, 0 = no reading); other encodings and short data raise ValueError."""
+    from sensor_msgs.msg import Image
+    from vs_grasping.nodes.ros_io import (depth_from_image, mono_from_image, numpy_to_image,
+                                          rgb_from_image)
     rgb = np.arange(2 * 3 * 3, dtype=np.uint8).reshape(2, 3, 3)
     padded = np.zeros((2, 12), np.uint8)                   # step 12 > 9: row padding
     padded[:, :9] = rgb.reshape(2, 9)
-    out = rgb_from_msg(Msg(height=2, width=3, encoding="rgb8", is_bigendian=0, step=12,
-                           data=padded.tobytes()))
+    out = rgb_from_image(Image(height=2, width=3, encoding="rgb8", step=12, data=padded.tobytes()))
     np.testing.assert_array_equal(out, rgb)
-    bgr = rgb_from_msg(Msg(height=2, width=3, encoding="bgr8", is_bigendian=0, step=9,
-                           data=rgb[:, :, ::-1].tobytes()))
+    bgr = rgb_from_image(Image(height=2, width=3, encoding="bgr8", step=9,
+                               data=rgb[:, :, ::-1].tobytes()))
     np.testing.assert_array_equal(bgr, rgb)
+    grey = np.array([[0, 128, 255], [1, 2, 3]], np.uint8)
+    mono = Image(height=2, width=3, encoding="mono8", step=3, data=grey.tobytes())
+    np.testing.assert_array_equal(mono_from_image(mono), grey)
+    np.testing.assert_array_equal(rgb_from_image(mono), np.dstack([grey] * 3))
     mm = np.array([[0, 1000], [1500, 65535]], np.uint16)
-    d = depth_from_msg(Msg(height=2, width=2, encoding="16UC1", is_bigendian=0, step=4,
-                           data=mm.tobytes()))
-    np.testing.assert_allclose(d, mm * 0.001, rtol=1e-6)
+    d = depth_from_image(Image(height=2, width=2, encoding="16UC1", step=4, data=mm.tobytes()))
+    assert d.dtype == np.float32 and np.isnan(d[0, 0])
+    np.testing.assert_allclose(d[[0, 1, 1], [1, 0, 1]], [1.0, 1.5, 65.535], rtol=1e-6)
     be = np.array([[0.5, np.nan]], ">f4")
-    d = depth_from_msg(Msg(height=1, width=2, encoding="32FC1", is_bigendian=1, step=8,
-                           data=be.tobytes()))
+    d = depth_from_image(Image(height=1, width=2, encoding="32FC1", is_bigendian=1, step=8,
+                               data=be.tobytes()))
     assert d[0, 0] == 0.5 and np.isnan(d[0, 1])
-    with pytest.raises(ValueError, match="yuv422"):
-        rgb_from_msg(Msg(height=1, width=1, encoding="yuv422", is_bigendian=0, step=2, data=b"ab"))
+    metres = np.array([[1.25, 0.0], [np.nan, 2.5]], np.float32)
+    d = depth_from_image(numpy_to_image(metres, "32FC1"))
+    assert d[0, 0] == 1.25 and d[1, 1] == 2.5 and np.isnan(d[0, 1]) and np.isnan(d[1, 0])
+    np.testing.assert_array_equal(rgb_from_image(numpy_to_image(rgb, "rgb8")), rgb)
+    for bad in ("yuv422", "bayer_rggb8", "32FC1"):
+        with pytest.raises(ValueError, match=bad):
+            rgb_from_image(Image(height=1, width=1, encoding=bad, step=4, data=b"abcd"))
+    for bad in ("rgb8", "mono8", "8UC1"):
+        with pytest.raises(ValueError, match=bad):
+            depth_from_image(Image(height=1, width=1, encoding=bad, step=3, data=b"abc"))
     with pytest.raises(ValueError, match="too short"):
-        depth_from_msg(Msg(height=2, width=2, encoding="32FC1", is_bigendian=0, step=8, data=b"x"))
+        depth_from_image(Image(height=2, width=2, encoding="32FC1", step=8, data=b"x"))
+    with pytest.raises(ValueError, match="too short"):
+        rgb_from_image(Image(height=2, width=3, encoding="rgb8", step=8, data=b"\0" * 16))

@@ -111,7 +111,8 @@ def measure_detector(model=DEFAULT_MODEL, n_frames=60):
     # localization alone, and the node's path from message bytes to the point (1 thread)
     from types import SimpleNamespace
     from vs_grasping.perception.detector import Detector
-    from vs_grasping.perception.image_codec import depth_from_msg, rgb_from_msg
+    from vs_grasping.nodes.ros_io import (depth_from_image as depth_from_msg,
+                                          rgb_from_image as rgb_from_msg)
     det1 = Detector(model, threads=1)
     k = frames[0][3]
     cam = loc.CameraGeometry.from_intrinsics(k.matrix(), k.width, k.height)

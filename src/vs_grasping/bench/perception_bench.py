@@ -26,8 +26,9 @@ Keys (units in the names):
   hand_track_cpu_ms_640x480_roi_median      (the steady state of a stream), ms
   hand_detect_ms_640x480_median       tag detection alone (aruco + edge refinement), whole image, ms
   hand_node_latency_ms_median/_p95    the node's callback path without transport: Image
-                                      messages -> arrays -> tracker -> PoseStamped/status,
-                                      in a stream (search window from the previous frame), ms
+                                      messages -> arrays (nodes.ros_io) -> HandStream (the
+                                      node's per-image core) -> PoseStamped/status, in a
+                                      stream (search window from the previous frame), ms
 Times: each view is run --repeats times and its fastest run kept (other load on the machine only
 adds time); medians and p95s are over the views.
   opencv_threads                      OpenCV threads during the timings (--threads, default 1)
@@ -67,20 +68,25 @@ class HandView:
     approach_yaw: float = 0.0
 
 
-def load_hand_tracker(urdf_xml, camera_matrix, path=HAND_CONFIG, logger=None, **overrides):
-    """HandTracker built like the node builds it, from config/hand_tracker.yaml and a URDF;
+def load_hand_stream(urdf_xml, path=HAND_CONFIG, logger=None, **overrides):
+    """The marker_tracker node's HandStream (no camera yet), built as the node builds it: its
+    parameters read from config/hand_tracker.yaml by the same reader, the bundle from a URDF;
     `overrides` replace fields of the tracker section."""
-    from vs_grasping.perception.hand_tracker import HandTracker, HandTrackerConfig
-    from vs_grasping.perception.tag_bundle import TagBundle
+    from vs_grasping.params import fill_dataclass
+    from vs_grasping.perception.hand_stream import HandStream, MarkerTrackerParams, load_bundle
     with open(path) as f:
         cfg = yaml.safe_load(f)
-    bundle = TagBundle.from_urdf(urdf_xml, cfg["tag_size"],
-                                 tag_links=dict(enumerate(cfg["tag_links"])),
-                                 mount_link=cfg["mount_link"], tool_link=cfg["tool_link"])
-    tracker_cfg = dict(cfg.get("tracker", {}), tag_family=cfg["tag_family"])
-    tracker_cfg.update(overrides)
-    return HandTracker(bundle, camera_matrix, config=HandTrackerConfig.from_dict(tracker_cfg),
-                       logger=logger)
+    cfg["tracker"] = dict(cfg.get("tracker") or {}, **overrides)
+    params = fill_dataclass(MarkerTrackerParams, cfg, os.path.basename(path))
+    return HandStream(load_bundle(params, urdf_xml, logger), params.tracker, logger)
+
+
+def load_hand_tracker(urdf_xml, camera_matrix, path=HAND_CONFIG, logger=None, **overrides):
+    """HandTracker built like the node builds it (load_hand_stream), for a rectified camera
+    with matrix K (3x3, px)."""
+    stream = load_hand_stream(urdf_xml, path, logger, **overrides)
+    stream.set_camera(camera_matrix)
+    return stream.tracker
 
 
 def head_pan_towards(sim, point):
@@ -175,44 +181,36 @@ def pose_errors(measured, truth):
             rotation_angle(measured[:3, :3].T @ truth[:3, :3]))
 
 
-def _image_msg(array, encoding, stamp_s, frame):
-    import rospy
-    from sensor_msgs.msg import Image
-    msg = Image(encoding=encoding, height=array.shape[0], width=array.shape[1], is_bigendian=0)
-    msg.header.stamp = rospy.Time.from_sec(stamp_s)
-    msg.header.frame_id = frame
-    msg.step = array.shape[1] * array.itemsize * (array.shape[2] if array.ndim == 3 else 1)
-    msg.data = np.ascontiguousarray(array).tobytes()
-    return msg
-
-
-def _node_latency(tracker, frames, repeats):
-    """Time the node's per-image work without a master: message -> numpy -> tracker -> messages,
-    in a stream (each view repeated, so the previous pose gives the search window)."""
-    import rospy
+def _node_latency(stream, frames, repeats):
+    """Time the node's per-image work without a master: Image messages -> numpy -> HandStream ->
+    messages, as marker_tracker's callback does it, in a stream (each view repeated, so the
+    previous pose gives the search window). stream: a HandStream with its camera set."""
+    import genpy
     from geometry_msgs.msg import PoseStamped
-    from vs_grasping.msg import HandTracking
-    from vs_grasping.nodes.conversions import matrix_to_pose
-    from vs_grasping.nodes.marker_tracker import image_to_numpy
-    msgs = [(_image_msg(rgb, "rgb8", i * 0.066, "camera_rgb_optical_frame"),
-             _image_msg(depth, "32FC1", i * 0.066, "camera_rgb_optical_frame"))
+    from std_msgs.msg import Header
+    from vs_grasping.nodes.ros_io import hand_tracking_to_msg, image_to_numpy, numpy_to_image
+    from vs_grasping.robot.names import CAMERA_OPTICAL_FRAME
+
+    def header(stamp):
+        return Header(stamp=genpy.Time.from_sec(stamp), frame_id=CAMERA_OPTICAL_FRAME)
+
+    msgs = [(numpy_to_image(rgb, "rgb8", header(i * 0.066)),
+             numpy_to_image(depth.astype(np.float32), "32FC1", header(i * 0.066)))
             for i, (rgb, depth) in enumerate(frames)]
     best = []
     for rgb_msg, depth_msg in msgs:
-        tracker.reset()
+        stream.tracker.reset()
         stamp = rgb_msg.header.stamp.to_sec()
-        tracker.process(image_to_numpy(rgb_msg), image_to_numpy(depth_msg), stamp=stamp)
+        stream.process((image_to_numpy(rgb_msg), image_to_numpy(depth_msg)), stamp=stamp)
         times = []
         for rep in range(repeats):                 # a stream: the previous frame's pose helps
             stamp += 0.066
-            rgb_msg.header.stamp = rospy.Time.from_sec(stamp)
+            rgb_msg.header.stamp = genpy.Time.from_sec(stamp)
             t0 = time.perf_counter()
-            result = tracker.process(image_to_numpy(rgb_msg), image_to_numpy(depth_msg),
-                                     stamp=rgb_msg.header.stamp.to_sec())
-            status = HandTracking(header=rgb_msg.header, code=result.status,
-                                  message=result.message)
+            result = stream.process(lambda: (image_to_numpy(rgb_msg), image_to_numpy(depth_msg)),
+                                    stamp=rgb_msg.header.stamp.to_sec())
+            status = hand_tracking_to_msg(result, rgb_msg.header)
             if result.ok:
-                status.pose = matrix_to_pose(result.pose)
                 PoseStamped(header=rgb_msg.header, pose=status.pose).serialize(_Sink())
             status.serialize(_Sink())
             times.append(time.perf_counter() - t0)
@@ -237,7 +235,9 @@ def hand_tracker_figures(repeats=3):
         views = pregrasp_views(sim, kin)
         rendered = [render_view(sim, v) for v in views]
         k = sim.config.camera.matrix()
-    tracker = load_hand_tracker(urdf, k)
+    stream = load_hand_stream(urdf)
+    stream.set_camera(k)
+    tracker = stream.tracker
     load = os.getloadavg()[0]
     pos, rot, ok, facing_ok, facing, false_pose = [], [], 0, 0, 0, 0
     for i, (rgb, depth, truth) in enumerate(rendered):
@@ -281,7 +281,7 @@ def hand_tracker_figures(repeats=3):
             tracker.detector.detect(grays[i])
             times.append((time.perf_counter() - t0) * 1000.0)
         detect_ms.append(min(times))
-    latency = _node_latency(tracker, [(r[0], r[1]) for r in rendered if r[2]["facing"]], repeats)
+    latency = _node_latency(stream, [(r[0], r[1]) for r in rendered if r[2]["facing"]], repeats)
     n = len(rendered)
     pct = lambda a, q: float(np.percentile(a, q)) if len(a) else float("nan")
     out = {

@@ -15,7 +15,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Float64
 
 from vs_grasping.nodes.manipulation import KinovaManipulation
-from vs_grasping.perception.image_codec import rgb_from_msg
+from vs_grasping.nodes.ros_io import rgb_from_image
 from vs_grasping.srv import ResetSim, SpawnObject
 
 
@@ -53,7 +53,7 @@ def main():
     rospy.loginfo("demo: head sweep done")
 
     msg = rospy.wait_for_message("camera/rgb/image_raw", Image, timeout=10.0)
-    rgb = rgb_from_msg(msg)
+    rgb = rgb_from_image(msg)
     import cv2
     path = os.path.join(out_dir, "head_camera.png")
     cv2.imwrite(path, cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))

@@ -13,8 +13,11 @@ Services (all reply with vs_grasping/PlanningStatus):
   ~save    vs_grasping/OctomapSave       write a .bt file (octovis)
   ~exclude vs_grasping/OctomapExclude    sphere around the target left out of the map
   ~enable  std_srvs/SetBool              pause / resume integrating depth frames
-Parameters: the `octomap` section of config/planning.yaml in the private namespace (~octomap/...),
-read once and validated; robot_description for the link shapes.
+Parameters: the `octomap` section of config/planning.yaml in the private namespace, read once
+and validated (planning.params.OctomapSection; unknown or mistyped keys are refused by name):
+  ~octomap/resolution, max_range, stride, body_margin, bounds_min, bounds_max, prob_hit,
+  prob_miss (the map, mapping.octomap_core.OctomapConfig), frame_id, integrate_every,
+  marker_rate, tf_timeout, save_path (the node); robot_description for the link shapes.
 """
 import threading
 
@@ -23,15 +26,14 @@ import rospy
 import tf2_ros
 from geometry_msgs.msg import Point
 from sensor_msgs.msg import CameraInfo, Image
-from std_msgs.msg import ColorRGBA
 from std_srvs.srv import SetBool, SetBoolResponse
-from visualization_msgs.msg import Marker, MarkerArray
+from visualization_msgs.msg import MarkerArray
 
 from vs_grasping.mapping.octomap_core import OctomapCore
-from vs_grasping.perception.image_codec import depth_from_msg
 from vs_grasping.msg import PlanningStatus
-from vs_grasping.robot.geometry import position_quaternion_to_matrix
-from vs_grasping.planning.params import load_params
+from vs_grasping.nodes.ros_io import (RosLogger, depth_from_image, read_params,
+                                      transform_to_matrix, voxel_markers)
+from vs_grasping.planning.params import OctomapSection
 from vs_grasping.srv import (OctomapClear, OctomapClearResponse, OctomapExclude,
                              OctomapExcludeResponse, OctomapGet, OctomapGetResponse, OctomapSave,
                              OctomapSaveResponse)
@@ -41,18 +43,11 @@ def status(code, message):
     return PlanningStatus(code=code, message=message)
 
 
-def transform_to_matrix(tf_msg):
-    """4x4 matrix of a geometry_msgs/TransformStamped (m)."""
-    t, r = tf_msg.transform.translation, tf_msg.transform.rotation
-    return position_quaternion_to_matrix([t.x, t.y, t.z], [r.x, r.y, r.z, r.w])
-
-
 class OctomapBuilderNode:
     def __init__(self):
-        params = load_params({"octomap": rospy.get_param("~octomap", {})})
-        self.params = params.octomap_node
-        self.core = OctomapCore(params.octomap, urdf_xml=rospy.get_param("robot_description"),
-                                logger=rospy)
+        self.params = read_params(OctomapSection, "~octomap")    # an OctomapConfig + the node's
+        self.core = OctomapCore(self.params, urdf_xml=rospy.get_param("robot_description"),
+                                logger=RosLogger("octomap_builder"))
         self.lock = threading.Lock()
         self.enabled = True
         self.frame_count = 0
@@ -97,7 +92,7 @@ class OctomapBuilderNode:
             rospy.logwarn_throttle(5.0, "octomap_builder: skipping a depth frame: %s" % e)
             return
         try:
-            depth = depth_from_msg(msg)
+            depth = depth_from_image(msg)
         except ValueError as e:
             rospy.logerr_throttle(5.0, "octomap_builder: %s" % e)
             return
@@ -173,16 +168,8 @@ class OctomapBuilderNode:
         with self.lock:
             occ = self.core.occupied_centres()
             self.dirty = False
-        m = Marker()
-        m.header.frame_id = self.params.frame_id
-        m.header.stamp = rospy.Time.now()
-        m.ns, m.id, m.type, m.action = "occupied", 0, Marker.CUBE_LIST, Marker.ADD
-        m.pose.orientation.w = 1.0
-        res = self.core.config.resolution
-        m.scale.x = m.scale.y = m.scale.z = res
-        m.color = ColorRGBA(0.2, 0.5, 1.0, 0.8)
-        m.points = [Point(*p) for p in occ]
-        self.marker_pub.publish(MarkerArray(markers=[m]))
+        self.marker_pub.publish(voxel_markers(occ, self.core.config.resolution,
+                                              self.params.frame_id, rospy.Time.now()))
 
 
 def main():

@@ -9,12 +9,17 @@ import numpy as np
 import rospy
 from cv_bridge import CvBridge, CvBridgeError
 from geometry_msgs.msg import Point, Pose, Quaternion, Transform, Vector3
+from sensor_msgs.msg import Image
+from std_msgs.msg import ColorRGBA
+from visualization_msgs.msg import Marker, MarkerArray
 
+from vs_grasping.msg import HandTracking, ObjectDetection
 from vs_grasping.params import fill_dataclass
 from vs_grasping.robot.camera import CameraIntrinsics
 from vs_grasping.robot.geometry import matrix_to_position_quaternion, position_quaternion_to_matrix
 
 _bridge = CvBridge()
+_COLOUR_ENCODINGS = ("rgb8", "bgr8", "rgba8", "bgra8", "mono8")
 
 
 # ----------------------------------------------------------------------------- poses
@@ -47,11 +52,13 @@ def matrix_to_transform(m):
 def rgb_from_image(msg):
     """HxWx3 uint8 RGB of a colour (rgb8, bgr8, rgba8, bgra8) or mono8 Image; ValueError
     naming the encoding for anything else."""
+    _check_encoding(msg, _COLOUR_ENCODINGS, "colour")
     return _to_numpy(msg, "rgb8")
 
 
 def mono_from_image(msg):
     """HxW uint8 of a mono8 (or colour, converted to grey) Image."""
+    _check_encoding(msg, _COLOUR_ENCODINGS, "grey")
     return _to_numpy(msg, "mono8")
 
 
@@ -88,10 +95,33 @@ def numpy_to_image(array, encoding, header=None):
 
 def _to_numpy(msg, encoding):
     try:
-        return np.asarray(_bridge.imgmsg_to_cv2(msg, desired_encoding=encoding))
+        return np.asarray(_bridge.imgmsg_to_cv2(_unpadded(msg), desired_encoding=encoding))
     except (CvBridgeError, TypeError, AttributeError) as e:
         raise ValueError("cannot convert a '%s' image (%dx%d) to %s: %s"
                          % (msg.encoding, msg.width, msg.height, encoding, e)) from None
+
+
+def _check_encoding(msg, allowed, what):
+    if msg.encoding.lower() not in allowed:
+        raise ValueError("unsupported %s encoding '%s' (%s)"
+                         % (what, msg.encoding, ", ".join(allowed)))
+
+
+def _unpadded(msg):
+    """msg, or a copy without its row padding (step > width x pixel size): cv_bridge reads the
+    rows as packed. ValueError when the data is shorter than step x height."""
+    dtype, channels = _bridge.encoding_to_dtype_with_channels(msg.encoding)
+    row = msg.width * channels * np.dtype(dtype).itemsize
+    if msg.step < row or len(msg.data) < msg.step * msg.height:
+        raise ValueError("image data too short (step and size do not fit): %d bytes for a %dx%d "
+                         "%s image, step %d" % (len(msg.data), msg.width, msg.height, msg.encoding,
+                                                msg.step))
+    if msg.step == row:
+        return msg
+    rows = np.frombuffer(msg.data, np.uint8, count=msg.step * msg.height).reshape(
+        msg.height, msg.step)[:, :row]
+    return Image(header=msg.header, height=msg.height, width=msg.width, encoding=msg.encoding,
+                 is_bigendian=msg.is_bigendian, step=row, data=rows.tobytes())
 
 
 # ----------------------------------------------------------------------------- camera
@@ -105,6 +135,66 @@ def intrinsics_from_camera_info(info, min_range=CameraIntrinsics.min_range,
                          % (info.width, info.height, p[0], p[5]))
     return CameraIntrinsics(width=info.width, height=info.height, fx=p[0], fy=p[5], cx=p[2],
                             cy=p[6], min_range=min_range, max_range=max_range)
+
+
+def camera_info_from_intrinsics(k, frame_id):
+    """sensor_msgs/CameraInfo of a robot.camera.CameraIntrinsics (an ideal pinhole: plumb_bob
+    with zero distortion, R identity, P = [K | 0]) in `frame_id`."""
+    from sensor_msgs.msg import CameraInfo
+    info = CameraInfo()
+    info.header.frame_id = frame_id
+    info.width, info.height = k.width, k.height
+    info.distortion_model = "plumb_bob"
+    info.D = [0.0] * 5
+    info.K = k.matrix().reshape(-1).tolist()
+    info.R = np.eye(3).reshape(-1).tolist()
+    info.P = [k.fx, 0.0, k.cx, 0.0, 0.0, k.fy, k.cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+    return info
+
+
+# ----------------------------------------------------------------------------- perception, mapping
+def hand_tracking_to_msg(result, header):
+    """vs_grasping/HandTracking of a perception.hand_tracker.HandTrackingResult for the image
+    with `header` (pose: hand_tool in the image's frame when OK, else identity)."""
+    msg = HandTracking(header=header, code=result.status, message=result.message,
+                       tag_ids=list(result.tag_ids), n_corners=result.n_corners,
+                       reprojection_error=result.reprojection_error, flip_check=result.flip_check,
+                       depth_correction=result.depth_correction,
+                       processing_time=result.time_ms / 1000.0)
+    if result.ok:
+        msg.pose = matrix_to_pose(result.pose)
+    else:
+        msg.pose.orientation.w = 1.0
+    return msg
+
+
+def object_detection_to_msg(res, header, detector_ms=0.0):
+    """vs_grasping/ObjectDetection of a perception.localizer.Localization for the image with
+    `header`; detector_ms: the detector's time on that image (0 when it did not run)."""
+    out = ObjectDetection(header=header, status=res.status, message=res.message,
+                          class_name=res.class_name, score=res.score,
+                          depth=res.depth if np.isfinite(res.depth) else 0.0,
+                          depth_pixels=res.depth_pixels, target_tracking=res.target_tracking,
+                          held=res.held, point_age=res.point_age,
+                          hand_occluding=res.hand_occluding,
+                          occluded_fraction=res.occluded_fraction, detector_ms=detector_ms)
+    if res.box is not None:
+        out.bbox = [float(v) for v in res.box]
+    if res.point is not None:
+        out.has_point = True
+        out.point = Point(*(float(v) for v in res.point))
+    return out
+
+
+def voxel_markers(centres, resolution, frame_id, stamp, colour=(0.2, 0.5, 1.0, 0.8)):
+    """visualization_msgs/MarkerArray of one CUBE_LIST (ns "occupied", id 0): cubes of edge
+    `resolution` (m) at the voxel centres (N,3, m) in `frame_id`."""
+    m = Marker(ns="occupied", id=0, type=Marker.CUBE_LIST, action=Marker.ADD,
+               color=ColorRGBA(*colour), points=[Point(*p) for p in centres])
+    m.header.frame_id, m.header.stamp = frame_id, stamp
+    m.pose.orientation.w = 1.0
+    m.scale.x = m.scale.y = m.scale.z = resolution
+    return MarkerArray(markers=[m])
 
 
 # ----------------------------------------------------------------------------- logging

@@ -34,12 +34,13 @@ measured by the same depth sensor. A pose is returned only for the frame it was 
 never a stale or NaN pose. With a recent pose (`roi_tracking`), tags are first searched in a
 window around its projection (several times faster), then in the whole image.
 
-No ROS here: the marker_tracker node wraps this class. Log through the injected logger.
+No ROS here: perception.hand_stream (the marker_tracker node's per-image core) wraps this class.
+Log through the injected logger.
 """
 import logging
 import math
 import time
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import List, Optional, Sequence
 
 import cv2
@@ -133,16 +134,6 @@ class HandTrackerConfig:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
                 raise ValueError("%s must be in [%g, %g], got %r" % (name, lo, hi, v))
         return self
-
-    @classmethod
-    def from_dict(cls, values):
-        """Config from a mapping of field names (unknown keys raise ValueError)."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ValueError("unknown hand tracker settings %s (known: %s)"
-                             % (unknown, ", ".join(sorted(known))))
-        return cls(**dict(values)).validate()
 
 
 @dataclass

@@ -1,6 +1,7 @@
 """Object localization: the target point g from detections and the registered depth image.
 
-No rospy: numbers and arrays in, numbers and arrays out (the `object_localizer` node wires it).
+No rospy: numbers and arrays in, numbers and arrays out (perception.object_stream runs it per image
+for the `object_localizer` node).
 
 Measurement, as in the reference system:
   1. keep only boxes of the requested class; take the best-scored one;
@@ -30,7 +31,7 @@ still during the approach).
 """
 import logging
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -84,14 +85,6 @@ class LocalizerConfig:
         if self.reacquire_frames < 1:
             raise ValueError("reacquire_frames must be >= 1")
         return self
-
-    @classmethod
-    def from_dict(cls, d):
-        known = {f.name for f in fields(cls)}
-        unknown = set(d) - known
-        if unknown:
-            raise ValueError("unknown localizer settings %s" % sorted(unknown))
-        return cls(**d).validate()
 
 
 class CameraGeometry:
