@@ -69,8 +69,39 @@ OBJECTS = {
         "orange", "orange", 0.075, 0.075, 0.15, 1.0, [
             Part("sphere", (0.0375,), (0.0, 0.0, 0.0375), (1.0, 0.50, 0.05, 1.0)),
         ]),
+    # --- New instances of the classes, never in the detector's training data (evaluation only).
+    # Small bottle, 5 x 15 cm, 0.2 kg: green-tinted body, orange label, white cap.
+    "small_bottle": ObjectSpec(
+        "small_bottle", "bottle", 0.15, 0.05, 0.20, 0.9, [
+            _cyl(0.025, 0.115, 0.0, (0.55, 0.85, 0.60, 1.0)),
+            _cyl(0.0255, 0.04, 0.04, (0.95, 0.55, 0.15, 1.0), collides=False),
+            _cyl(0.016, 0.022, 0.115, (0.55, 0.85, 0.60, 1.0)),
+            _cyl(0.0115, 0.013, 0.137, (0.97, 0.97, 0.97, 1.0)),
+        ]),
+    # Short mug, 8.5 x 8 cm, navy blue with a handle on its +x side.
+    "short_mug": ObjectSpec(
+        "short_mug", "cup", 0.08, 0.085, 0.25, 0.8, [
+            _cyl(0.0425, 0.08, 0.0, (0.12, 0.20, 0.55, 1.0)),
+            Part("box", (0.012, 0.014, 0.05), (0.0545, 0.0, 0.04), (0.12, 0.20, 0.55, 1.0)),
+            _cyl(0.042, 0.004, 0.0785, (0.85, 0.85, 0.80, 1.0), collides=False),
+        ]),
+    # Paper cup, tapered: 5.4 cm at the bottom to 7 cm at the top, 9 cm tall, kraft brown with a
+    # red band (three stacked cylinders stand in for the cone).
+    "paper_cup": ObjectSpec(
+        "paper_cup", "cup", 0.09, 0.07, 0.05, 0.8, [
+            _cyl(0.0285, 0.03, 0.0, (0.78, 0.62, 0.42, 1.0)),
+            _cyl(0.0315, 0.03, 0.03, (0.80, 0.15, 0.12, 1.0)),
+            _cyl(0.0350, 0.03, 0.06, (0.78, 0.62, 0.42, 1.0)),
+        ]),
 }
-"""Benchmark objects by id (DESIGN.md: water_bottle, tall_mug, coffee_cup, espresso_cup, orange)."""
+"""Objects by id (DESIGN.md): the five benchmark objects (water_bottle, tall_mug, coffee_cup,
+espresso_cup, orange) and the new instances of EVALUATION_ONLY."""
+
+BENCHMARK_OBJECTS = ("water_bottle", "tall_mug", "coffee_cup", "espresso_cup", "orange")
+"""The reference benchmark's objects (the detector is trained on these, randomised)."""
+EVALUATION_ONLY = ("small_bottle", "short_mug", "paper_cup")
+"""New instances of the classes that no training data may show: they measure how the detector
+and the grasp choice generalise."""
 
 
 def visible_surface_point(object_id, centre_xy, viewer_xy, table_height):

@@ -37,7 +37,7 @@ import pybullet
 
 from vs_grasping.robot.fingers import closure_to_angles
 from vs_grasping.sim.camera import opengl_projection, opengl_view
-from vs_grasping.sim.objects import OBJECTS
+from vs_grasping.sim.objects import BENCHMARK_OBJECTS, OBJECTS
 
 CLASS_NAMES = ("bottle", "cup", "orange")
 """Class names of the shipped model, in output order (COCO names)."""
@@ -45,7 +45,6 @@ OBJECT_CLASS = {oid: spec.class_name for oid, spec in OBJECTS.items()}
 """Catalogue object id -> COCO class name."""
 BENCHMARK_POSITIONS = tuple((x, y) for y in (0.0, 0.10, 0.20) for x in (-0.125, 0.0, 0.125))
 """Grid positions (x, y) of the benchmark's 3x3 grid, m, table grid frame."""
-BENCHMARK_OBJECTS = ("water_bottle", "tall_mug", "coffee_cup", "espresso_cup", "orange")
 PAN_RANGE = 0.6                       # rad, head pans the pipeline uses (training range)
 MIN_VISIBLE_PX = 120                  # px at 640x480: smaller objects are ignored, not labelled
 MIN_VISIBLE_FRACTION = 0.35           # visible / unoccluded in-image silhouette
