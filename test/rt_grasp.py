@@ -42,6 +42,7 @@ class GraspCases(unittest.TestCase):
         cls.action = actionlib.SimpleActionClient("grasp", GraspObjectAction)
         assert cls.action.wait_for_server(rospy.Duration(60)), "grasp action not available"
         cls.states = []
+        cls.active = False
         cls.hand_at_close = None
         rospy.Subscriber("grasp_manager/state", GraspState, cls._on_state, queue_size=50)
         cls.joint_speed = math.nan
@@ -49,6 +50,7 @@ class GraspCases(unittest.TestCase):
 
     @classmethod
     def _on_state(cls, msg):
+        cls.active = msg.active
         cls.states.append(msg.state)
         if msg.state == "CLOSE_GRIPPER" and cls.hand_at_close is None:
             gt = cls.truth(names=[])
@@ -59,6 +61,14 @@ class GraspCases(unittest.TestCase):
     def _on_joints(cls, msg):
         if all(n in msg.name for n in ARM) and len(msg.velocity):
             cls.joint_speed = max(abs(msg.velocity[msg.name.index(n)]) for n in ARM)
+
+    def tearDown(self):
+        """A case that failed mid-grasp leaves its request running: cancel it and wait until
+        grasp_manager is idle, so the next case is not answered BUSY."""
+        self.action.cancel_all_goals()
+        deadline = rospy.get_time() + 60.0
+        while self.active and rospy.get_time() < deadline:
+            rospy.sleep(0.1)
 
     # ------------------------------------------------------------------ helpers
     def place(self, object_id, x, y):
@@ -164,10 +174,13 @@ class GraspCases(unittest.TestCase):
     def test_cancel(self):
         self.place("water_bottle", 0.0, 0.10)
         self.action.send_goal(GraspObjectGoal(object_class="bottle"))
-        deadline = rospy.get_time() + 60.0
-        while "MOVE_TO_PREGRASP" not in self.states and rospy.get_time() < deadline:
-            rospy.sleep(0.05)
-        rospy.sleep(2.0)                                  # the arm is moving now
+        # Cancel while the arm moves to the pregrasp. Planning takes longer on a loaded machine
+        # (the sim clock runs on meanwhile), so wait for the motion itself, not a fixed time.
+        deadline = rospy.get_time() + 120.0
+        while not ("MOVE_TO_PREGRASP" in self.states and self.joint_speed > 0.05) \
+                and rospy.get_time() < deadline:
+            rospy.sleep(0.02)
+        self.assertIn("MOVE_TO_PREGRASP", self.states)
         self.assertGreater(self.joint_speed, 0.05, "the arm was not moving when cancelled")
         self.action.cancel_goal()
         self.assertTrue(self.action.wait_for_result(rospy.Duration(10.0)))
