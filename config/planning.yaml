@@ -15,6 +15,21 @@ octomap:
   marker_rate: 1.0             # Hz, occupied voxel MarkerArray (0 = only after each change)
   tf_timeout: 0.2              # s, wait for the camera / link transforms of a frame
   save_path: /tmp/vs_grasping_scene.bt   # default file of the save service
+  support_surface:             # table top from the same depth points (octomap_builder/support_surface)
+    enabled: true              # feed and fit the estimator
+    points_per_frame: 4000     # random subsample of each frame's points in the height range
+    voxel_size: 0.01           # m, the kept cloud holds the newest point per voxel of this edge
+    max_points: 30000          # points kept (oldest frames dropped first)
+    distance_threshold: 0.008  # m, RANSAC and least-squares inlier band
+    ransac_iterations: 500     # per RANSAC round
+    max_planes: 5              # RANSAC rounds (walls and box sides are taken out in turn)
+    max_tilt_deg: 10.0         # deg, largest angle between the plane's normal and base_link z
+    min_inliers: 400           # points a plane patch needs (400 at 1 cm voxels: 0.04 m^2)
+    min_height: 0.3            # m, lowest base_link z considered (the floor stays out)
+    max_height: 1.2            # m, highest
+    patch_cell: 0.03           # m, xy grid cell splitting a plane into connected patches
+    query_margin: 0.15         # m, a query point's xy may lie this far outside a patch's extent
+    seed: 0                    # RANSAC and subsampling RNG seed
 
 collision:
   margin: 0.01                 # m, clearance to voxels and the body beyond the conservative shapes

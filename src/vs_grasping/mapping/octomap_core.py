@@ -20,15 +20,23 @@ Per frame (`integrate_depth`):
    seen through clears.
 Occupied voxel centres for collision checks and markers come from `occupied_centres()`, with the
 exclusion regions applied again (voxels mapped before a region was added are hidden too).
+
+The support surface (mapping.support_surface): after step 2 a random subsample of the frame's
+points (raw, not voxel centres: the table height must not be quantised to the voxel grid),
+less the robot's body (step 4's filter on that subsample), feeds `self.support`, a
+SupportSurfaceEstimator reset with the map; `support_surface(below)` fits it. The exclusion
+regions do not apply there: the table under the target lies inside the target's sphere.
 """
 import logging
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Dict, Sequence
 
 import numpy as np
 import octomap
 
+from vs_grasping.mapping.support_surface import (NO_POINTS, SupportSurfaceConfig,
+                                                 SupportSurfaceEstimator, SurfaceFit)
 from vs_grasping.robot.shapes import collision_shapes, shape_distance
 
 
@@ -36,7 +44,8 @@ from vs_grasping.robot.shapes import collision_shapes, shape_distance
 class OctomapConfig:
     """resolution: voxel edge, m. max_range: longest ray inserted, m. stride: use every n-th
     pixel row/column. body_margin: inflation of the robot's link shapes for self filtering, m.
-    bounds_min/bounds_max: map box in base_link, m. prob_hit/prob_miss: OctoMap sensor model."""
+    bounds_min/bounds_max: map box in base_link, m. prob_hit/prob_miss: OctoMap sensor model.
+    support_surface: the table-top estimator's settings (mapping.support_surface)."""
     resolution: float = 0.015
     max_range: float = 2.5
     stride: int = 1
@@ -45,6 +54,7 @@ class OctomapConfig:
     bounds_max: Sequence[float] = (1.6, 1.0, 1.6)
     prob_hit: float = 0.7
     prob_miss: float = 0.4
+    support_surface: SupportSurfaceConfig = field(default_factory=SupportSurfaceConfig)
 
     def validate(self):
         if not 0.005 <= self.resolution <= 0.1:
@@ -61,6 +71,7 @@ class OctomapConfig:
             raise ValueError("bounds_min must be below bounds_max, 3 values each (m)")
         if not 0.5 < self.prob_hit < 1.0 or not 0.0 < self.prob_miss < 0.5:
             raise ValueError("prob_hit must be in (0.5, 1), prob_miss in (0, 0.5)")
+        self.support_surface.validate()
         return self
 
 
@@ -68,12 +79,14 @@ class OctomapConfig:
 class InsertStats:
     """What one integrate_depth call did: pixels_valid (finite depth), points_inserted (inside
     the map box and range), then per voxel: points_body / points_excluded (voxels dropped by the
-    self filter / exclusions), voxels_inserted (rays cast); seconds."""
+    self filter / exclusions), voxels_inserted (rays cast), support_points (points the support
+    surface estimator kept of this frame); seconds."""
     pixels_valid: int = 0
     points_body: int = 0
     points_excluded: int = 0
     points_inserted: int = 0
     voxels_inserted: int = 0
+    support_points: int = 0
     seconds: float = 0.0
 
 
@@ -116,12 +129,15 @@ class OctomapCore:
         self.log = logger or logging.getLogger(__name__)
         self.shapes = collision_shapes(urdf_xml) if urdf_xml is not None else {}
         self._exclusions = []     # ("sphere", centre, radius) | ("box", lo, hi)
+        self.support = SupportSurfaceEstimator(self.config.support_surface, self.log)
         self.clear()
 
     # --- map management --------------------------------------------------------------------------
     def clear(self):
-        """Empty the tree (exclusion regions are kept; see clear_exclusions)."""
+        """Empty the tree and the support surface's cloud (exclusion regions are kept; see
+        clear_exclusions)."""
         cfg = self.config
+        self.support.clear()
         self.tree = octomap.OcTree(cfg.resolution)
         self.tree.setProbHit(cfg.prob_hit)
         self.tree.setProbMiss(cfg.prob_miss)
@@ -186,6 +202,9 @@ class OctomapCore:
         keep = (np.all(pts >= cfg.bounds_min, axis=1) & np.all(pts <= cfg.bounds_max, axis=1)
                 & (np.sum((pts - origin) ** 2, axis=1) <= cfg.max_range ** 2))
         pts = pts[keep]
+        if cfg.support_surface.enabled:
+            reject = (lambda p: self.body_mask(p, link_poses)) if link_poses else None
+            stats.support_points = self.support.add_points(pts, base_t_camera, reject)
         # One point per voxel (its centre) before the filters: the filters then cost per voxel.
         res = cfg.resolution
         centres = voxel_centres(pts, res)
@@ -209,6 +228,14 @@ class OctomapCore:
         return stats
 
     # --- queries ---------------------------------------------------------------------------------
+    def support_surface(self, below=None):
+        """support_surface.SurfaceFit of the depth points fed since the last clear (code, human
+        message, the surface or None); below: optional query point (3,) in base_link, m."""
+        if not self.config.support_surface.enabled:
+            return SurfaceFit(NO_POINTS, "support surface estimation is off "
+                              "(support_surface.enabled: false)")
+        return self.support.fit(below)
+
     def occupied_centres(self, apply_exclusions=True):
         """Centres (N,3 base_link, m) of the occupied leaf voxels at the finest resolution."""
         occupied, _ = self.tree.extractPointCloud()

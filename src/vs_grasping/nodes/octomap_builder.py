@@ -7,17 +7,28 @@ Subscribes (relative names, remappable):
       image stamp (self filter: the robot's own body never enters the map).
 Publishes:
   ~occupied_cells   visualization_msgs/MarkerArray (CUBE_LIST of occupied voxel centres)
+  ~support_surface  vs_grasping/SupportSurface, latched: the table top fitted to the depth points
+                    since the last clear (largest near-horizontal plane; code + message say why
+                    when there is none), at most at ~octomap/marker_rate after new frames
+                    (after every frame when that is 0), and after each clear
+  ~support_surface_marker  visualization_msgs/Marker, latched (TRIANGLE_LIST over its extent)
 Services (all reply with vs_grasping/PlanningStatus):
   ~clear   vs_grasping/OctomapClear      empty the tree (rebuilt per grasp by the caller)
   ~get     vs_grasping/OctomapGet        binary tree (.bt format) + occupied voxel centres
   ~save    vs_grasping/OctomapSave       write a .bt file (octovis)
   ~exclude vs_grasping/OctomapExclude    sphere around the target left out of the map
   ~enable  std_srvs/SetBool              pause / resume integrating depth frames
+  ~get_support_surface vs_grasping/GetSupportSurface  the support surface, optionally the one just
+                                         below a point (e.g. the object point: the table, not
+                                         the floor); a fresh fit
 Parameters: the `octomap` section of config/planning.yaml in the private namespace, read once
 and validated (planning.params.OctomapSection; unknown or mistyped keys are refused by name):
   ~octomap/resolution, max_range, stride, body_margin, bounds_min, bounds_max, prob_hit,
   prob_miss (the map, mapping.octomap_core.OctomapConfig), frame_id, integrate_every,
-  marker_rate, tf_timeout, save_path (the node); robot_description for the link shapes.
+  marker_rate, tf_timeout, save_path (the node); robot_description for the link shapes;
+  ~octomap/support_surface/... (mapping.support_surface.SupportSurfaceConfig: enabled,
+  points_per_frame, voxel_size, max_points, distance_threshold, ransac_iterations, max_planes,
+  max_tilt_deg, min_inliers, min_height, max_height, patch_cell, query_margin, seed).
 """
 import threading
 
@@ -26,17 +37,24 @@ import rospy
 import tf2_ros
 from geometry_msgs.msg import Point
 from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Header
 from std_srvs.srv import SetBool, SetBoolResponse
-from visualization_msgs.msg import MarkerArray
+from visualization_msgs.msg import Marker, MarkerArray
 
+from vs_grasping.mapping import support_surface
 from vs_grasping.mapping.octomap_core import OctomapCore
-from vs_grasping.msg import PlanningStatus
+from vs_grasping.msg import PlanningStatus, SupportSurface
 from vs_grasping.nodes.ros_io import (RosLogger, depth_from_image, read_params,
+                                      support_surface_marker, support_surface_to_msg,
                                       transform_to_matrix, voxel_markers)
 from vs_grasping.planning.params import OctomapSection
-from vs_grasping.srv import (OctomapClear, OctomapClearResponse, OctomapExclude,
-                             OctomapExcludeResponse, OctomapGet, OctomapGetResponse, OctomapSave,
-                             OctomapSaveResponse)
+from vs_grasping.srv import (GetSupportSurface, GetSupportSurfaceResponse, OctomapClear,
+                             OctomapClearResponse, OctomapExclude, OctomapExcludeResponse,
+                             OctomapGet, OctomapGetResponse, OctomapSave, OctomapSaveResponse)
+
+
+TF_ERRORS = (tf2_ros.LookupException, tf2_ros.ExtrapolationException,
+             tf2_ros.ConnectivityException)
 
 
 def status(code, message):
@@ -53,14 +71,22 @@ class OctomapBuilderNode:
         self.frame_count = 0
         self.info = None
         self.dirty = True
+        self.support_dirty = True        # new depth points (or a clear) since the last publish
+        self.last_stamp = None           # stamp and optical frame of the last integrated frame
+        self.optical_frame = ""
         self.tf_buffer = tf2_ros.Buffer(rospy.Duration(30.0))
         self.tf_listener = tf2_ros.TransformListener(self.tf_buffer)
         self.marker_pub = rospy.Publisher("~occupied_cells", MarkerArray, queue_size=1, latch=True)
+        self.support_pub = rospy.Publisher("~support_surface", SupportSurface, queue_size=1,
+                                           latch=True)
+        self.support_marker_pub = rospy.Publisher("~support_surface_marker", Marker, queue_size=1,
+                                                  latch=True)
         rospy.Service("~clear", OctomapClear, self.on_clear)
         rospy.Service("~get", OctomapGet, self.on_get)
         rospy.Service("~save", OctomapSave, self.on_save)
         rospy.Service("~exclude", OctomapExclude, self.on_exclude)
         rospy.Service("~enable", SetBool, self.on_enable)
+        rospy.Service("~get_support_surface", GetSupportSurface, self.on_get_support_surface)
         rospy.Subscriber("camera/depth_registered/camera_info", CameraInfo, self.on_info,
                          queue_size=1)
         rospy.Subscriber("camera/depth_registered/image_raw", Image, self.on_depth, queue_size=1,
@@ -98,8 +124,11 @@ class OctomapBuilderNode:
             return
         with self.lock:
             stats = self.core.integrate_depth(depth, self.info, cam, links)
-            self.dirty = True
+            self.dirty = self.support_dirty = True
+            self.last_stamp, self.optical_frame = stamp, msg.header.frame_id
         rospy.logdebug("octomap_builder: %s", stats)
+        if self.params.marker_rate == 0:
+            self.publish_support_surface()
 
     # --- services ---------------------------------------------------------------------------------
     def on_clear(self, req):
@@ -107,7 +136,7 @@ class OctomapBuilderNode:
             self.core.clear()
             if not req.keep_exclusions:
                 self.core.clear_exclusions()
-            self.dirty = True
+            self.dirty = self.support_dirty = True
         self.publish_markers()
         return OctomapClearResponse(status(PlanningStatus.SUCCESS, "map cleared"))
 
@@ -133,21 +162,28 @@ class OctomapBuilderNode:
             return OctomapSaveResponse(status(PlanningStatus.IO_ERROR, str(e)), path, 0)
         return OctomapSaveResponse(status(PlanningStatus.SUCCESS, "saved %s" % path), path, n)
 
+    def point_in_map(self, point_stamped):
+        """(3,) of a geometry_msgs/PointStamped in the map frame (empty frame_id = the map's);
+        raises the tf2 lookup errors."""
+        p = point_stamped.point
+        point = np.array([p.x, p.y, p.z])
+        frame = point_stamped.header.frame_id or self.params.frame_id
+        if frame != self.params.frame_id:
+            t = transform_to_matrix(self.tf_buffer.lookup_transform(
+                self.params.frame_id, frame, rospy.Time(0), rospy.Duration(1.0)))
+            point = t[:3, :3] @ point + t[:3, 3]
+        return point
+
     def on_exclude(self, req):
         p = req.center.point
-        centre = np.array([p.x, p.y, p.z])
-        if not np.all(np.isfinite(centre)) or req.radius < 0 or (req.radius == 0 and not req.clear):
+        if (not np.all(np.isfinite([p.x, p.y, p.z])) or req.radius < 0
+                or (req.radius == 0 and not req.clear)):
             return OctomapExcludeResponse(status(PlanningStatus.INVALID_REQUEST,
                                                  "need a finite centre and a radius > 0 m"))
-        frame = req.center.header.frame_id or self.params.frame_id
-        if frame != self.params.frame_id:
-            try:
-                t = transform_to_matrix(self.tf_buffer.lookup_transform(
-                    self.params.frame_id, frame, rospy.Time(0), rospy.Duration(1.0)))
-            except (tf2_ros.LookupException, tf2_ros.ExtrapolationException,
-                    tf2_ros.ConnectivityException) as e:
-                return OctomapExcludeResponse(status(PlanningStatus.INVALID_REQUEST, str(e)))
-            centre = t[:3, :3] @ centre + t[:3, 3]
+        try:
+            centre = self.point_in_map(req.center)
+        except TF_ERRORS as e:
+            return OctomapExcludeResponse(status(PlanningStatus.INVALID_REQUEST, str(e)))
         with self.lock:
             if req.clear:
                 self.core.clear_exclusions()
@@ -157,12 +193,53 @@ class OctomapBuilderNode:
         return OctomapExcludeResponse(status(PlanningStatus.SUCCESS, "excluding %.3f m around "
                                              "(%.3f, %.3f, %.3f)" % (req.radius, *centre)))
 
+    def on_get_support_surface(self, req):
+        header = Header(frame_id=self.params.frame_id, stamp=self.last_stamp or rospy.Time.now())
+        below = None
+        if req.has_below:
+            try:
+                below = self.point_in_map(req.below)
+            except TF_ERRORS as e:
+                fit = support_surface.SurfaceFit(support_surface.INVALID_QUERY,
+                                                 "query point's frame: %s" % e)
+                return GetSupportSurfaceResponse(
+                    status(PlanningStatus.INVALID_REQUEST, fit.message),
+                    support_surface_to_msg(fit, header))
+        fit, frames, cam = self.fit_support_surface(below)
+        msg = support_surface_to_msg(fit, header, frames, cam, self.optical_frame, query=below)
+        code = {support_surface.SUCCESS: PlanningStatus.SUCCESS,
+                support_surface.INVALID_QUERY: PlanningStatus.INVALID_REQUEST}.get(
+                    fit.code, PlanningStatus.NO_MAP)
+        return GetSupportSurfaceResponse(
+            status(code, "%s (%d depth frames since the clear)" % (fit.message, frames)), msg)
+
+    def fit_support_surface(self, below=None):
+        """(SurfaceFit, frames fed, last camera pose). The fit runs outside the lock (up to a
+        few hundred ms): the estimator rebinds its cloud on every change and never edits it in
+        place, so a fit reads one consistent cloud while frames keep coming."""
+        with self.lock:
+            frames, cam = self.core.support.frames, self.core.support.base_t_camera
+        return self.core.support_surface(below), frames, cam
+
     def on_enable(self, req):
         self.enabled = bool(req.data)
         return SetBoolResponse(True, "integration %s" % ("on" if self.enabled else "paused"))
 
     # --- output -----------------------------------------------------------------------------------
+    def publish_support_surface(self):
+        if not self.support_dirty:
+            return
+        self.support_dirty = False
+        fit, frames, cam = self.fit_support_surface()
+        stamp = self.last_stamp or rospy.Time.now()
+        header = Header(frame_id=self.params.frame_id, stamp=stamp)
+        self.support_pub.publish(support_surface_to_msg(fit, header, frames, cam,
+                                                        self.optical_frame))
+        self.support_marker_pub.publish(support_surface_marker(fit.surface, self.params.frame_id,
+                                                               stamp))
+
     def publish_markers(self, _event=None):
+        self.publish_support_surface()
         if not self.dirty:
             return
         with self.lock:

@@ -13,7 +13,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from vs_grasping.msg import HandTracking, ObjectDetection
+from vs_grasping.msg import HandTracking, ObjectDetection, SupportSurface
 from vs_grasping.params import fill_dataclass
 from vs_grasping.robot.camera import CameraIntrinsics
 from vs_grasping.robot.geometry import matrix_to_position_quaternion, position_quaternion_to_matrix
@@ -195,6 +195,70 @@ def voxel_markers(centres, resolution, frame_id, stamp, colour=(0.2, 0.5, 1.0, 0
     m.pose.orientation.w = 1.0
     m.scale.x = m.scale.y = m.scale.z = resolution
     return MarkerArray(markers=[m])
+
+
+def support_surface_to_msg(fit, header, frames=0, base_t_camera=None, optical_frame="",
+                           query=None):
+    """vs_grasping/SupportSurface of a mapping.support_surface.SurfaceFit in header.frame_id
+    (the map frame). frames: depth frames fed since the clear. base_t_camera: 4x4 pose of the
+    last frame's optical frame `optical_frame` in the map frame (None: no optical plane).
+    query: the query point (3,) the fit was asked for, or None."""
+    msg = SupportSurface(header=header, code=fit.code, message=fit.message, points=fit.points,
+                         frames=frames, optical_frame=optical_frame if base_t_camera is not None
+                         else "")
+    if query is not None:
+        msg.has_query, msg.query = True, Point(*(float(v) for v in query))
+    s = fit.surface
+    if s is None:
+        return msg
+    msg.normal, msg.offset, msg.tilt = Vector3(*s.normal.tolist()), s.offset, s.tilt
+    msg.centroid, msg.height = Point(*s.centroid.tolist()), float(s.centroid[2])
+    if query is not None:
+        msg.height_at_query = s.height_at(query)
+    msg.extent = [Point(*p) for p in s.hull.tolist()]
+    msg.area = s.area
+    msg.near_edge_start, msg.near_edge_end = (Point(*p) for p in s.near_edge.tolist())
+    msg.near_edge_x, msg.inliers, msg.rms = s.near_edge_x, s.inliers, s.rms
+    if base_t_camera is not None:
+        normal, offset = s.in_frame(base_t_camera)
+        msg.optical_normal, msg.optical_offset = Vector3(*normal.tolist()), offset
+    return msg
+
+
+def support_surface_from_msg(msg):
+    """mapping.support_surface.SupportSurface (height_at, signed_distance, in_frame, ...) of a
+    vs_grasping/SupportSurface, in its header's frame; None unless its code is SUCCESS."""
+    from vs_grasping.mapping.support_surface import SupportSurface as Surface
+    if msg.code != SupportSurface.SUCCESS:
+        return None
+
+    def xyz(p):
+        return np.array([p.x, p.y, p.z], dtype=float)
+    return Surface(normal=xyz(msg.normal), offset=msg.offset, inliers=msg.inliers, rms=msg.rms,
+                   tilt=msg.tilt, centroid=xyz(msg.centroid),
+                   hull=np.array([xyz(p) for p in msg.extent]).reshape(-1, 3), area=msg.area,
+                   near_edge=np.array([xyz(msg.near_edge_start), xyz(msg.near_edge_end)]),
+                   near_edge_x=msg.near_edge_x)
+
+
+def support_surface_marker(surface, frame_id, stamp, colour=(0.1, 0.8, 0.3, 0.45)):
+    """visualization_msgs/Marker (ns "support_surface", id 0) of a
+    mapping.support_surface.SupportSurface: a TRIANGLE_LIST fan over its extent, 2 mm above the
+    plane so that it shows over the mapped table; DELETE when surface is None."""
+    m = Marker(ns="support_surface", id=0, type=Marker.TRIANGLE_LIST, color=ColorRGBA(*colour))
+    m.header.frame_id, m.header.stamp = frame_id, stamp
+    m.pose.orientation.w = 1.0
+    m.scale.x = m.scale.y = m.scale.z = 1.0
+    if surface is None or len(surface.hull) < 3:
+        m.action = Marker.DELETE
+        return m
+    m.action = Marker.ADD
+    lift = 0.002 * surface.normal
+    hull = surface.hull + lift
+    centre = surface.centroid + lift
+    for a, b in zip(hull, np.roll(hull, -1, axis=0)):
+        m.points += [Point(*centre.tolist()), Point(*a.tolist()), Point(*b.tolist())]
+    return m
 
 
 # ----------------------------------------------------------------------------- logging
