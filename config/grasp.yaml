@@ -1,7 +1,8 @@
 # grasp_manager parameters (private; loaded by launch/grasp_stack.launch). Read once at start and
-# validated (vs_grasping.executive.grasp_states.GraspConfig): an unknown key or a value out of
-# range stops the node with a message naming it. Angles in rad, distances in m, times in s of ROS
-# time (= sim time in simulation).
+# validated (vs_grasping.executive.grasp_states.GraspConfig; the node's own keys at the end:
+# nodes/grasp_manager.py's GraspManagerParams): an unknown key, a mistyped value or a value out
+# of range stops the node with a message naming it. Angles in rad, distances in m, times in s of
+# ROS time (= sim time in simulation).
 
 # --- sweep and aim (reference Algorithm 1: sweep_head, turn_head_to_object)
 sweep_pans: [-0.6, -0.2, 0.2]   # rad, head pans of the mapping sweep (the table spans about -0.5..0.3)

@@ -1,4 +1,6 @@
 # pybullet_bridge parameters (loaded by launch/sim.launch; launch args override some of them).
+# Read once and validated (vs_grasping.sim.driver.BridgeParams): an unknown key or a mistyped
+# value stops the node with a message naming it.
 camera_rate: 15.0          # Hz of sim time: RGB, depth and camera_info
 joint_state_rate: 100.0    # Hz of sim time: /joint_states
 velocity_timeout: 0.1      # s: a joint velocity command older than this is zeroed (Kinova driver)

@@ -4,8 +4,8 @@ import pybullet
 import pytest
 
 from vs_grasping.planning.collision import (ArmCollisionChecker, BatchFk, CollisionConfig,
-                                            collision_shapes, segment_distance, shape_distance,
-                                            shape_spheres)
+                                            segment_distance, shape_spheres)
+from vs_grasping.robot.shapes import collision_shapes, shape_distance
 from vs_grasping.planning.kinematics import ArmKinematics
 from vs_grasping.robot.poses import load_named_poses
 from vs_grasping.sim.simulator import SimConfig, Simulator

@@ -12,7 +12,7 @@ import pytest
 from vs_grasping.perception.tag_detector import TagDetector
 from vs_grasping.planning.pregrasp import PregraspConfig, PregraspSelector
 from vs_grasping.robot.camera import CameraIntrinsics
-from vs_grasping.sim.objects import OBJECTS, TableSpec, visible_surface_point
+from vs_grasping.sim.objects import BENCHMARK_OBJECTS, OBJECTS, TableSpec, visible_surface_point
 from vs_grasping.robot.poses import load_named_poses
 from vs_grasping.sim.simulator import SimConfig, Simulator
 from vs_grasping.robot.trajectory import JointTrajectory
@@ -66,7 +66,7 @@ def grasp_and_lift(sim, selector, object_id, gx, gy):
     return sim.body_pose(object_id)[2, 3] - z0, closures, choice.message
 
 
-@pytest.mark.parametrize("object_id", sorted(OBJECTS))
+@pytest.mark.parametrize("object_id", sorted(BENCHMARK_OBJECTS))
 def test_the_chosen_grasp_lifts_the_object_at_every_grid_position(world, object_id):
     sim, selector = world
     failures = []
@@ -84,7 +84,7 @@ def test_the_wrist_tag_counted_on_is_detected_at_every_chosen_pregrasp(world):
     sim, selector = world
     detector = TagDetector(ids=[0, 1, 2])
     missed = []
-    for object_id in sorted(OBJECTS):
+    for object_id in sorted(BENCHMARK_OBJECTS):
         for gx, gy in GRID:
             g = visible_surface_point(object_id, sim.grid_to_base(gx, gy)[:2],
                                       selector.head.pan_axis_xy, TableSpec().height)

@@ -11,6 +11,8 @@ from vs_grasping.executive.grasp_states import (GraspConfig, GraspRobot, MotionO
                                                 Observation, PregraspOutcome, ServoOutcome,
                                                 build_grasp_machine, new_userdata, result_code)
 from vs_grasping.executive.state_machine import Preempted
+from vs_grasping.msg import PlanningStatus, ServoStatus
+from vs_grasping.params import fill_dataclass
 
 G = np.array([0.60, -0.10, 0.82])               # m, base_link: the object point
 
@@ -94,12 +96,12 @@ class FakeRobot(GraspRobot):
         feedback("planning", "")
         kind = self._next(self.plan)
         if kind == "none":
-            return PregraspOutcome(gs.PLAN_NO_PREGRASP, "no pregrasp qualifies")
+            return PregraspOutcome(PlanningStatus.NO_PREGRASP, "no pregrasp qualifies")
         if kind == "plan_fail":
-            return PregraspOutcome(gs.PLAN_PLANNING_FAILED, "RRT-Connect timed out", approach)
+            return PregraspOutcome(PlanningStatus.PLANNING_FAILED, "RRT-Connect timed out", approach)
         grasp = np.eye(4)
         grasp[:3, 3] = target + [0.03, 0.0, 0.0]
-        return PregraspOutcome(gs.PLAN_SUCCESS, "reached", approach, grasp, -0.2)
+        return PregraspOutcome(PlanningStatus.SUCCESS, "reached", approach, grasp, -0.2)
 
     def wait_for_hand(self, ctx, timeout):
         self.calls.append(("wait_for_hand", round(self.pan, 3)))
@@ -121,12 +123,12 @@ class FakeRobot(GraspRobot):
         if kind == "SLOW":                          # long enough for a preemption to arrive
             for _ in range(2000):
                 if ctx.preempt_requested():
-                    return ServoOutcome(gs.SERVO_PREEMPTED, "PREEMPTED", "cancelled", 0.05, 1.0)
+                    return ServoOutcome(ServoStatus.PREEMPTED, "PREEMPTED", "cancelled", 0.05, 1.0)
                 time.sleep(0.001)
             kind = "SUCCESS"
         feedback(0.02)
-        codes = {"SUCCESS": gs.SERVO_SUCCESS, "MARKER_LOST": gs.SERVO_MARKER_LOST,
-                 "KINEMATIC_LIMIT": gs.SERVO_KINEMATIC_LIMIT, "TIMEOUT": gs.SERVO_TIMEOUT_CODE}
+        codes = {"SUCCESS": ServoStatus.SUCCESS, "MARKER_LOST": ServoStatus.MARKER_LOST,
+                 "KINEMATIC_LIMIT": ServoStatus.KINEMATIC_LIMIT, "TIMEOUT": ServoStatus.SERVO_TIMEOUT}
         error = 0.006 if kind == "SUCCESS" else 0.05
         return ServoOutcome(codes[kind], kind, kind.lower(), error, 1.5)
 
@@ -383,17 +385,20 @@ def test_preemption_during_the_servo_ends_preempted(clock):
 def test_config_rejects_bad_values_naming_the_key():
     with pytest.raises(ValueError, match="lift_height"):
         GraspConfig(lift_height=0.5).validate()
-    with pytest.raises(ValueError, match="unknown grasp parameter.*lift_heigth"):
-        GraspConfig.from_dict({"lift_heigth": 0.05})
+    with pytest.raises(ValueError, match="unknown parameter.*lift_heigth"):
+        fill_dataclass(GraspConfig, {"lift_heigth": 0.05})
+    with pytest.raises(ValueError, match="max_candidates: expected an integer"):
+        fill_dataclass(GraspConfig, {"max_candidates": "four"})
     with pytest.raises(ValueError, match="state_timeouts.SWEEP"):
-        GraspConfig.from_dict({"state_timeouts": {"SWEEP": 3.0}})
-    assert GraspConfig.from_dict({"state_timeouts": {"SWEEP_HEAD": 3.0}}) \
-        .state_timeouts["SWEEP_HEAD"] == 3.0
+        fill_dataclass(GraspConfig, {"state_timeouts": {"SWEEP": 3.0}})
+    cfg = fill_dataclass(GraspConfig, {"state_timeouts": {"SWEEP_HEAD": 3.0}})
+    assert cfg.state_timeouts["SWEEP_HEAD"] == 3.0
+    assert cfg.state_timeouts.get("BACK_OFF") == 60.0      # the others keep their defaults
 
 
 def test_shipped_config_loads(pytestconfig):
     import yaml
     d = yaml.safe_load(open(pytestconfig.rootpath / "config" / "grasp.yaml"))
     node_keys = {"log_dir", "log_rate", "arm_speed_fraction", "action_timeout"}
-    cfg = GraspConfig.from_dict({k: v for k, v in d.items() if k not in node_keys})
+    cfg = fill_dataclass(GraspConfig, {k: v for k, v in d.items() if k not in node_keys})
     assert cfg.visual_feedback and cfg.stopping_distance == 0.005

@@ -9,7 +9,7 @@ from vs_grasping.planning.collision import ArmCollisionChecker
 from vs_grasping.planning.pregrasp import (NO_PREGRASP, SUCCESS, HeadModel, PregraspConfig,
                                            PregraspSelector, hand_pose)
 from vs_grasping.robot.camera import CameraIntrinsics
-from vs_grasping.sim.objects import OBJECTS, TableSpec, visible_surface_point
+from vs_grasping.sim.objects import BENCHMARK_OBJECTS, OBJECTS, TableSpec, visible_surface_point
 from vs_grasping.robot.poses import load_named_poses
 from vs_grasping.sim.simulator import SimConfig
 
@@ -66,7 +66,8 @@ def test_head_aims_right_of_the_object(urdf):
 
 def test_all_45_benchmark_placements_get_a_visible_reachable_pregrasp(selector):
     rules = {}
-    for oid, spec in OBJECTS.items():
+    for oid in BENCHMARK_OBJECTS:
+        spec = OBJECTS[oid]
         for gx, gy in GRID:
             g = object_point(selector, oid, gx, gy)
             choice = selector.select(g, half_depth=spec.width / 2)

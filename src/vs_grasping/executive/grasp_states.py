@@ -26,25 +26,27 @@ from typing import Optional, Sequence
 import numpy as np
 
 from vs_grasping.executive.state_machine import Preempted, State, StateMachine
+from vs_grasping.msg import PlanningStatus, ServoStatus
+from vs_grasping.params import fill_dataclass
+from vs_grasping.srv import GraspObjectResponse
 
-# GraspObject codes (srv/GraspObject.srv; the first ten failures are ServoStatus's too)
-SUCCESS = 0
-UNKNOWN_CLASS = -1
-NOT_DETECTED = -2
-NO_PREGRASP = -3
-PLANNING_FAILED = -4
-MARKER_LOST = -5
-SERVO_TIMEOUT = -6
-KINEMATIC_LIMIT = -7
-GRASP_FAILED = -8
-BUSY = -9
-PREEMPTED = -10
-ABORTED = -14
-CODE_NAMES = {SUCCESS: "SUCCESS", UNKNOWN_CLASS: "UNKNOWN_CLASS", NOT_DETECTED: "NOT_DETECTED",
-              NO_PREGRASP: "NO_PREGRASP", PLANNING_FAILED: "PLANNING_FAILED",
-              MARKER_LOST: "MARKER_LOST", SERVO_TIMEOUT: "SERVO_TIMEOUT",
-              KINEMATIC_LIMIT: "KINEMATIC_LIMIT", GRASP_FAILED: "GRASP_FAILED", BUSY: "BUSY",
-              PREEMPTED: "PREEMPTED", ABORTED: "ABORTED"}
+# Result codes: the generated classes' constants are the one source (srv/GraspObject.srv here;
+# PregraspOutcome.code is a msg/PlanningStatus code, ServoOutcome.code a msg/ServoStatus one);
+# test/test_result_codes.py checks every name used against the files.
+CODE_NAMES = {v: k for k, v in vars(GraspObjectResponse).items()
+              if k.isupper() and isinstance(v, int)}           # GraspObject code -> its name
+SUCCESS = GraspObjectResponse.SUCCESS
+UNKNOWN_CLASS = GraspObjectResponse.UNKNOWN_CLASS
+NOT_DETECTED = GraspObjectResponse.NOT_DETECTED
+NO_PREGRASP = GraspObjectResponse.NO_PREGRASP
+PLANNING_FAILED = GraspObjectResponse.PLANNING_FAILED
+MARKER_LOST = GraspObjectResponse.MARKER_LOST
+SERVO_TIMEOUT = GraspObjectResponse.SERVO_TIMEOUT
+KINEMATIC_LIMIT = GraspObjectResponse.KINEMATIC_LIMIT
+GRASP_FAILED = GraspObjectResponse.GRASP_FAILED
+BUSY = GraspObjectResponse.BUSY
+PREEMPTED = GraspObjectResponse.PREEMPTED
+ABORTED = GraspObjectResponse.ABORTED
 
 # machine outcomes -> codes
 OUTCOME_CODES = {"succeeded": SUCCESS, "unknown_class": UNKNOWN_CLASS,
@@ -54,16 +56,50 @@ OUTCOME_CODES = {"succeeded": SUCCESS, "unknown_class": UNKNOWN_CLASS,
                  "grasp_failed": GRASP_FAILED, "preempted": PREEMPTED, "aborted": ABORTED,
                  "recovery_exhausted": ABORTED}      # the code is the failure that began it
 
-# the codes of the collaborators' replies that the states interpret
-PLAN_SUCCESS, PLAN_NO_PREGRASP, PLAN_PLANNING_FAILED, PLAN_EXECUTION_FAILED, PLAN_PREEMPTED = \
-    0, -3, -4, -5, -6                                          # vs_grasping/PlanningStatus
-SERVO_SUCCESS, SERVO_MARKER_LOST, SERVO_TIMEOUT_CODE, SERVO_KINEMATIC_LIMIT, \
-    SERVO_PREEMPTED, SERVO_NO_TARGET = 0, -5, -6, -7, -10, -11  # vs_grasping/ServoStatus
+
+@dataclass
+class StateTimeouts:
+    """s per state; a state past its timeout ends the request with its failure code."""
+    SWEEP_HEAD: float = 30.0
+    TURN_HEAD_TO_OBJECT: float = 15.0
+    MOVE_TO_PREGRASP: float = 90.0
+    CHECK_TAGS: float = 20.0
+    VISUAL_SERVO: float = 60.0
+    OPEN_LOOP_APPROACH: float = 60.0
+    CLOSE_GRIPPER: float = 20.0
+    LIFT_AND_LOWER: float = 60.0
+    OPEN_GRIPPER: float = 20.0
+    RETREAT: float = 60.0
+    GO_TO_RESTING: float = 90.0
+    BACK_OFF: float = 60.0
+    OPEN_FOR_RETRY: float = 20.0
+    RETRY_BACK_OFF: float = 60.0
+
+    def get(self, state_name, default=None):
+        return getattr(self, state_name) if state_name in self.names() else default
+
+    def __getitem__(self, state_name):
+        if state_name not in self.names():
+            raise KeyError(state_name)
+        return getattr(self, state_name)
+
+    @classmethod
+    def names(cls):
+        return [f.name for f in fields(cls)]
+
+    def validate(self):
+        for k in self.names():
+            v = getattr(self, k)
+            if not 0.0 < float(v) <= 600.0:
+                raise ValueError("state_timeouts.%s = %r: must be in (0, 600] s" % (k, v))
+        return self
 
 
 @dataclass
 class GraspConfig:
-    """Parameters of the pipeline (config/grasp.yaml documents each; units in the names)."""
+    """Parameters of the pipeline (config/grasp.yaml documents each; units in the names).
+    Filled from a dict by vs_grasping.params.fill_dataclass (unknown or mistyped keys refused
+    by name; state_timeouts given in part keep the other states' defaults)."""
     sweep_pans: Sequence[float] = (-0.6, -0.2, 0.2)   # rad, head pans of the mapping sweep
     sweep_dwell: float = 0.5              # s at each pan (the map integrates depth meanwhile)
     head_settle: float = 0.3              # s after a head command before measuring
@@ -92,30 +128,7 @@ class GraspConfig:
     retreat: float = 0.10                 # m, retreat along the approach after releasing
     rest_clearance: float = 0.08          # m, hand raised before the joint move to rest
     resting_pose: str = "resting"         # named arm pose at the end
-    state_timeouts: dict = field(default_factory=lambda: {
-        "SWEEP_HEAD": 30.0, "TURN_HEAD_TO_OBJECT": 15.0, "MOVE_TO_PREGRASP": 90.0,
-        "CHECK_TAGS": 20.0, "VISUAL_SERVO": 60.0, "OPEN_LOOP_APPROACH": 60.0,
-        "CLOSE_GRIPPER": 20.0, "LIFT_AND_LOWER": 60.0, "OPEN_GRIPPER": 20.0, "RETREAT": 60.0,
-        "GO_TO_RESTING": 90.0, "BACK_OFF": 60.0, "OPEN_FOR_RETRY": 20.0,
-        "RETRY_BACK_OFF": 60.0})        # s per state
-
-    @classmethod
-    def from_dict(cls, d):
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise ValueError("unknown grasp parameter(s): %s (known: %s)"
-                             % (", ".join(unknown), ", ".join(sorted(known))))
-        cfg = cls(**{k: v for k, v in d.items() if k != "state_timeouts"})
-        if "state_timeouts" in d:
-            timeouts = dict(cls().state_timeouts)
-            for k, v in dict(d["state_timeouts"]).items():
-                if k not in timeouts:
-                    raise ValueError("state_timeouts.%s: no such state (known: %s)"
-                                     % (k, ", ".join(sorted(timeouts))))
-                timeouts[k] = float(v)
-            cfg.state_timeouts = timeouts
-        return cfg.validate()
+    state_timeouts: StateTimeouts = field(default_factory=StateTimeouts)   # s per state
 
     def validate(self):
         def check(name, ok, what):
@@ -143,9 +156,10 @@ class GraspConfig:
         check("back_off", 0.0 <= self.back_off <= 0.3, "in [0, 0.3] m")
         check("retreat", 0.0 <= self.retreat <= 0.3, "in [0, 0.3] m")
         check("rest_clearance", 0.0 <= self.rest_clearance <= 0.3, "in [0, 0.3] m")
-        for k, v in self.state_timeouts.items():
-            if not 0.0 < float(v) <= 600.0:
-                raise ValueError("state_timeouts.%s = %r: must be in (0, 600] s" % (k, v))
+        if isinstance(self.state_timeouts, dict):       # GraspConfig(state_timeouts={...})
+            self.state_timeouts = fill_dataclass(StateTimeouts, self.state_timeouts,
+                                                 "state_timeouts")
+        self.state_timeouts.validate()
         return self
 
 
@@ -332,19 +346,20 @@ class MoveToPregrasp(GraspState):
             out = self.robot.move_to_pregrasp(ud["target"], ud["object_class"],
                                               list(ud["excluded"]), ctx, feedback)
             ud["substate"] = ""
-            if out.code == PLAN_PREEMPTED:
+            if out.code == PlanningStatus.PREEMPTED:
                 raise Preempted()
-            if out.code == PLAN_SUCCESS:
+            if out.code == PlanningStatus.SUCCESS:
                 ud["approach"], ud["grasp_pose"] = tuple(out.approach), out.grasp_pose
                 ud["head_pan"] = out.head_pan
                 ud["excluded"] = list(ud["excluded"]) + [tuple(out.approach)]
                 return "reached"
-            if out.code == PLAN_NO_PREGRASP:
+            if out.code == PlanningStatus.NO_PREGRASP:
                 if ud["excluded"]:
                     return self._exhausted(ud, out.message)
                 self.fail(ud, NO_PREGRASP, out.message)
                 return "no_pregrasp"
-            if out.code in (PLAN_PLANNING_FAILED, PLAN_EXECUTION_FAILED) and out.approach:
+            if out.code in (PlanningStatus.PLANNING_FAILED, PlanningStatus.EXECUTION_FAILED) \
+                    and out.approach:
                 # this approach is unusable from here: the next candidate
                 ud["excluded"] = list(ud["excluded"]) + [tuple(out.approach)]
                 self.recover(ud, ctx, out.message, "next pregrasp candidate", PLANNING_FAILED)
@@ -407,22 +422,23 @@ class VisualServo(GraspState):
             out = self.robot.visual_servo(ctx, tolerance, self.cfg.servo_timeout, orientation,
                                           feedback)
             ud["servo_time"] = ud["servo_time"] + out.duration
-            if out.code != SERVO_SUCCESS:
+            if out.code != ServoStatus.SUCCESS:
                 break
         self.robot.set_servo_goal_offset(grasp[:3, 3] - np.asarray(ud["target"]))
         ud["servo_error"] = float("nan")
         if math.isfinite(out.final_error):
             ud["final_error"] = out.final_error
-        if out.code == SERVO_SUCCESS:
+        if out.code == ServoStatus.SUCCESS:
             return "reached"
-        if out.code == SERVO_PREEMPTED:
+        if out.code == ServoStatus.PREEMPTED:
             raise Preempted()
-        if out.code in (SERVO_MARKER_LOST, SERVO_NO_TARGET) and ud["reaims"] < self.cfg.max_reaims:
+        if out.code in (ServoStatus.MARKER_LOST, ServoStatus.NO_TARGET) and \
+                ud["reaims"] < self.cfg.max_reaims:
             self.recover(ud, ctx, "servo: %s" % out.message, "check the tags again", MARKER_LOST)
             return "marker_lost"
-        code = {SERVO_MARKER_LOST: MARKER_LOST, SERVO_NO_TARGET: MARKER_LOST,
-                SERVO_TIMEOUT_CODE: SERVO_TIMEOUT,
-                SERVO_KINEMATIC_LIMIT: KINEMATIC_LIMIT}.get(out.code, ABORTED)
+        code = {ServoStatus.MARKER_LOST: MARKER_LOST, ServoStatus.NO_TARGET: MARKER_LOST,
+                ServoStatus.SERVO_TIMEOUT: SERVO_TIMEOUT,
+                ServoStatus.KINEMATIC_LIMIT: KINEMATIC_LIMIT}.get(out.code, ABORTED)
         if code in (KINEMATIC_LIMIT, SERVO_TIMEOUT) and \
                 len(ud["excluded"]) < self.cfg.max_candidates:
             self.recover(ud, ctx, "servo %s: %s" % (out.code_name, out.message),

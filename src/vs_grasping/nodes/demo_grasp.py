@@ -3,23 +3,36 @@
 Waits for the stack, asks it to grasp an object of ~object_class, prints the reply and the
 episode plot's path, writes ~out_dir/demo_result.json (the reply's fields), and exits 0 on
 SUCCESS, 1 otherwise (so the launch, and make, fail visibly).
-Parameters: ~out_dir (str), ~object_class (str, default bottle), ~timeout (s of wall time).
+Parameters (private, read once, validated: DemoParams): ~out_dir, ~object_class, ~timeout.
 """
 import json
 import os
 import shutil
+from dataclasses import dataclass
 
 import rospy
 
+from vs_grasping.nodes.ros_io import read_params
 from vs_grasping.srv import GraspObject
+
+
+@dataclass
+class DemoParams:
+    out_dir: str = "/tmp/vs_grasping_demo"    # demo_result.json, the episode log and plot (~ ok)
+    object_class: str = "bottle"              # class to grasp
+    timeout: float = 300.0                    # s of wall time to wait for /grasp_object
 
 
 def main():
     rospy.init_node("demo_grasp")
-    out_dir = os.path.expanduser(rospy.get_param("~out_dir", "/tmp/vs_grasping_demo"))
-    object_class = rospy.get_param("~object_class", "bottle")
+    try:
+        params = read_params(DemoParams)
+    except ValueError as e:
+        rospy.logfatal("demo_grasp: bad parameters: %s" % e)
+        raise SystemExit(2)
+    out_dir, object_class = os.path.expanduser(params.out_dir), params.object_class
     os.makedirs(out_dir, exist_ok=True)
-    rospy.wait_for_service("grasp_object", timeout=float(rospy.get_param("~timeout", 300.0)))
+    rospy.wait_for_service("grasp_object", timeout=params.timeout)
     rospy.sleep(2.0)                      # the scene loader places the object meanwhile
     rospy.loginfo("demo_grasp: grasping a %s", object_class)
     reply = rospy.ServiceProxy("grasp_object", GraspObject)(object_class=object_class)

@@ -26,12 +26,11 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg, JointTraj
 
 from vs_grasping.msg import (FollowJointTrajectoryAction, FollowJointTrajectoryGoal,
                              SetFingerPositionsAction, SetFingerPositionsGoal, SimStatus)
+from vs_grasping.planning.arm_motion import joint_move, straight_line
 from vs_grasping.planning.kinematics import ArmKinematics
+from vs_grasping.robot.names import ARM_JOINTS, BASE_FRAME, END_EFFECTOR_FRAME
 from vs_grasping.robot.poses import load_named_poses
-from vs_grasping.robot.names import ARM_JOINTS
 from vs_grasping.robot.trajectory import JointTrajectory
-
-EEF_LINK = "j2s6s300_end_effector"
 
 
 @dataclass
@@ -40,14 +39,6 @@ class Outcome:
     code: int          # vs_grasping/SimStatus code of the driver's reply (or INVALID_REQUEST)
     message: str
     positions: tuple = ()   # finger goals: closure reached per finger, 0 open .. 100 closed
-
-
-def shortest_goal(q_now, q_goal, continuous):
-    """q_goal moved by whole turns on continuous joints so that each is nearest to q_now."""
-    q_goal = np.array(q_goal, dtype=float)
-    d = np.asarray(q_goal) - q_now
-    wrapped = (d + np.pi) % (2 * np.pi) - np.pi
-    return np.where(continuous, q_now + wrapped, q_goal)
 
 
 class KinovaManipulation:
@@ -59,8 +50,8 @@ class KinovaManipulation:
         self.speed_fraction = speed_fraction
         self.timeout = timeout
         self.poses = load_named_poses()
-        self.kin = ArmKinematics(rospy.get_param("robot_description"), root="base_link",
-                                 tip=EEF_LINK)
+        self.kin = ArmKinematics(rospy.get_param("robot_description"), root=BASE_FRAME,
+                                 tip=END_EFFECTOR_FRAME)
         self.continuous = np.array(self.kin.continuous, dtype=bool)
         self._joint_lock = threading.Lock()
         self._q = self._qd = None
@@ -159,11 +150,10 @@ class KinovaManipulation:
         return Outcome(st.code == SimStatus.SUCCESS, st.code, st.message)
 
     def go_to_joints(self, q_goal, preempted=None):
-        q_now = self.joint_positions()
-        q_goal = shortest_goal(q_now, q_goal, self.continuous)
-        if not self.kin.within_limits(q_goal):
-            return Outcome(False, SimStatus.INVALID_REQUEST, "goal outside the joint limits")
-        traj = JointTrajectory.linear(q_now, q_goal, self.kin.max_velocity * self.speed_fraction)
+        traj, why = joint_move(self.kin, self.joint_positions(), q_goal,
+                               self.kin.max_velocity * self.speed_fraction)
+        if traj is None:
+            return Outcome(False, SimStatus.INVALID_REQUEST, why)
         return self.execute(traj, preempted=preempted)
 
     def go_to_pose(self, name, preempted=None):
@@ -180,27 +170,13 @@ class KinovaManipulation:
 
     def move_eef_relative(self, x, y, z, steps_per_cm=1.0, preempted=None):
         """Translate the end effector by (x, y, z) m in base_link, orientation kept, along a
-        straight line (IK at waypoints, each seeded by the previous one)."""
-        q = self.joint_positions()
-        start = self.kin.fk(q)
-        offset = np.array([x, y, z], dtype=float)
-        n = max(2, int(np.ceil(np.linalg.norm(offset) * 100 * steps_per_cm)) + 1)
-        waypoints = [q]
-        for s in np.linspace(0.0, 1.0, n)[1:]:
-            target = start.copy()
-            target[:3, 3] += s * offset
-            res = self.kin.ik(target, seed=waypoints[-1])
-            if not res.success:
-                return Outcome(False, SimStatus.INVALID_REQUEST,
-                               "no IK %.0f%% along the move: %s" % (100 * s, res.message))
-            if np.max(np.abs(res.q - waypoints[-1])) > 0.3:
-                return Outcome(False, SimStatus.INVALID_REQUEST,
-                               "the straight line needs a joint flip %.0f%% along" % (100 * s))
-            waypoints.append(res.q)
-        vmax = self.kin.max_velocity * self.speed_fraction
-        seg = [max(0.05, np.max(np.abs(b - a) / vmax)) for a, b in zip(waypoints, waypoints[1:])]
-        times = np.concatenate([[0.0], np.cumsum(seg)]) * 1.5
-        return self.execute(JointTrajectory(times, np.array(waypoints)), preempted=preempted)
+        straight line (planning.arm_motion.straight_line: IK at waypoints, each seeded by the
+        previous one)."""
+        traj, why = straight_line(self.kin, self.joint_positions(), (x, y, z),
+                                  self.kin.max_velocity * self.speed_fraction, steps_per_cm)
+        if traj is None:
+            return Outcome(False, SimStatus.INVALID_REQUEST, why)
+        return self.execute(traj, preempted=preempted)
 
     # ------------------------------------------------------------------ the pipeline
     def grasp_object(self, object_class, timeout=300.0):

@@ -32,10 +32,11 @@ from typing import Optional
 
 import numpy as np
 
+from vs_grasping.msg import PlanningStatus
 from vs_grasping.robot.trajectory import JointTrajectory
 
-SUCCESS = 0
-PLANNING_FAILED = -4
+SUCCESS = PlanningStatus.SUCCESS                  # PlanResult.code: vs_grasping/PlanningStatus
+PLANNING_FAILED = PlanningStatus.PLANNING_FAILED
 _SEEDED = False
 
 

@@ -1,17 +1,29 @@
-"""Parameters of the mapping and planning nodes: one nested dict (config/planning.yaml, or the
-node's private ROS parameters) -> validated dataclasses. ROS-free; nodes pass rospy's dict."""
-from dataclasses import dataclass, field, fields
+"""Parameters of the planning nodes: config/planning.yaml's sections -> validated dataclasses,
+filled by vs_grasping.params.fill_dataclass (unknown or mistyped keys are refused by their full
+name). ROS-free; the nodes read them with nodes.ros_io.read_params.
+
+  PregraspPlannerParams  pregrasp_planner's private namespace: the collision, pregrasp, planner
+                         and execution sections plus the launch file's octomap_service, aim_head
+  PlanningParams         the whole file (load_params / load_yaml), octomap section included: the
+                         octomap section is octomap_builder's (mapping.octomap_core.OctomapConfig
+                         plus the node's own keys, OctomapSection)
+Each section dataclass validates its ranges; sections that mix two users' keys (pregrasp: the
+selector's PregraspConfig plus the pipeline's half_depth / exclusion_radius) subclass the
+selector's config and add the rest.
+"""
+from dataclasses import dataclass, field
 from typing import Dict
 
 from vs_grasping.mapping.octomap_core import OctomapConfig
+from vs_grasping.params import fill_dataclass
 from vs_grasping.planning.collision import CollisionConfig
 from vs_grasping.planning.motion_planner import PlannerConfig
 from vs_grasping.planning.pregrasp import PregraspConfig
 
 
 @dataclass
-class OctomapNodeParams:
-    """octomap_builder settings beyond OctomapConfig (see config/planning.yaml)."""
+class OctomapSection(OctomapConfig):
+    """The octomap section: the map's OctomapConfig plus octomap_builder's own settings."""
     frame_id: str = "base_link"
     integrate_every: int = 1
     marker_rate: float = 1.0
@@ -19,12 +31,29 @@ class OctomapNodeParams:
     save_path: str = "/tmp/vs_grasping_scene.bt"
 
     def validate(self):
+        super().validate()
         if self.integrate_every < 1:
             raise ValueError("octomap/integrate_every must be >= 1")
         if not 0.0 <= self.marker_rate <= 30.0:
             raise ValueError("octomap/marker_rate must be in [0, 30] Hz")
         if not 0.0 <= self.tf_timeout <= 5.0:
             raise ValueError("octomap/tf_timeout must be in [0, 5] s")
+        return self
+
+
+@dataclass
+class PregraspSection(PregraspConfig):
+    """The pregrasp section: PregraspSelector's settings plus the pipeline's map crop."""
+    half_depth: Dict[str, float] = field(default_factory=lambda: {"default": 0.035})
+    exclusion_radius: float = 0.13      # m, map sphere around the target ignored for planning
+
+    def validate(self):
+        super().validate()
+        if not 0.0 < self.exclusion_radius <= 0.5:
+            raise ValueError("pregrasp/exclusion_radius must be in (0, 0.5] m")
+        for k, v in self.half_depth.items():
+            if not 0.0 < float(v) <= 0.2:
+                raise ValueError("pregrasp/half_depth/%s must be in (0, 0.2] m" % k)
         return self
 
 
@@ -44,56 +73,48 @@ class ExecutionParams:
 
 
 @dataclass
-class PlanningParams:
-    octomap: OctomapConfig = field(default_factory=OctomapConfig)
-    octomap_node: OctomapNodeParams = field(default_factory=OctomapNodeParams)
+class PlannerSections:
+    """The sections pregrasp planning reads (config/planning.yaml)."""
     collision: CollisionConfig = field(default_factory=CollisionConfig)
-    pregrasp: PregraspConfig = field(default_factory=PregraspConfig)
-    half_depth: Dict[str, float] = field(default_factory=lambda: {"default": 0.035})
-    exclusion_radius: float = 0.13
+    pregrasp: PregraspSection = field(default_factory=PregraspSection)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     execution: ExecutionParams = field(default_factory=ExecutionParams)
+
+    @property
+    def half_depth(self):
+        return self.pregrasp.half_depth
+
+    @property
+    def exclusion_radius(self):
+        return self.pregrasp.exclusion_radius
 
     def half_depth_for(self, object_class):
         return float(self.half_depth.get(object_class, self.half_depth.get("default", 0.035)))
 
 
-def _fill(cls, values, section):
-    names = {f.name for f in fields(cls)}
-    unknown = set(values) - names
-    if unknown:
-        raise ValueError("unknown parameter(s) in '%s': %s" % (section, ", ".join(sorted(unknown))))
-    obj = cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in values.items()})
-    return obj.validate()
+@dataclass
+class PregraspPlannerParams(PlannerSections):
+    """pregrasp_planner's private parameters (its namespace also holds the octomap section,
+    which is octomap_builder's: the node's reader excludes it)."""
+    octomap_service: str = "octomap_builder/get"   # map service the planner fetches from
+    aim_head: bool = True               # turn the head to the checked pan before the arm moves
 
 
-def load_params(d):
+@dataclass
+class PlanningParams(PlannerSections):
+    """The whole of config/planning.yaml."""
+    octomap: OctomapSection = field(default_factory=OctomapSection)
+
+    @property
+    def octomap_node(self):
+        """octomap_builder's own keys of the octomap section (the same object)."""
+        return self.octomap
+
+
+def load_params(d, section=""):
     """PlanningParams from a nested dict shaped like config/planning.yaml; raises ValueError
-    naming the bad key."""
-    d = dict(d or {})
-    octo = dict(d.get("octomap", {}))
-    node_keys = {f.name for f in fields(OctomapNodeParams)}
-    node = {k: octo.pop(k) for k in list(octo) if k in node_keys}
-    pre = dict(d.get("pregrasp", {}))
-    half_depth = pre.pop("half_depth", {"default": 0.035})
-    exclusion = float(pre.pop("exclusion_radius", 0.13))
-    if not 0.0 < exclusion <= 0.5:
-        raise ValueError("pregrasp/exclusion_radius must be in (0, 0.5] m")
-    for k, v in half_depth.items():
-        if not 0.0 < float(v) <= 0.2:
-            raise ValueError("pregrasp/half_depth/%s must be in (0, 0.2] m" % k)
-    extra = set(d) - {"octomap", "collision", "pregrasp", "planner", "execution"}
-    if extra:
-        raise ValueError("unknown parameter section(s): %s" % ", ".join(sorted(extra)))
-    return PlanningParams(
-        octomap=_fill(OctomapConfig, octo, "octomap"),
-        octomap_node=_fill(OctomapNodeParams, node, "octomap"),
-        collision=_fill(CollisionConfig, dict(d.get("collision", {})), "collision"),
-        pregrasp=_fill(PregraspConfig, pre, "pregrasp"),
-        half_depth={k: float(v) for k, v in half_depth.items()},
-        exclusion_radius=exclusion,
-        planner=_fill(PlannerConfig, dict(d.get("planner", {})), "planner"),
-        execution=_fill(ExecutionParams, dict(d.get("execution", {})), "execution"))
+    naming the bad key (section: the prefix of those names, e.g. the node's namespace)."""
+    return fill_dataclass(PlanningParams, dict(d or {}), section)
 
 
 def load_yaml(path):

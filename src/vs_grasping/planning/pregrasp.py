@@ -60,15 +60,17 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from vs_grasping.msg import PlanningStatus
 from vs_grasping.planning.collision import WRIST_LINK
 from vs_grasping.robot.chain import fixed_transform
 from vs_grasping.planning.kinematics import ArmKinematics
 from vs_grasping.robot.fingers import FINGER_MAX_CLOSURE, FINGER_TIP_RATIO, closure_to_angles
+from vs_grasping.robot.names import WRIST_TAG_LINKS
 
-TAG_LINKS = ("wrist_tag_0", "wrist_tag_1", "wrist_tag_2")
+TAG_LINKS = WRIST_TAG_LINKS
 
-SUCCESS = 0
-NO_PREGRASP = -3
+SUCCESS = PlanningStatus.SUCCESS                  # PregraspChoice.code: vs_grasping/PlanningStatus
+NO_PREGRASP = PlanningStatus.NO_PREGRASP
 
 
 @dataclass
@@ -235,7 +237,7 @@ class FingerSweep:
 
     def __init__(self, urdf_xml, max_closure, tip_ratio, closures=(0.0, 25.0, 50.0),
                  fingers=(1, 2, 3), prefix="j2s6s300_"):
-        from vs_grasping.planning.collision import collision_shapes
+        from vs_grasping.robot.shapes import collision_shapes
         hand = np.linalg.inv(fixed_transform(urdf_xml, WRIST_LINK, "hand_tool"))
         points = []
         for n in fingers:

@@ -1,0 +1,261 @@
+"""The pregrasp planning pipeline behind pregrasp_planner (ROS-free): one request from the object
+point to the arm standing at the chosen pregrasp.
+
+    target frame -> base_link; the scene map with the target's neighbourhood left out (and the
+    object's centre height taken from it); the pregrasp choice (PregraspSelector); a start the
+    map calls in collision cleared around the arm; the retract configuration behind the
+    pregrasp; RRT-Connect (JointSpacePlanner); execution; the last centimetres straight along
+    the approach; the arrival check from the joint states.
+
+Every reply carries a vs_grasping/PlanningStatus code and a message. The robot, the map, the
+clock and the logger are injected ports (nodes/pregrasp_planner.py wires them to ROS; the tests
+use fakes):
+  arm        PlannerArm: joint_positions(), continuous, execute(trajectory, goal_tolerance,
+             preempted), move_eef_relative(x, y, z, preempted) (both -> .success, .message)
+  scene_map  SceneMap: get() -> MapSnapshot, raises MapUnavailable(message)
+  frames     callable(frame) -> 4x4 pose of `frame` in base_link; raises LookupError(message)
+  aim_head   callable(pan rad) or None: the head is turned to the pan the tag visibility was
+             checked with before the arm moves
+  sleep      callable(seconds) of the robot's clock
+Frames and units: base_link, m, rad, s.
+"""
+import logging
+import threading
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
+
+import numpy as np
+
+from vs_grasping.msg import PlanningStatus
+from vs_grasping.planning.arm_motion import shortest_goal
+from vs_grasping.planning.pregrasp import centre_height_from_map
+from vs_grasping.robot.names import BASE_FRAME
+
+SETTLE_AFTER_MOVE = 0.2      # s after the trajectory, before the approach and the arrival check
+
+
+@dataclass
+class PregraspRequest:
+    """One request (the PlanPregrasp service's / PlanAndExecutePregrasp action's fields)."""
+    target: Sequence[float]               # m, the object point g in `frame`
+    frame: str = BASE_FRAME               # "" = base_link
+    object_class: str = ""
+    half_depth: float = 0.0               # m; <= 0: the class's from the parameters
+    exclusion_radius: float = 0.0         # m; <= 0: the parameters'
+    exclude_approaches: Sequence[float] = ()   # rad, flat (yaw, pitch, roll) triplets
+    execute: bool = False
+
+
+@dataclass
+class PregraspReply:
+    """The reply's fields (code: PlanningStatus). Poses 4x4 in base_link, None when not chosen."""
+    code: int = PlanningStatus.SUCCESS
+    message: str = ""
+    rule: str = ""
+    pregrasp: Optional[np.ndarray] = None
+    grasp: Optional[np.ndarray] = None
+    approach: list = field(default_factory=list)
+    q_pregrasp: list = field(default_factory=list)
+    head_pan: float = 0.0
+    tag: int = -1
+    planning_time: float = 0.0
+    trajectory_duration: float = 0.0
+    final_error: float = 0.0
+
+
+@dataclass
+class MapSnapshot:
+    occupied: np.ndarray                  # (N, 3) m, occupied voxel centres in base_link
+    resolution: float                     # m, voxel edge
+
+
+class MapUnavailable(Exception):
+    """The scene map could not be had (its text is the reply's message)."""
+
+
+class SceneMap:
+    """Port: the scene map, with the exclusions the map holds applied."""
+
+    def get(self) -> MapSnapshot:
+        raise NotImplementedError
+
+
+class PlannerArm:
+    """Port: the arm (the ROS implementation: nodes.manipulation.KinovaManipulation)."""
+    continuous = ()                       # bool per joint: continuous joints
+
+    def joint_positions(self):            # rad; RuntimeError without joint states
+        raise NotImplementedError
+
+    def execute(self, trajectory, goal_tolerance=0.0, preempted=None):
+        raise NotImplementedError
+
+    def move_eef_relative(self, x, y, z, preempted=None):
+        raise NotImplementedError
+
+
+def _no_frames(frame):
+    raise LookupError("no transforms available for frame '%s'" % frame)
+
+
+class PregraspPipeline:
+    """params: planning.params.PlannerSections (pregrasp_planner's); selector: PregraspSelector,
+    checker: its ArmCollisionChecker, planner: JointSpacePlanner (all over the believed model)."""
+
+    def __init__(self, params, selector, checker, planner, arm, scene_map, sleep,
+                 frames=_no_frames, aim_head=None, logger=None):
+        self.params, self.selector, self.checker, self.planner = params, selector, checker, planner
+        self.arm, self.scene_map, self.sleep = arm, scene_map, sleep
+        self.frames, self.aim_head = frames, aim_head
+        self.log = logger or logging.getLogger(__name__)
+        self._busy = threading.Lock()
+
+    def serve(self, req: PregraspRequest, feedback=None, preempted=lambda: False):
+        """run() for one request at a time: another one meanwhile is answered at once
+        (INVALID_REQUEST, busy)."""
+        if not self._busy.acquire(blocking=False):
+            return PregraspReply(code=PlanningStatus.INVALID_REQUEST,
+                                 message="busy with another request")
+        try:
+            return self.run(req, feedback, preempted)
+        finally:
+            self._busy.release()
+
+    def run(self, req: PregraspRequest, feedback=None, preempted=lambda: False):
+        """Serve one request; returns a PregraspReply (status code + message always set).
+        feedback(state, message) is called at each stage; preempted() is polled between them
+        and while the arm moves (the arm is stopped, the reply PREEMPTED)."""
+        out = PregraspReply()
+
+        def fail(code, message):
+            out.code, out.message = code, message
+            self.log.warning("%s", message)
+            return out
+
+        def say(state, message):
+            if feedback is not None:
+                feedback(state, message)
+
+        g = np.array(req.target, dtype=float).reshape(3)
+        if not np.all(np.isfinite(g)):
+            return fail(PlanningStatus.INVALID_REQUEST, "target point is not finite")
+        frame = req.frame or BASE_FRAME
+        if frame != BASE_FRAME:
+            try:
+                t = self.frames(frame)
+            except LookupError as e:
+                return fail(PlanningStatus.INVALID_REQUEST, "target frame: %s" % e)
+            g = t[:3, :3] @ g + t[:3, 3]
+        half_depth = req.half_depth if req.half_depth > 0 else \
+            self.params.half_depth_for(req.object_class)
+        radius = req.exclusion_radius if req.exclusion_radius > 0 else self.params.exclusion_radius
+
+        # the map, with the target's neighbourhood left out
+        try:
+            snapshot = self.scene_map.get()
+        except MapUnavailable as e:
+            return fail(PlanningStatus.NO_MAP, str(e))
+        resolution = snapshot.resolution
+        occ = np.asarray(snapshot.occupied, dtype=float).reshape(-1, 3)
+        centre = self.selector.object_centre(g, half_depth)
+        table = self.params.pregrasp.table_height
+        height = centre_height_from_map(occ, centre, half_depth + 0.02, table, resolution)
+        if height is not None and abs(height - g[2]) > 0.005:
+            self.log.info("object centre height %.3f m from the map (g at %.3f m)", height, g[2])
+            g[2] = height
+            centre = self.selector.object_centre(g, half_depth)
+        if len(occ):
+            occ = occ[np.linalg.norm(occ - centre, axis=1) >= radius]
+        self.checker.set_obstacles(occ, resolution)
+
+        say("choosing", "choosing a pregrasp among the candidates")
+        flat = list(req.exclude_approaches)
+        if len(flat) % 3:
+            return fail(PlanningStatus.INVALID_REQUEST, "exclude_approaches needs (yaw, pitch, "
+                        "roll) triplets, got %d values" % len(flat))
+        exclude = [flat[i:i + 3] for i in range(0, len(flat), 3)]
+        choice = self.selector.select(g, half_depth=half_depth, exclude=exclude)
+        if not choice.success:
+            return fail(PlanningStatus.NO_PREGRASP, choice.message)
+        out.rule, out.pregrasp, out.grasp = choice.rule, choice.pregrasp_pose, choice.grasp_pose
+        out.approach, out.q_pregrasp = list(choice.candidate.approach), list(choice.q_pregrasp)
+        out.head_pan, out.tag = choice.head_pan, choice.tag
+        if preempted():
+            return fail(PlanningStatus.PREEMPTED, "preempted before planning")
+
+        say("planning", "RRT-Connect to the pregrasp")
+        try:
+            q0 = self.arm.joint_positions()
+        except RuntimeError as e:
+            return fail(PlanningStatus.EXECUTION_FAILED, str(e))
+        if len(occ) and not self.checker.is_valid(q0):
+            occ = self._clear_around_arm(q0, occ, resolution)
+        # the map near the target is left out: plan to a point behind the pregrasp and go the
+        # last centimetres straight along the approach, so the open fingers never sweep sideways
+        # into the object
+        retract = self.params.execution.approach_retract
+        q_goal, approach = choice.q_pregrasp, None
+        if retract > 0.0:
+            behind = self.selector.behind(choice, retract)
+            if behind is not None:
+                q_goal, approach = behind
+            else:
+                self.log.warning("no free configuration %.2f m behind the pregrasp; planning "
+                                 "straight to it", retract)
+        plan = self.planner.plan(q0, q_goal)
+        out.planning_time = plan.planning_time
+        if not plan.success:
+            return fail(PlanningStatus.PLANNING_FAILED, plan.message)
+        out.trajectory_duration = plan.trajectory.duration
+        out.q_pregrasp = list(plan.trajectory.goal) if approach is None else \
+            list(choice.q_pregrasp)
+        if not req.execute:
+            out.message = "%s; planned %s (%.2f s), not executed" % (
+                choice.message, plan.message, plan.trajectory.duration)
+            return out
+        if preempted():
+            return fail(PlanningStatus.PREEMPTED, "preempted before execution")
+
+        say("executing", "moving to the pregrasp (%.1f s)" % plan.trajectory.duration)
+        if self.aim_head is not None:
+            self.aim_head(choice.head_pan)
+        outcome = self.arm.execute(plan.trajectory,
+                                   goal_tolerance=self.params.execution.goal_tolerance,
+                                   preempted=preempted)
+        if preempted():
+            return fail(PlanningStatus.PREEMPTED, "preempted while moving; the arm was stopped")
+        self.sleep(SETTLE_AFTER_MOVE)
+        arrival = plan.trajectory.goal
+        if outcome.success and approach is not None:
+            outcome = self.arm.move_eef_relative(*approach, preempted=preempted)
+            if preempted():
+                return fail(PlanningStatus.PREEMPTED, "preempted while moving; the arm was "
+                            "stopped")
+            arrival = choice.q_pregrasp
+        err = self.arrival_error(arrival)
+        out.final_error = err
+        if not outcome.success:
+            return fail(PlanningStatus.EXECUTION_FAILED, "trajectory action: %s" % outcome.message)
+        if err > self.params.execution.arrival_tolerance:
+            return fail(PlanningStatus.EXECUTION_FAILED, "arm stopped %.3f rad from the pregrasp"
+                        % err)
+        out.message = "%s; executed %s, arrived within %.4f rad" % (choice.message, plan.message,
+                                                                   err)
+        return out
+
+    def arrival_error(self, q_goal):
+        """Largest joint distance (rad) from the arm's joint positions to q_goal, whole turns of
+        the continuous joints ignored; inf without joint states."""
+        try:
+            q = self.arm.joint_positions()
+        except RuntimeError:
+            return float("inf")
+        return float(np.max(np.abs(q - shortest_goal(q, q_goal, self.arm.continuous))))
+
+    def _clear_around_arm(self, q0, occ, resolution):
+        keep = self.checker.voxels_away_from(q0, occ, resolution)
+        self.log.warning("the start configuration is in collision with the map; ignoring the "
+                         "%d voxels next to the arm", int(np.sum(~keep)))
+        occ = occ[keep]
+        self.checker.set_obstacles(occ, resolution)
+        return occ

@@ -1,0 +1,338 @@
+"""The simulated robot's driver (ROS-free): what the Kinova driver, the head and the test services
+do around a Simulator, for pybullet_bridge (the thin ROS adapter over this class).
+
+SimDriver owns the simulator's loop (physics steps, paced to a real-time factor, with periodic
+callbacks in sim time), runs jobs that must happen in the loop's thread (creating or removing
+bodies: the EGL renderer's OpenGL context belongs to it), and supervises the arm's trajectories
+and the fingers' goals until they end, as the Kinova driver's actions do:
+  trajectory: SUCCESS once past its end within the goal tolerance; TOLERANCE_VIOLATED (the arm
+    stopped) when still outside it `settle` s after the end; PREEMPTED (the arm stopped) when
+    cancelled or replaced by another command;
+  fingers: SUCCESS within 2 (of 0..100) of the goal; STALLED when they stopped short of it for
+    0.3 s (on an object: normal when grasping) or after 5 s; PREEMPTED (held where they are).
+Codes are vs_grasping/SimStatus's (the generated class's constants). The simulator's services
+(reset, spawn_object, spawn_box, get_contacts, get_ground_truth) answer (code, message, ...).
+Sim time in s, joint values in rad, poses 4x4 in base_link (m). Thread-safe: every simulator
+call holds `lock`.
+"""
+import math
+import queue
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+
+from vs_grasping.msg import SimStatus
+from vs_grasping.robot.camera import CameraIntrinsics
+from vs_grasping.robot.geometry import position_quaternion_to_matrix
+from vs_grasping.robot.names import ARM_JOINTS
+from vs_grasping.robot.trajectory import JointTrajectory
+from vs_grasping.sim.simulator import SimConfig, Simulator
+
+POLL = 0.02                  # s of sim time between two checks of a running action
+DEFAULT_GOAL_TOLERANCE = math.radians(1.0)   # rad, a trajectory goal's tolerance given as 0
+DEFAULT_SETTLE = 1.0         # s after a trajectory's end to reach the goal, given as 0
+FINGER_TOLERANCE = 2.0       # of 0..100: a finger goal is reached this close
+FINGER_STILL = 0.05          # of 0..100 per check: fingers moving less are standing still
+FINGER_STALL_TIME = 0.3      # s standing still short of the goal: STALLED
+FINGER_TIMEOUT = 5.0         # s: STALLED whatever the motion
+
+
+@dataclass
+class BridgeParams:
+    """pybullet_bridge's private parameters (config/sim.yaml and launch/sim.launch)."""
+    gui: bool = False                  # open the PyBullet window
+    renderer: str = "auto"             # auto | egl | tiny
+    real_time_factor: float = 1.0      # pace sim time to this multiple of wall time; 0 = flat out
+    camera_rate: float = 15.0          # Hz of sim time, RGB + depth + camera_info
+    joint_state_rate: float = 100.0    # Hz of sim time
+    camera_width: int = 640            # px, same field of view at any size
+    camera_height: int = 480           # px
+    velocity_timeout: float = 0.1      # s; a joint velocity command older than this is zeroed
+    depth_noise: bool = False          # structured-light depth noise
+    initial_pose: str = "resting"      # named arm pose at start
+
+    def validate(self):
+        if self.real_time_factor < 0:
+            raise ValueError("~real_time_factor must be >= 0 (0 = as fast as possible)")
+        if not 0 < self.camera_rate <= 60 or not 0 < self.joint_state_rate <= 240:
+            raise ValueError("~camera_rate must be in (0, 60] Hz and ~joint_state_rate in (0, 240] Hz")
+        if self.camera_width < 16 or self.camera_height < 16:
+            raise ValueError("~camera_width/~camera_height must be >= 16 px")
+        return self
+
+
+@dataclass
+class ActionResult:
+    """How a supervised action ended: SimStatus code, message, and what it reached."""
+    code: int
+    message: str
+    final_error: float = 0.0                   # rad, trajectories: max |q - q_goal|
+    positions: Sequence[float] = field(default_factory=list)   # fingers: closures, 0..100
+
+
+def arm_order(names):
+    """Index map from a command's joint names to ARM_JOINTS order (all six, any order; none =
+    ARM_JOINTS order), or raise ValueError."""
+    if not names:
+        return list(range(6))
+    if sorted(names) != sorted(ARM_JOINTS):
+        raise ValueError("joint names must be the six arm joints %s, got %s"
+                         % (list(ARM_JOINTS), list(names)))
+    return [list(names).index(n) for n in ARM_JOINTS]
+
+
+def trajectory_from_points(names, points):
+    """JointTrajectory (ARM_JOINTS order) of a command's joint names and points
+    [(time_from_start s, positions, velocities)]; velocities are used when every point has
+    six. Raises ValueError for anything malformed."""
+    order = arm_order(names)
+    if not points:
+        raise ValueError("trajectory has no points")
+    positions = []
+    for _, q, _ in points:
+        if len(q) != 6:
+            raise ValueError("every point needs 6 positions")
+        positions.append([q[i] for i in order])
+    vel = None
+    if all(len(v) == 6 for _, _, v in points):
+        vel = [[v[i] for i in order] for _, _, v in points]
+    return JointTrajectory([t for t, _, _ in points], positions, vel)
+
+
+def start_simulator(params: BridgeParams, poses):
+    """(Simulator, its camera's CameraIntrinsics) for the bridge's parameters, the arm at the
+    named pose params.initial_pose of `poses`; ValueError for an unknown pose."""
+    if params.initial_pose not in poses:
+        raise ValueError("~initial_pose '%s' is not a named pose (%s)"
+                         % (params.initial_pose, ", ".join(poses)))
+    intrinsics = CameraIntrinsics().scaled(params.camera_width, params.camera_height)
+    config = SimConfig(gui=params.gui, renderer=params.renderer, camera=intrinsics,
+                       velocity_timeout=params.velocity_timeout, depth_noise=params.depth_noise)
+    sim = Simulator(config, logger=None)
+    sim.reset(poses[params.initial_pose])
+    return sim, intrinsics
+
+
+class SimDriver:
+    """sim: the Simulator; is_shutdown(): True ends the loop and every wait."""
+
+    def __init__(self, sim, is_shutdown: Callable[[], bool] = lambda: False):
+        self.sim, self.is_shutdown = sim, is_shutdown
+        self.lock = threading.RLock()
+        self._jobs = queue.Queue()
+
+    def time(self):
+        with self.lock:
+            return self.sim.time
+
+    # ------------------------------------------------------------------ the loop
+    def in_sim_thread(self, fn):
+        """Run fn() in the loop's thread and return its result (or raise its exception).
+        Creating or removing bodies must happen there: the EGL renderer's OpenGL context belongs
+        to that thread, and bodies made from another thread are never drawn."""
+        job = {"fn": fn, "done": threading.Event()}
+        self._jobs.put(job)
+        while not job["done"].wait(0.1):
+            if self.is_shutdown():
+                raise RuntimeError("shutting down")
+        if "error" in job:
+            raise job["error"]
+        return job["result"]
+
+    def run_jobs(self):
+        while not self._jobs.empty():
+            job = self._jobs.get()
+            try:
+                with self.lock:
+                    job["result"] = job["fn"]()
+            except Exception as e:   # handed back to the caller's thread
+                job["error"] = e
+            job["done"].set()
+
+    def wait(self, seconds):
+        """Sleep `seconds` of sim time (the loop advances it)."""
+        end = self.time() + seconds
+        while not self.is_shutdown() and self.time() < end:
+            time.sleep(0.002)
+
+    def spin(self, real_time_factor, on_step, periodic=()):
+        """Step the simulator until shutdown, then close it. on_step(now) after every step;
+        periodic: [(period s, fn(now))] called when due (sim time); real_time_factor: sim time
+        per wall time (0 = as fast as possible; running slow, it does not catch up in a burst)."""
+        due = [0.0] * len(periodic)
+        wall0, sim0 = time.monotonic(), self.time()
+        while not self.is_shutdown():
+            self.run_jobs()
+            with self.lock:
+                self.sim.step()
+                now = self.sim.time
+            on_step(now)
+            for i, (period, fn) in enumerate(periodic):
+                if now + 1e-9 >= due[i]:
+                    fn(now)
+                    due[i] += period
+            if real_time_factor > 0:
+                ahead = (now - sim0) / real_time_factor - (time.monotonic() - wall0)
+                if ahead > 0:
+                    time.sleep(ahead)
+                elif ahead < -1.0:       # running slow: do not try to catch up in a burst
+                    wall0, sim0 = time.monotonic(), now
+            else:
+                time.sleep(0)            # let the other threads take the lock
+        self.sim.close()
+
+    # ------------------------------------------------------------------ commands
+    def set_arm_velocity(self, names, velocities, trajectory_active=lambda: False):
+        """A joint velocity command (any joint order); ValueError when refused (also while
+        trajectory_active())."""
+        order = arm_order(names)
+        if len(velocities) != 6:
+            raise ValueError("expected 6 velocities, got %d" % len(velocities))
+        qdot = [velocities[i] for i in order]
+        with self.lock:
+            if trajectory_active():
+                raise ValueError("a trajectory is being executed")
+            self.sim.set_arm_velocity(qdot)
+
+    def set_head_pan(self, pan):
+        with self.lock:
+            self.sim.set_head_pan(pan)
+
+    def follow_trajectory(self, traj, tolerance=0.0, settle=0.0, preempted=lambda: False,
+                          feedback=None):
+        """Execute `traj` and supervise it until it ends (see the module docstring);
+        tolerance (rad) / settle (s) 0 = the defaults. feedback(t, q_desired, q) every POLL s.
+        Raises ValueError when the simulator refuses the trajectory."""
+        tol = tolerance or DEFAULT_GOAL_TOLERANCE
+        settle = settle or DEFAULT_SETTLE
+        with self.lock:
+            self.sim.follow_trajectory(traj)
+        error = math.nan
+        while not self.is_shutdown():
+            with self.lock:
+                active, t, q_des = self.sim.trajectory_progress()
+                q = self.sim.arm_positions()
+            if preempted() or not active:
+                with self.lock:
+                    self.sim.stop_arm()
+                msg = "preempted" if active else "trajectory cancelled by another command"
+                return ActionResult(SimStatus.PREEMPTED, msg, float(np.max(np.abs(q - traj.goal))))
+            error = float(np.max(np.abs(q - traj.goal)))
+            if t >= traj.duration and error <= tol:
+                break
+            if t >= traj.duration + settle:
+                with self.lock:
+                    self.sim.stop_arm()
+                return ActionResult(SimStatus.TOLERANCE_VIOLATED, "goal missed by %.4f rad > "
+                                    "tolerance %.4f rad" % (error, tol), error)
+            if feedback is not None:
+                feedback(t, q_des, q)
+            self.wait(POLL)
+        return ActionResult(SimStatus.SUCCESS, "reached the goal within %.4f rad" % error, error)
+
+    def move_fingers(self, goal, preempted=lambda: False, feedback=None) -> Optional[ActionResult]:
+        """Set the finger goals (0 open .. 100 closed) and supervise them until they end (see
+        the module docstring); feedback(closures) every POLL s. None at shutdown. Raises
+        ValueError when the simulator refuses the goals."""
+        with self.lock:
+            self.sim.set_fingers(goal)
+        target = np.asarray(goal, dtype=float)
+        last, still_since, start = None, None, self.time()
+        while not self.is_shutdown():
+            now = self.time()
+            with self.lock:
+                f = self.sim.finger_positions()
+            if feedback is not None:
+                feedback(f)
+            if preempted():
+                with self.lock:
+                    self.sim.set_fingers(f)
+                return ActionResult(SimStatus.PREEMPTED, "preempted", positions=f.tolist())
+            if np.max(np.abs(f - target)) < FINGER_TOLERANCE:
+                return ActionResult(SimStatus.SUCCESS, "fingers at %s" % np.round(f, 1).tolist(),
+                                    positions=f.tolist())
+            moving = last is None or np.max(np.abs(f - last)) > FINGER_STILL
+            still_since = None if moving else (still_since or now)
+            last = f
+            # Stopped short of the goal for 0.3 s (on an object) or out of time: report STALLED.
+            if (still_since is not None and now - still_since > FINGER_STALL_TIME) or \
+                    now - start > FINGER_TIMEOUT:
+                return ActionResult(SimStatus.STALLED, "fingers stopped at %s before the goal"
+                                    % np.round(f, 1).tolist(), positions=f.tolist())
+            self.wait(POLL)
+        return None
+
+    # ------------------------------------------------------------------ services
+    def reset(self, poses, arm_pose="", arm_positions=(), remove_objects=False):
+        """(code, message): the arm to a named pose of `poses` (default resting) or to
+        arm_positions (rad, tests only), objects removed on request."""
+        name = arm_pose or "resting"
+        if arm_positions:
+            q, name = list(arm_positions), "%s rad" % np.round(arm_positions, 3).tolist()
+        elif name in poses:
+            q = poses[name]
+        else:
+            return SimStatus.INVALID_REQUEST, "unknown pose '%s'" % name
+        try:
+            self.in_sim_thread(lambda: self.sim.reset(q, remove_objects=remove_objects))
+        except ValueError as e:
+            return SimStatus.INVALID_REQUEST, str(e)
+        return SimStatus.SUCCESS, "reset to %s" % name
+
+    def spawn_object(self, object_id, x, y, yaw, name=""):
+        """(code, message, body name): a catalogue object on the table grid."""
+        try:
+            name = self.in_sim_thread(lambda: self.sim.spawn_object(object_id, x, y, yaw,
+                                                                    name or None))
+        except KeyError as e:
+            return SimStatus.UNKNOWN_OBJECT, str(e).strip("'\""), ""
+        except ValueError as e:
+            return SimStatus.INVALID_REQUEST, str(e), ""
+        return SimStatus.SUCCESS, "spawned %s" % name, name
+
+    def spawn_box(self, name, size, position, quaternion):
+        """(code, message): a static box of full edges `size` (m) at position / quaternion
+        (x, y, z, w; normalised here) in base_link."""
+        quat = np.array(quaternion, dtype=float)
+        norm = float(np.linalg.norm(quat))
+        values = np.r_[list(position), quat, list(size)]
+        if not name:
+            return SimStatus.INVALID_REQUEST, "a box needs a name"
+        if not np.all(np.isfinite(values)) or norm < 1e-6:
+            return SimStatus.INVALID_REQUEST, "box pose must be finite with a non-zero quaternion"
+        pose = position_quaternion_to_matrix(list(position), quat / norm)
+        half = [0.5 * v for v in size]
+        try:
+            self.in_sim_thread(lambda: self.sim.spawn_box(name, half, pose))
+        except ValueError as e:
+            return SimStatus.INVALID_REQUEST, str(e)
+        return SimStatus.SUCCESS, "spawned box %s (%.3f x %.3f x %.3f m)" % ((name,) + tuple(size))
+
+    def contacts(self, bodies, clear=False):
+        """(code, message, record): which robot links touched the named bodies (all: empty)
+        since the last clear (ground truth), the record emptied on request."""
+        with self.lock:
+            names = list(bodies)
+            known = set(self.sim.bodies) | {c.body for c in self.sim.contact_record()}
+            missing = [n for n in names if n not in known]
+            if missing:
+                return SimStatus.NOT_FOUND, "no body named %s" % missing, []
+            record = self.sim.contact_record(names or None, clear=clear)
+        what = ", ".join("%s-%s" % (c.link, c.body) for c in record) or "no contact"
+        return SimStatus.SUCCESS, "%d pairs touched%s: %s" % (
+            len(record), " (record cleared)" if clear else "", what), record
+
+    def ground_truth(self, names):
+        """(code, message, names, object poses, true hand_tool pose, true camera pose, sim
+        time) of the named objects (all: empty)."""
+        with self.lock:
+            names = list(names) or self.sim.object_names()
+            missing = [n for n in names if n not in self.sim.object_names()]
+            if missing:
+                return SimStatus.NOT_FOUND, "no object named %s" % missing, [], [], None, None, 0.0
+            return (SimStatus.SUCCESS, "%d objects" % len(names), names,
+                    [self.sim.body_pose(n) for n in names], self.sim.hand_tool_pose(),
+                    self.sim.camera_pose(), self.sim.time)

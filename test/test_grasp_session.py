@@ -1,0 +1,156 @@
+"""Serving grasp requests (executive/grasp_session.py) and the grasp robot's bookkeeping
+(executive/grasp_robot_core.py) without ROS: replies, BUSY, UNKNOWN_CLASS, a pipeline error,
+the clean-ups, the episode log; detections, the held and live servo goal, the measured error."""
+import math
+import os
+
+import numpy as np
+import pytest
+
+from test_grasp_states import G, FakeClock, FakeRobot
+from vs_grasping.executive.grasp_robot_core import GraspRobotCore
+from vs_grasping.executive.grasp_session import GraspSession
+from vs_grasping.executive.grasp_states import (ABORTED, BUSY, SUCCESS, UNKNOWN_CLASS,
+                                                GraspConfig, MotionOutcome)
+from vs_grasping.executive.state_machine import ExecutionContext
+from vs_grasping.srv import GraspObjectResponse
+
+
+def session(robot, clock, log_dir=""):
+    states = []
+    s = GraspSession(robot, GraspConfig(), clock=clock.now, sleep=clock.sleep,
+                     publish_state=lambda *a: states.append(a), log_dir=log_dir,
+                     wall_clock=clock.now)
+    s.states = states
+    return s
+
+
+def test_a_grasp_is_served_logged_and_cleaned_up(tmp_path):
+    clock = FakeClock()
+    robot = FakeRobot(clock)
+    s = session(robot, clock, log_dir=str(tmp_path))
+    transitions = []
+    r = s.run("bottle", feedback=lambda state, message: transitions.append(state))
+    assert r["code"] == SUCCESS and r["success"] and r["code_name"] == "SUCCESS", r["message"]
+    GraspObjectResponse(**r)                         # exactly the service's fields
+    assert r["final_error"] == pytest.approx(0.006) and r["duration"] > 0
+    assert transitions[0] == "START_LOCALIZER" and transitions[-1] == "succeeded"
+    assert s.states[-1][0] is False and s.states[-1][3] == "succeeded"   # idle again
+    assert os.path.exists(r["log"]) and os.path.exists(r["plot"])
+    assert robot.names()[-1] == "stop_localizer" and "stop_arm" not in robot.names()
+    assert s.episode is None and s.feedback is None and s.try_begin()   # the slot is free
+
+
+def test_unknown_class_and_busy_answer_at_once():
+    clock = FakeClock()
+    s = session(FakeRobot(clock), clock)
+    r = s.run("anvil")
+    assert r["code"] == UNKNOWN_CLASS and "bottle, cup" in r["message"] and r["duration"] == 0
+    assert s.try_begin()
+    r = s.run("bottle")
+    assert (r["code"], r["code_name"], r["message"]) == (BUSY, "BUSY", "busy with another grasp")
+    assert math.isnan(r["final_error"])
+
+
+def test_a_pipeline_error_aborts_and_stops_the_arm():
+    clock = FakeClock()
+    robot = FakeRobot(clock)
+
+    def broken(*a):
+        raise ZeroDivisionError("oops")
+    robot.wait_for_hand = broken
+    s = session(robot, clock)
+    r = s.run("bottle")
+    assert r["code"] == ABORTED and "oops" in r["message"]
+    assert "stop_arm" in robot.names() and robot.names()[-1] == "stop_localizer"
+
+
+def test_sampling_only_while_a_request_runs():
+    clock = FakeClock()
+    s = session(FakeRobot(clock), clock)
+    asked = []
+    s.sample(0.01, lambda: asked.append(1), lambda: (None, None))
+    assert asked == []                               # idle: not even the hand is looked up
+
+
+class Core(GraspRobotCore):
+    """GraspRobotCore over fake primitives: camera 1 m above base_link, looking down."""
+
+    def __init__(self, clock):
+        super().__init__(arm=None, head_model=None, clock=clock.now)
+        self.pan, self.commands, self.announced = 0.0, [], []
+        self.t_cam = np.diag([1.0, -1.0, -1.0, 1.0])
+        self.t_cam[2, 3] = 1.0
+
+    @property
+    def head_pan(self):
+        return self.pan
+
+    def _command_head(self, pan):
+        self.commands.append(pan)
+        self.pan = pan                                 # an instant head
+
+    def _announce_class(self, object_class):
+        self.announced.append(object_class)
+
+    def _camera_from_base(self):
+        return self.t_cam
+
+
+def test_core_detections_goals_and_the_measured_error():
+    clock = FakeClock()
+    core = Core(clock)
+    ctx = ExecutionContext("TEST", clock=clock.now, sleep=clock.sleep)
+    core.start_localizer("bottle")
+    assert core.wants_detection("bottle") and not core.wants_detection("cup")
+    for dz in (0.0, 0.002, 0.004):
+        core.add_detection(G + [0, 0, dz])
+    obs = core.observe_target(ctx, frames=3, timeout=1.0)
+    assert obs is not None and obs.count == 3
+    np.testing.assert_allclose(obs.point, G + [0, 0, 0.002])
+    assert core.held_servo_goal() is None              # no offset yet
+    core.set_servo_goal_offset([0.03, 0.0, 0.0])
+    assert core.live_goal_offset([0.1, 0.2, 0.5]) == pytest.approx([0.03, 0.0, 0.0])
+    core.hold_target(G)
+    assert core.live_goal_offset([0.1, 0.2, 0.5]) is None   # the held g rules
+    goal = core.held_servo_goal()
+    np.testing.assert_allclose(goal, core.t_cam[:3, :3] @ (G + [0.03, 0, 0]) + core.t_cam[:3, 3])
+    core.hand_seen(goal + [0.0, 0.0, 0.004])
+    assert core.measured_error() == pytest.approx(0.004)
+    assert core.wait_for_hand(ctx, 0.5) is True
+    clock.sleep(0.1)
+    assert core.wait_for_hand(ctx, 0.5) is False       # seen before the wait began
+    core.turn_head(0.5, ctx)
+    assert core.commands == [0.5] and core.announced == ["bottle", "bottle"]  # re-measured
+    core.stop_localizer()
+    assert core.announced[-1] == "" and core.held_servo_goal() is None
+
+
+def test_core_motions_go_through_the_arm_port():
+    clock = FakeClock()
+    core = Core(clock)
+    calls = []
+
+    class Arm:
+        def set_fingers(self, a, b, c, preempted=None):
+            calls.append(("fingers", a, b, c))
+            return MotionOutcome(True, "ok", (a, b, c))
+
+    core.arm = Arm()
+    ctx = ExecutionContext("TEST", clock=clock.now, sleep=clock.sleep)
+    out = core.set_fingers(100.0, ctx)
+    assert out.success and out.positions == (100.0, 100.0, 100.0) and calls
+
+
+def test_the_shipped_grasp_yaml_fills_both_readers(pytestconfig):
+    import yaml
+    from vs_grasping.nodes.grasp_manager import NODE_KEYS, GraspManagerParams
+    from vs_grasping.params import fill_dataclass
+    d = yaml.safe_load(open(pytestconfig.rootpath / "config" / "grasp.yaml"))
+    cfg = fill_dataclass(GraspConfig, {k: v for k, v in d.items() if k not in NODE_KEYS})
+    node = fill_dataclass(GraspManagerParams, {k: d[k] for k in NODE_KEYS if k in d})
+    assert cfg.state_timeouts["MOVE_TO_PREGRASP"] == 90.0 and cfg.sweep_pans == (-0.6, -0.2, 0.2)
+    assert node.log_rate == 20.0 and node.arm_speed_fraction == 0.95
+    assert node.log_dir == os.path.expanduser("~/.ros/vs_grasping/episodes")
+    with pytest.raises(ValueError, match="log_rate"):
+        fill_dataclass(GraspManagerParams, {"log_rate": 0.0})

@@ -1,0 +1,231 @@
+"""The pregrasp planning pipeline (planning/pregrasp_pipeline.py) driven through fake ports: no
+ROS master, no simulator, no real planner. Success with the straight approach, no pregrasp,
+planning failure, arrival miss, and the requests refused before anything moves."""
+import os
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+import yaml
+
+from vs_grasping import PACKAGE_ROOT
+from vs_grasping.msg import PlanningStatus
+from vs_grasping.params import fill_dataclass
+from vs_grasping.planning.motion_planner import PLANNING_FAILED, SUCCESS, PlanResult
+from vs_grasping.planning.params import PregraspPlannerParams
+from vs_grasping.planning.pregrasp import NO_PREGRASP, Candidate, PregraspChoice
+from vs_grasping.planning.pregrasp_pipeline import (MapSnapshot, MapUnavailable, PlannerArm,
+                                                    PregraspPipeline, PregraspRequest, SceneMap)
+from vs_grasping.robot.trajectory import JointTrajectory
+
+Q_START = np.zeros(6)
+Q_PREGRASP = np.array([0.1, 0.2, 0.3, 0.4, 0.5, 0.6])
+Q_BEHIND = Q_PREGRASP - 0.05
+G = np.array([0.60, -0.10, 0.82])
+BACK = (0.0, 0.0, 0.06)                       # m, the straight move from behind to the pregrasp
+
+
+@dataclass
+class Moved:
+    success: bool
+    message: str = ""
+
+
+class FakeArm(PlannerArm):
+    """Goes where it is told, ending `miss` rad off on joint 1 (continuous joint 6 by a turn)."""
+    continuous = np.array([False] * 5 + [True])
+
+    def __init__(self, miss=0.0, execute_ok=True):
+        self.q, self.miss, self.execute_ok = Q_START.copy(), miss, execute_ok
+        self.calls = []
+
+    def joint_positions(self):
+        return self.q.copy()
+
+    def execute(self, trajectory, goal_tolerance=0.0, preempted=None):
+        self.calls.append(("execute", goal_tolerance))
+        if not self.execute_ok:
+            return Moved(False, "goal missed by 0.2 rad > tolerance 0.0175 rad")
+        self.q = trajectory.goal.copy()
+        return Moved(True, "reached")
+
+    def move_eef_relative(self, x, y, z, preempted=None):
+        self.calls.append(("move_eef_relative", (x, y, z)))
+        self.q = Q_PREGRASP + np.r_[self.miss, 0, 0, 0, 0, 2 * np.pi]
+        return Moved(True, "reached")
+
+
+class FakeMap(SceneMap):
+    def __init__(self, occupied=np.zeros((0, 3)), error=None):
+        self.occupied, self.error = occupied, error
+
+    def get(self):
+        if self.error:
+            raise MapUnavailable(self.error)
+        return MapSnapshot(self.occupied, 0.015)
+
+
+class FakeSelector:
+    def __init__(self, found=True, behind=True):
+        self.found, self.has_behind = found, behind
+        self.asked = []
+
+    def object_centre(self, g, half_depth):
+        return np.asarray(g) + [half_depth, 0.0, 0.0]
+
+    def select(self, g, half_depth, exclude):
+        self.asked.append((np.array(g), half_depth, exclude))
+        if not self.found:
+            return PregraspChoice(NO_PREGRASP, "no pregrasp qualifies among 432 candidates")
+        pose = np.eye(4)
+        pose[:3, 3] = g
+        return PregraspChoice(SUCCESS, "reference-horizontal pregrasp", "reference-horizontal",
+                              Candidate(0.2, 0.0, 0.0, 1, False), pose, pose, Q_PREGRASP,
+                              Q_PREGRASP, head_pan=-0.3, tag=1)
+
+    def behind(self, choice, distance):
+        return (Q_BEHIND, BACK) if self.has_behind else None
+
+
+class FakeChecker:
+    def __init__(self):
+        self.obstacles = []
+
+    def set_obstacles(self, occupied, resolution):
+        self.obstacles.append(len(occupied))
+
+    def is_valid(self, q):
+        return True
+
+
+class FakePlanner:
+    def __init__(self, ok=True):
+        self.ok, self.goals = ok, []
+
+    def plan(self, q0, q_goal):
+        self.goals.append(np.array(q_goal))
+        if not self.ok:
+            return PlanResult(PLANNING_FAILED, "RRT-Connect found no path in 2.0 s",
+                              planning_time=2.0)
+        traj = JointTrajectory([0.0, 3.0], [q0, q_goal])
+        return PlanResult(SUCCESS, "RRT-Connect (3 waypoints)", trajectory=traj,
+                          planning_time=0.4)
+
+
+class Logger:
+    def __init__(self):
+        self.lines = []
+
+    def _log(self, msg, *args):
+        self.lines.append(msg % args if args else msg)
+
+    debug = info = warning = error = _log
+
+
+def shipped_params():
+    """pregrasp_planner's parameters as planning.launch loads them (config/planning.yaml)."""
+    with open(os.path.join(PACKAGE_ROOT, "config", "planning.yaml")) as f:
+        d = yaml.safe_load(f)
+    d.pop("octomap")                     # octomap_builder's section: the node's reader skips it
+    return fill_dataclass(PregraspPlannerParams, d, "pregrasp_planner")
+
+
+def pipeline(arm=None, scene=None, selector=None, planner=None):
+    p = shipped_params()
+    sleeps, heads = [], []
+    pipe = PregraspPipeline(p, selector or FakeSelector(), FakeChecker(), planner or FakePlanner(),
+                            arm or FakeArm(), scene or FakeMap(), sleep=sleeps.append,
+                            aim_head=heads.append, logger=Logger())
+    pipe.sleeps, pipe.heads = sleeps, heads
+    return pipe
+
+
+def request(**kw):
+    kw.setdefault("target", G)
+    kw.setdefault("object_class", "bottle")
+    kw.setdefault("execute", True)
+    return PregraspRequest(**kw)
+
+
+def test_success_plans_behind_the_pregrasp_and_goes_the_last_centimetres_straight():
+    arm, planner, selector = FakeArm(miss=0.01), FakePlanner(), FakeSelector()
+    pipe = pipeline(arm=arm, planner=planner, selector=selector)
+    states = []
+    r = pipe.run(request(), feedback=lambda s, m: states.append(s))
+    assert r.code == PlanningStatus.SUCCESS, r.message
+    assert states == ["choosing", "planning", "executing"]
+    np.testing.assert_allclose(planner.goals[0], Q_BEHIND)           # planned to behind it
+    assert arm.calls == [("execute", pytest.approx(0.0175)), ("move_eef_relative", BACK)]
+    assert pipe.heads == [-0.3] and pipe.sleeps == [0.2]             # head aimed, then settle
+    assert r.q_pregrasp == list(Q_PREGRASP) and r.approach == [0.2, 0.0, 0.0]
+    assert r.final_error == pytest.approx(0.01)     # the continuous joint's whole turn ignored
+    assert r.head_pan == -0.3 and r.tag == 1 and r.planning_time == 0.4
+    assert r.trajectory_duration == 3.0 and "arrived within 0.0100 rad" in r.message
+    assert selector.asked[0][1] == pytest.approx(0.0325)   # the class's half depth (bottle)
+
+
+def test_plan_only_does_not_move_the_arm():
+    arm = FakeArm()
+    r = pipeline(arm=arm, selector=FakeSelector(behind=False)).run(request(execute=False))
+    assert r.code == PlanningStatus.SUCCESS and "not executed" in r.message
+    assert arm.calls == [] and r.q_pregrasp == list(Q_PREGRASP)
+
+
+def test_no_pregrasp():
+    arm = FakeArm()
+    r = pipeline(arm=arm, selector=FakeSelector(found=False)).run(request())
+    assert r.code == PlanningStatus.NO_PREGRASP and "qualifies" in r.message
+    assert arm.calls == [] and r.pregrasp is None and r.approach == []
+
+
+def test_planning_failure_reports_the_candidate_it_was_for():
+    arm = FakeArm()
+    r = pipeline(arm=arm, planner=FakePlanner(ok=False)).run(request())
+    assert r.code == PlanningStatus.PLANNING_FAILED and "no path" in r.message
+    assert r.approach == [0.2, 0.0, 0.0] and r.planning_time == 2.0   # the next one is tried
+    assert arm.calls == []
+
+
+def test_arrival_miss_is_an_execution_failure():
+    r = pipeline(arm=FakeArm(miss=0.05)).run(request())
+    assert r.code == PlanningStatus.EXECUTION_FAILED
+    assert r.message == "arm stopped 0.050 rad from the pregrasp"
+    assert r.final_error == pytest.approx(0.05)
+
+
+def test_a_failed_trajectory_skips_the_approach():
+    arm = FakeArm(execute_ok=False)
+    r = pipeline(arm=arm).run(request())
+    assert r.code == PlanningStatus.EXECUTION_FAILED and r.message.startswith("trajectory action")
+    assert [c[0] for c in arm.calls] == ["execute"]
+
+
+def test_requests_refused_before_planning():
+    assert pipeline().run(request(target=(np.nan, 0, 0))).code == PlanningStatus.INVALID_REQUEST
+    r = pipeline().run(request(frame="camera_rgb_optical_frame"))     # no frames port
+    assert r.code == PlanningStatus.INVALID_REQUEST and r.message.startswith("target frame:")
+    r = pipeline().run(request(exclude_approaches=[0.2, 0.0]))
+    assert r.code == PlanningStatus.INVALID_REQUEST and "triplets" in r.message
+    r = pipeline(scene=FakeMap(error="no depth frame integrated yet")).run(request())
+    assert (r.code, r.message) == (PlanningStatus.NO_MAP, "no depth frame integrated yet")
+
+
+def test_the_map_near_the_target_is_left_out_and_preemption_stops_before_the_motion():
+    near, far = G + [0.0325, 0.0, 0.0], G + [0.0, 0.5, 0.0]
+    pipe = pipeline(scene=FakeMap(np.array([near, far])))
+    r = pipe.run(request(), preempted=lambda: True)
+    assert r.code == PlanningStatus.PREEMPTED and r.message == "preempted before planning"
+    assert pipe.checker.obstacles == [1]                 # only the far voxel is kept
+
+
+def test_the_nodes_parameters_refuse_unknown_and_mistyped_keys_by_name():
+    p = shipped_params()
+    assert p.aim_head and p.octomap_service == "octomap_builder/get"
+    assert p.exclusion_radius == pytest.approx(0.13) and p.half_depth_for("cup") == 0.04
+    assert p.half_depth_for("mug") == pytest.approx(0.035)
+    with pytest.raises(ValueError, match="pregrasp_planner.pregrasp.lift_stp"):
+        fill_dataclass(PregraspPlannerParams, {"pregrasp": {"lift_stp": 0.0}}, "pregrasp_planner")
+    with pytest.raises(ValueError, match="pregrasp_planner.aim_head: expected true or false"):
+        fill_dataclass(PregraspPlannerParams, {"aim_head": "yes"}, "pregrasp_planner")
+    with pytest.raises(ValueError, match="exclusion_radius"):
+        fill_dataclass(PregraspPlannerParams, {"pregrasp": {"exclusion_radius": 2.0}})

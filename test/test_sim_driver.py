@@ -1,0 +1,142 @@
+"""The simulated robot's driver (sim/driver.py, no ROS master): the loop in a thread, trajectory
+and finger supervision as the bridge's actions report them, the test services, the parameters."""
+import os
+import threading
+
+import numpy as np
+import pytest
+import yaml
+
+from vs_grasping import PACKAGE_ROOT
+from vs_grasping.msg import SimStatus
+from vs_grasping.params import fill_dataclass
+from vs_grasping.robot.names import ARM_JOINTS
+from vs_grasping.robot.poses import load_named_poses
+from vs_grasping.robot.trajectory import JointTrajectory
+from vs_grasping.sim.driver import (BridgeParams, SimDriver, arm_order, start_simulator,
+                                    trajectory_from_points)
+
+POSES = load_named_poses()
+
+
+@pytest.fixture(scope="module")
+def driver():
+    """A driver whose loop runs flat out in a thread (as the bridge's main thread runs it)."""
+    sim, _ = start_simulator(BridgeParams(renderer="tiny", camera_width=64, camera_height=48),
+                             POSES)
+    stop = threading.Event()
+    d = SimDriver(sim, is_shutdown=stop.is_set)
+    ticks = []
+    loop = threading.Thread(target=d.spin, args=(0.0, lambda now: None,
+                                                 [(0.5, ticks.append)]), daemon=True)
+    loop.start()
+    d.ticks = ticks
+    yield d
+    stop.set()
+    loop.join(10.0)
+
+
+@pytest.fixture(autouse=True)
+def fresh(driver):
+    assert driver.reset(POSES, remove_objects=True)[0] == SimStatus.SUCCESS
+
+
+def move(driver, delta, duration=1.0):
+    q0 = driver.sim.arm_positions()
+    return JointTrajectory([0.0, duration], [q0, q0 + delta])
+
+
+def test_a_trajectory_reaches_its_goal_with_feedback(driver):
+    seen = []
+    r = driver.follow_trajectory(move(driver, [0.1, 0.0, 0.0, 0.0, 0.0, 0.1]),
+                                 feedback=lambda t, q_des, q: seen.append(t))
+    assert r.code == SimStatus.SUCCESS and r.final_error <= np.radians(1.0), r.message
+    assert r.message.startswith("reached the goal within") and len(seen) > 10
+    assert driver.ticks and driver.ticks[1] == pytest.approx(0.5, abs=0.01)   # periodic
+
+
+def test_a_preempted_trajectory_stops_the_arm(driver):
+    calls = []
+    r = driver.follow_trajectory(move(driver, [0.3, 0, 0, 0, 0, 0], 3.0),
+                                 preempted=lambda: calls.append(1) or len(calls) > 20)
+    assert (r.code, r.message) == (SimStatus.PREEMPTED, "preempted")
+    q = driver.sim.arm_positions()
+    driver.wait(0.5)
+    assert np.max(np.abs(driver.sim.arm_positions() - q)) < 0.01   # held where it stopped
+
+
+def test_a_goal_out_of_reach_in_time_violates_the_tolerance(driver):
+    r = driver.follow_trajectory(move(driver, [0.2, 0, 0, 0, 0, 0], 0.5), tolerance=1e-12,
+                                 settle=1e-3)
+    assert r.code == SimStatus.TOLERANCE_VIOLATED and "tolerance 0.0000 rad" in r.message
+
+
+def test_a_jump_is_refused_before_anything_moves(driver):
+    q0 = driver.sim.arm_positions()
+    with pytest.raises(ValueError, match="away from the current position"):
+        driver.follow_trajectory(JointTrajectory([0.0, 1.0], [q0 + 0.5, q0 + 0.5]))
+
+
+def test_fingers_close_on_nothing_succeed_and_on_a_bottle_stall(driver, kin):
+    r = driver.move_fingers([60.0, 60.0, 60.0])
+    assert r.code == SimStatus.SUCCESS and np.all(np.abs(np.array(r.positions) - 60) < 2)
+    assert driver.move_fingers([0.0, 0.0, 0.0]).code == SimStatus.SUCCESS
+    r = driver.move_fingers([100.0, 100.0, 100.0], preempted=lambda: True)
+    assert r.code == SimStatus.PREEMPTED and len(r.positions) == 3
+    with pytest.raises(ValueError):
+        driver.move_fingers([150.0, 0.0, 0.0])
+
+
+def test_joint_orders_and_malformed_trajectories():
+    names = list(reversed(ARM_JOINTS))
+    assert arm_order(names) == [5, 4, 3, 2, 1, 0] and arm_order([]) == list(range(6))
+    traj = trajectory_from_points(names, [(0.0, [1, 2, 3, 4, 5, 6], []),
+                                          (1.0, [2, 3, 4, 5, 6, 7], [])])
+    np.testing.assert_allclose(traj.goal, [7, 6, 5, 4, 3, 2])
+    with pytest.raises(ValueError, match="six arm joints"):
+        arm_order(["j1"])
+    with pytest.raises(ValueError, match="no points"):
+        trajectory_from_points([], [])
+    with pytest.raises(ValueError, match="6 positions"):
+        trajectory_from_points([], [(0.0, [1, 2], [])])
+
+
+def test_services(driver):
+    code, message = driver.reset(POSES, arm_pose="nowhere")
+    assert (code, message) == (SimStatus.INVALID_REQUEST, "unknown pose 'nowhere'")
+    code, message, name = driver.spawn_object("water_bottle", 0.0, 0.0, 0.0)
+    assert code == SimStatus.SUCCESS and name == "water_bottle"
+    assert driver.spawn_object("anvil", 0.0, 0.0, 0.0)[0] == SimStatus.UNKNOWN_OBJECT
+    code, message, names, poses, hand, camera, t = driver.ground_truth([])
+    assert code == SimStatus.SUCCESS and names == ["water_bottle"] and poses[0].shape == (4, 4)
+    assert driver.ground_truth(["ghost"])[0] == SimStatus.NOT_FOUND
+    assert driver.spawn_box("", [0.1] * 3, [0.5, 0.3, 1.0], [0, 0, 0, 1])[0] == \
+        SimStatus.INVALID_REQUEST
+    assert driver.spawn_box("box", [0.1] * 3, [0.5, 0.3, 1.0], [0, 0, 0, 0])[0] == \
+        SimStatus.INVALID_REQUEST
+    code, message = driver.spawn_box("box", [0.1] * 3, [0.5, 0.3, 1.0], [0, 0, 0, 2])
+    assert code == SimStatus.SUCCESS and message == "spawned box box (0.100 x 0.100 x 0.100 m)"
+    assert driver.contacts(["box"])[0] == SimStatus.SUCCESS
+    assert driver.contacts(["ghost"])[0] == SimStatus.NOT_FOUND
+
+
+def test_velocity_commands_are_refused_during_a_trajectory(driver):
+    with pytest.raises(ValueError, match="trajectory is being executed"):
+        driver.set_arm_velocity(ARM_JOINTS, [0.0] * 6, trajectory_active=lambda: True)
+    with pytest.raises(ValueError, match="expected 6 velocities"):
+        driver.set_arm_velocity(ARM_JOINTS, [0.0] * 5)
+
+
+def test_bridge_parameters_load_and_refuse_bad_keys():
+    with open(os.path.join(PACKAGE_ROOT, "config", "sim.yaml")) as f:
+        p = fill_dataclass(BridgeParams, yaml.safe_load(f), "pybullet_bridge")
+    assert p.camera_rate == 15.0 and p.joint_state_rate == 100.0 and not p.depth_noise
+    assert fill_dataclass(BridgeParams, {"real_time_factor": 0}).real_time_factor == 0.0
+    with pytest.raises(ValueError, match="pybullet_bridge.camera_rat"):
+        fill_dataclass(BridgeParams, {"camera_rat": 15.0}, "pybullet_bridge")
+    with pytest.raises(ValueError, match="camera_width: expected an integer"):
+        fill_dataclass(BridgeParams, {"camera_width": "wide"})
+    with pytest.raises(ValueError, match="real_time_factor must be >= 0"):
+        fill_dataclass(BridgeParams, {"real_time_factor": -1.0})
+    with pytest.raises(ValueError, match="initial_pose 'nowhere'"):
+        start_simulator(BridgeParams(initial_pose="nowhere"), POSES)
