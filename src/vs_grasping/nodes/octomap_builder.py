@@ -21,14 +21,11 @@ Services (all reply with vs_grasping/PlanningStatus):
   ~get_support_surface vs_grasping/GetSupportSurface  the support surface, optionally the one just
                                          below a point (e.g. the object point: the table, not
                                          the floor); a fresh fit
-Parameters: the `octomap` section of config/planning.yaml in the private namespace, read once
-and validated (planning.params.OctomapSection; unknown or mistyped keys are refused by name):
-  ~octomap/resolution, max_range, stride, body_margin, bounds_min, bounds_max, prob_hit,
-  prob_miss (the map, mapping.octomap_core.OctomapConfig), frame_id, integrate_every,
-  marker_rate, tf_timeout, save_path (the node); robot_description for the link shapes;
-  ~octomap/support_surface/... (mapping.support_surface.SupportSurfaceConfig: enabled,
-  points_per_frame, voxel_size, max_points, distance_threshold, ransac_iterations, max_planes,
-  max_tilt_deg, min_inliers, min_height, max_height, patch_cell, query_margin, seed).
+Parameters: the `octomap` section of config/planning.yaml (each key documented there, with its
+unit) in the private namespace, read once into planning.params.OctomapSection (the map's
+mapping.octomap_core.OctomapConfig with its `support_surface` subsection, plus the node's
+frame_id, integrate_every, marker_rate, tf_timeout, save_path); unknown or mistyped keys are
+refused by name. robot_description gives the link shapes of the self filter.
 """
 import threading
 
@@ -44,7 +41,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from vs_grasping.mapping import support_surface
 from vs_grasping.mapping.octomap_core import OctomapCore
 from vs_grasping.msg import PlanningStatus, SupportSurface
-from vs_grasping.nodes.ros_io import (RosLogger, depth_from_image, read_params,
+from vs_grasping.nodes.ros_io import (RosLogger, depth_from_image, point_in_frame, read_params,
                                       support_surface_marker, support_surface_to_msg,
                                       transform_to_matrix, voxel_markers)
 from vs_grasping.planning.params import OctomapSection
@@ -113,8 +110,7 @@ class OctomapBuilderNode:
             for link in self.core.shapes:
                 links[link] = transform_to_matrix(self.tf_buffer.lookup_transform(
                     frame, link, stamp, timeout))
-        except (tf2_ros.LookupException, tf2_ros.ExtrapolationException,
-                tf2_ros.ConnectivityException) as e:
+        except TF_ERRORS as e:
             rospy.logwarn_throttle(5.0, "octomap_builder: skipping a depth frame: %s" % e)
             return
         try:
@@ -163,16 +159,8 @@ class OctomapBuilderNode:
         return OctomapSaveResponse(status(PlanningStatus.SUCCESS, "saved %s" % path), path, n)
 
     def point_in_map(self, point_stamped):
-        """(3,) of a geometry_msgs/PointStamped in the map frame (empty frame_id = the map's);
-        raises the tf2 lookup errors."""
-        p = point_stamped.point
-        point = np.array([p.x, p.y, p.z])
-        frame = point_stamped.header.frame_id or self.params.frame_id
-        if frame != self.params.frame_id:
-            t = transform_to_matrix(self.tf_buffer.lookup_transform(
-                self.params.frame_id, frame, rospy.Time(0), rospy.Duration(1.0)))
-            point = t[:3, :3] @ point + t[:3, 3]
-        return point
+        """(3,) of a PointStamped in the map frame (empty frame_id = the map's); raises TF_ERRORS."""
+        return point_in_frame(self.tf_buffer, point_stamped, self.params.frame_id)
 
     def on_exclude(self, req):
         p = req.center.point

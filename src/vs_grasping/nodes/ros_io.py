@@ -48,6 +48,19 @@ def matrix_to_transform(m):
     return Transform(translation=Vector3(*p.tolist()), rotation=Quaternion(*q.tolist()))
 
 
+def point_in_frame(tf_buffer, point_stamped, frame, timeout=1.0):
+    """(3,) of a geometry_msgs/PointStamped in `frame` (m), through the latest transform of a
+    tf2_ros.Buffer; an empty frame_id means `frame`. Raises the tf2 lookup errors."""
+    p = point_stamped.point
+    point = np.array([p.x, p.y, p.z])
+    source = point_stamped.header.frame_id or frame
+    if source == frame:
+        return point
+    t = transform_to_matrix(tf_buffer.lookup_transform(frame, source, rospy.Time(0),
+                                                       rospy.Duration(timeout)))
+    return t[:3, :3] @ point + t[:3, 3]
+
+
 # ----------------------------------------------------------------------------- images
 def rgb_from_image(msg):
     """HxWx3 uint8 RGB of a colour (rgb8, bgr8, rgba8, bgra8) or mono8 Image; ValueError
