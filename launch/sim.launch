@@ -3,7 +3,8 @@
   and robot_state_publisher (tf from /joint_states and robot_description); RViz on request.
   The simulator always runs the TRUE robot; robot_description (what the control stack believes)
   carries the calibration errors given here.
-  Usage: roslaunch vs_grasping sim.launch [gui:=true] [rviz:=true] [arm_mount_error:="0 -0.08 0 0 0 0"]
+  The table (m) is set at start by table_height / table_width / table_depth; sim/reset rebuilds it.
+  Usage: roslaunch vs_grasping sim.launch [gui:=true] [rviz:=true] [arm_mount_error:="0 -0.08 0 0 0 0"] [table_height:=0.60]
 -->
 <launch>
   <arg name="gui" default="false" doc="open the PyBullet window"/>
@@ -15,6 +16,9 @@
   <arg name="camera_width" default="640" doc="px"/>
   <arg name="camera_height" default="480" doc="px"/>
   <arg name="initial_pose" default="resting" doc="named arm pose at start (config/arm_poses.yaml)"/>
+  <arg name="table_height" default="0.74" doc="m, table top at start, 0.55-0.90 (sim/reset changes it)"/>
+  <arg name="table_width" default="1.20" doc="m, along base_link y, 0.60-2.00"/>
+  <arg name="table_depth" default="0.80" doc="m, along base_link x, 0.50-1.50"/>
 
   <param name="/use_sim_time" value="true"/>
   <param name="robot_description"
@@ -27,6 +31,9 @@
     <param name="camera_width" value="$(arg camera_width)"/>
     <param name="camera_height" value="$(arg camera_height)"/>
     <param name="initial_pose" value="$(arg initial_pose)"/>
+    <param name="table_height" value="$(arg table_height)"/>
+    <param name="table_width" value="$(arg table_width)"/>
+    <param name="table_depth" value="$(arg table_depth)"/>
     <rosparam command="load" file="$(find vs_grasping)/config/sim.yaml"/>
   </node>
 

@@ -97,13 +97,31 @@ def test_shipped_scenarios_load_with_the_planned_trials():
      "repetitions: expected an integer"),
     ({"sucess_lift": 0.02, "trials": [{"object": "orange", "position": [0, 0.1]}]},
      "sucess_lift: unknown field 'sucess_lift'"),
-    ({"table_height": 0.8, "trials": [{"object": "orange", "position": [0, 0.1]}]},
-     "table_height: 0.800 m, but the simulated table is 0.740 m high"),
+    ({"table_height": 0.54, "trials": [{"object": "orange", "position": [0, 0.1]}]},
+     "table_height: 0.54 is below the minimum 0.55"),
+    ({"groups": [{"table_height": 0.91, "trials": [{"object": "orange", "position": [0, 0.1]}]}]},
+     "groups[0].table_height: 0.91 is above the maximum 0.9"),
+    ({"trials": [{"object": "orange", "position": [0, 0.1], "table_size": [0.5, 0.8]}]},
+     "trials[0].table_size[0] (width): 0.5 is below the minimum 0.6"),
+    ({"table_size": [1.2], "trials": [{"object": "orange", "position": [0, 0.1]}]},
+     "table_size: expected [width, depth] in m"),
+    ({"trials": [{"object": "orange", "position": [0, 0.5], "table_size": [1.2, 0.6]}]},
+     "trials[0].position: (0.000, 0.500) m is off the table"),
+    ({"trials": [{"object": "orange", "position": "anywhere"}]},
+     "trials[0].position: expected [x, y] in m"),
+    ({"region": {"x": [0.2, -0.2]}, "trials": [{"object": "orange", "position": "random"}]},
+     "region.x: min 0.200 > max -0.200 m"),
+    ({"distractors": {"count": 4.5}, "trials": [{"object": "orange", "position": [0, 0.1]}]},
+     "distractors.count: expected an integer"),
+    ({"distractors": {"count": [0, 3], "objects": ["mug"]},
+      "trials": [{"object": "orange", "position": [0, 0.1]}]},
+     "distractors.objects[0]: unknown object 'mug'"),
+    ({"random": {"objects": ["orange"]}}, "random.per_object: missing (required)"),
     ({"grid": dict(GRID, objects=["water_bottle", "cup"])},
      "grid.objects[1]: unknown object 'cup'"),
     ({"grid": dict(GRID, z=[0.0])}, "grid.z: unknown field 'z'"),
     ({"grid": GRID, "trials": [{"object": "orange", "position": [0, 0.1]}]},
-     "scenario: give exactly one of 'trials' or 'grid'"),
+     "scenario: give exactly one of 'trials', 'grid' or 'random'"),
     ({"groups": [{"name": "a", "grid": GRID}, {"name": "b", "visual_feedbak": False,
                                                 "grid": GRID}]},
      "groups[1].visual_feedbak: unknown field"),
@@ -112,9 +130,9 @@ def test_shipped_scenarios_load_with_the_planned_trials():
      "groups[0].trials[0].yaw: expected a number (rad) or 'random'"),
     ({"distractors": [{"object": "orange", "position": [0.0, 0.12]}],
       "trials": [{"object": "water_bottle", "position": [0, 0.1]}]},
-     "trials[0].distractors[0].position: overlaps the target"),
-    ({"distractors": [{"object": "tall_mug", "position": [0.3, 0.3]}],
-      "trials": [{"object": "coffee_cup", "position": [0, 0.1]}]},
+     "trials[0].distractors[0].position: orange overlaps the target"),
+    ({"distractors": [{"object": "tall_mug", "position": [0.15, 0.0]}],
+      "trials": [{"object": "coffee_cup", "position": [0, 0.2]}]},
      "trials[0].distractors[0].object: tall_mug has the target's class 'cup'"),
     ({"distractors": [{"object": "tall_mug", "position": [0.3, 2.0]}],
       "trials": [{"object": "orange", "position": [0, 0.1]}]},
@@ -377,9 +395,10 @@ class FakeRos:
         self.log_path, self.fail = log_path, fail
         self.t, self.lifted, self.spawned = 100.0, False, []
 
-    def reset(self):
+    def reset(self, table_height=0.0, table_width=0.0, table_depth=0.0):
         if self.fail:
             raise self.fail
+        self.table = (table_height, table_width, table_depth)
         return 0, ""
 
     def spawn(self, object_id, name, x, y, yaw):
@@ -387,10 +406,15 @@ class FakeRos:
         return 0, ""
 
     def ground_truth_reader(self):
-        def read(name):
+        def read(names):
             self.t += 0.1
             z = 0.74 + (0.05 if self.lifted else 0.0)
-            return GroundTruth(0, "", self.t, (0.6, -0.1, z), (0, 0, 0, 1), (0.6, -0.1, z + 0.1))
+            out = [GroundTruth(0, "", self.t, (0.6, -0.1, z), (0, 0, 0, 1), (0.6, -0.1, z + 0.1))]
+            for k, _ in enumerate(names[1:]):       # distractors: the first one is pushed 5 cm
+                dx = 0.05 if (self.lifted and k == 0) else 0.0
+                out.append(GroundTruth(0, "", self.t, (0.8 + dx, 0.2, 0.74), (0, 0, 0, 1),
+                                       (0.6, -0.1, z + 0.1)))
+            return out
         return read
 
     def grasp(self, object_class):
@@ -431,8 +455,13 @@ def test_worker_runs_a_trial_scores_the_lift_and_keeps_the_files(tmp_path):
     assert raw["log"] == os.path.join("trials", trial.dirname, "0001_bottle.csv")
     assert (trial_dir / "0001_bottle_events.csv").exists()
     assert (trial_dir / "ground_truth.csv").read_text().startswith("sim_time_s,x_m,y_m,z_m")
+    assert ros.table == (0.74, 1.2, 0.8)
+    assert raw["object_names"] == ["water_bottle", "distractor0_orange"]
     r = make_result(trial, raw)
-    assert r["success"] and r["code"] == 0
+    assert r["success_raw"] and r["code"] == 0 and r["grasped"] == "target"
+    # the fake pushes the first distractor 5 cm: the benchmark counts the trial as failed
+    assert r["distractor_disturbed"] and r["disturbed_distractors"] == ["distractor0_orange"]
+    assert not r["success"]
 
 
 def test_worker_reports_a_failed_service_call_as_an_abort(tmp_path):

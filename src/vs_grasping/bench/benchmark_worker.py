@@ -15,9 +15,10 @@ Protocol, one JSON object per line: the runner writes `{"cmd": "trial", "trial":
 on the protocol stream (the original stdout; everything else printed goes to stderr).
 
 A trial (scoring reads ground truth, like a motion-capture referee; the stack never does):
-sim/reset(remove_objects) -> spawn the target (+ distractors) -> settle `settle_time` s of sim
-time -> record the initial ground truth -> /grasp_object(class) while a thread polls
-sim/get_ground_truth at ~20 Hz for the object's height -> lift height -> copy the episode log and
+sim/reset(remove_objects, the trial's table) -> spawn the target (+ distractors) -> settle
+`settle_time` s of sim time -> record the initial ground truth of every object -> /grasp_object(class)
+while a thread polls sim/get_ground_truth at ~20 Hz for every object's height -> lift heights
+(every object: which one was grasped), the distractors' final poses -> copy the episode log and
 plot named in the reply (and files beside the log that share its name, e.g. <log>_events.csv)
 into DIR/trials/<index>_<object>_<x>_<y>/, with ground_truth.csv (the polled samples).
 
@@ -37,8 +38,8 @@ import traceback
 from dataclasses import dataclass
 from typing import Optional, Tuple
 
-from vs_grasping.bench.scoring import (ground_truth_measurements, ground_truth_sample,
-                                       write_ground_truth_csv)
+from vs_grasping.bench.scoring import (center_height, ground_truth_measurements,
+                                       ground_truth_sample, write_ground_truth_csv)
 from vs_grasping.bench.trial import Trial
 
 POLL_PERIOD = 0.05          # s wall, ground-truth polling during a grasp (~20 Hz)
@@ -57,6 +58,11 @@ class GroundTruth:
     position: Optional[Tuple[float, float, float]] = None         # the object's bottom centre
     orientation: Optional[Tuple[float, float, float, float]] = None   # quaternion x, y, z, w
     hand_position: Optional[Tuple[float, float, float]] = None    # true hand_tool origin
+
+
+def distractor_name(index, object_id):
+    """Body name of a trial's distractor number `index` (0-based)."""
+    return "distractor%d_%s" % (index, object_id)
 
 
 def _log(msg):
@@ -93,9 +99,10 @@ def stop_process_group(proc, grace=15.0):
 class Worker:
     """Runs trials on its own master and grasp stack. `ros` is the ROS side (see
     nodes/benchmark_worker.RosLink): master_online(), init_node(name), SERVICES,
-    wait_for_service(name, timeout) -> bool, reset() and spawn(...) -> (status code, message),
-    ground_truth_reader() -> read(name) -> GroundTruth, grasp(object_class) -> the reply's fields
-    as a dict; its calls raise ServiceFailure."""
+    wait_for_service(name, timeout) -> bool, reset(table_height, table_width, table_depth) and
+    spawn(...) -> (status code, message), ground_truth_reader() -> read(names) -> [GroundTruth]
+    (one per name, one call), grasp(object_class) -> the reply's fields as a dict; its calls
+    raise ServiceFailure."""
 
     def __init__(self, args, ros):
         self.args, self.ros = args, ros
@@ -184,12 +191,13 @@ class Worker:
                                                     % self.stack_log))
 
     @staticmethod
-    def _truth(read, name, object_id):
-        gt = read(name)
-        if gt.status_code != 0:
-            raise Aborted("sim/get_ground_truth: %s" % gt.status_message)
-        return ground_truth_sample(gt.sim_time, gt.position, gt.orientation, gt.hand_position,
-                                   object_id)
+    def _truths(read, names):
+        """GroundTruth of each named object (one service call), or Aborted."""
+        gts = read(list(names))
+        for gt in gts:
+            if gt.status_code != 0:
+                raise Aborted("sim/get_ground_truth: %s" % gt.status_message)
+        return gts
 
     def run_trial(self, trial: Trial) -> dict:
         wall0 = time.monotonic()
@@ -213,24 +221,37 @@ class Worker:
         return raw
 
     def _run(self, trial, raw):
-        code, message = self._call("reset", self.ros.reset)
+        code, message = self._call("reset", self.ros.reset, table_height=trial.table_height,
+                                   table_width=trial.table_size[0],
+                                   table_depth=trial.table_size[1])
         if code != 0:
             raise Aborted("sim/reset: %s" % message)
         target = trial.object
         placements = [(trial.object, target, trial.position, trial.yaw)] + [
-            (d.object, "distractor%d_%s" % (i, d.object), d.position, d.yaw)
+            (d.object, distractor_name(i, d.object), d.position, d.yaw)
             for i, d in enumerate(trial.distractors)]
         for oid, name, (x, y), yaw in placements:
             code, message = self._call("spawn", self.ros.spawn, object_id=oid, name=name, x=x,
                                        y=y, yaw=yaw)
             if code != 0:
                 raise Aborted("sim/spawn_object %s at (%.3f, %.3f): %s" % (oid, x, y, message))
+        names = [p[1] for p in placements]
+        object_ids = [p[0] for p in placements]
         truth = self.ros.ground_truth_reader()
+
+        def sample(gts):
+            """(target's ground_truth_sample, centre height of every object, m)."""
+            g = gts[0]
+            heights = [center_height(t.position, t.orientation, oid)
+                       for t, oid in zip(gts, object_ids)]
+            return (ground_truth_sample(g.sim_time, g.position, g.orientation, g.hand_position,
+                                        trial.object), heights)
         try:
-            s0 = self._truth(truth, target, trial.object)
+            s0, _ = sample(self._truths(truth, names))
             t_settle = time.monotonic()
             while True:                                     # settle in sim time
-                s = self._truth(truth, target, trial.object)
+                gts = self._truths(truth, names)
+                s, heights = sample(gts)
                 if s[0] >= s0[0] + trial.settle_time:
                     break
                 if time.monotonic() - t_settle > 120.0 or not self.stack_alive():
@@ -241,14 +262,21 @@ class Worker:
             raise Aborted("sim/get_ground_truth failed: %s" % e)
         sim_start = s0[0]
         raw["initial_position"] = list(s[1:4])
+        raw["object_names"] = names
+        raw["distractors_initial"] = [list(g.position) + list(g.orientation) for g in gts[1:]]
         samples = [s]
+        settled_heights = list(heights)
+        top_heights = list(heights)
         stop = threading.Event()
 
         def poll():
             read = self.ros.ground_truth_reader()            # its own proxy, in this thread
             while not stop.is_set():
                 try:
-                    samples.append(self._truth(read, target, trial.object))
+                    smp, hs = sample(self._truths(read, names))
+                    samples.append(smp)
+                    for i, h in enumerate(hs):
+                        top_heights[i] = max(top_heights[i], h)
                 except Exception:                           # the stack died: the main loop sees it
                     pass
                 stop.wait(POLL_PERIOD)
@@ -292,10 +320,19 @@ class Worker:
                 raise Aborted("the grasp stack died during the grasp (see %s): /grasp_object: %s"
                               % (self.stack_log, reply["error"]))
             raise Aborted("/grasp_object failed: %s" % reply["error"])
+        final = None
         try:
-            samples.append(self._truth(truth, target, trial.object))
+            final = self._truths(truth, names)
+            smp, hs = sample(final)
+            samples.append(smp)
+            for i, h in enumerate(hs):
+                top_heights[i] = max(top_heights[i], h)
         except Exception:                                   # noqa: BLE001
             pass
+        raw["object_lifts"] = {n: max(0.0, top - z0)
+                               for n, top, z0 in zip(names, top_heights, settled_heights)}
+        raw["distractors_final"] = ([list(g.position) + list(g.orientation) for g in final[1:]]
+                                    if final is not None else None)
         resp = reply["response"]
         raw["grasp"] = {"success": bool(resp["success"]), "code": int(resp["code"]),
                         "code_name": resp["code_name"], "message": resp["message"],

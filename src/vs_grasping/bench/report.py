@@ -1,6 +1,9 @@
 """Benchmark reporting: the Markdown summary (the reference's Tables 6.1 / 6.2 with 95% Wilson
-intervals, failure codes, errors and times) and the heat map of success on the table grid, both
-from a `scoring.summarize` summary."""
+intervals, success by table height, clutter (disturbed distractors, which object was grasped),
+failure codes and the failure list (code, object, yaw, table, message: the README's failure
+table), errors and times) and the heat map of success on the table grid, both from a
+`scoring.summarize` summary."""
+import math
 from typing import List
 
 from vs_grasping.bench.scoring import position_key
@@ -40,17 +43,58 @@ def object_table_md(summary: dict) -> str:
                       "| " + " | ".join(_cell(bo[o]) for o in order) + " |"])
 
 
+def table_height_md(summary: dict) -> str:
+    """Markdown table: success by table height (m)."""
+    bt = summary.get("by_table_height", {})
+    return "\n".join(["| table height (m) | success | disturbed distractors |", "|---|---|---|"]
+                     + ["| %.3f | %s | %d |" % (v["table_height"], _cell(v),
+                                                v.get("n_distractor_disturbed", 0))
+                        for _, v in sorted(bt.items())])
+
+
+def _md_text(text):
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def failure_table_md(summary: dict, limit: int = 200) -> str:
+    """Markdown table of the failed trials: #, code, object, yaw (deg), table (height, width x
+    depth, m), grasped, disturbed distractors, message (the first `limit` rows)."""
+    rows = summary.get("failures", [])
+    lines = ["| # | code | object | yaw (deg) | table (m) | grasped | disturbed | message |",
+             "|---|---|---|---|---|---|---|---|"]
+    for f in rows[:limit]:
+        size = f.get("table_size") or [float("nan")] * 2
+        lines.append("| %d | %s | %s | %.0f | %.2f, %.2f x %.2f | %s | %s | %s |" % (
+            f["index"], f["code_name"], f["object"], math.degrees(f["yaw"]),
+            f.get("table_height") or float("nan"), size[0], size[1], f.get("grasped", ""),
+            ", ".join(f.get("disturbed_distractors", [])) or "-", _md_text(f["message"])))
+    if len(rows) > limit:
+        lines.append("| ... | %d more in results.json | | | | | | |" % (len(rows) - limit))
+    return "\n".join(lines)
+
+
 def _fmt(v, scale=1.0, unit=""):
     return "n/a" if v is None else "%.1f%s" % (v * scale, unit)
 
 
-def _summary_md_block(s: dict, heading: str) -> List[str]:
+def _summary_md_block(s: dict, heading: str, with_failures: bool = True) -> List[str]:
     lines = [heading, "",
              "Success (object raised > success_lift): **%s** (%d/%d), 95%% Wilson interval "
              "[%.1f%%, %.1f%%]; ERL 3 cm criterion: %s." % (
                  _pct(s["success_rate"]), s["n_success"], s["n_trials"],
                  100 * s["success_rate_ci95"][0], 100 * s["success_rate_ci95"][1],
                  _pct(s["success_rate_3cm"])), "",
+             "Benchmark success counts a trial with a disturbed distractor (moved > 3 cm, tipped "
+             "> 30 deg or lifted) as a failure; target lifted whatever the distractors (raw): "
+             "%s (%d/%d) [%.1f%%, %.1f%%]. Trials with distractors: %d; a distractor disturbed "
+             "in %d. Grasped (lifted): the target %d, a distractor %d, nothing %d." % (
+                 _pct(s.get("success_rate_raw")), s.get("n_success_raw", 0), s["n_trials"],
+                 100 * s.get("success_rate_raw_ci95", [0, 1])[0],
+                 100 * s.get("success_rate_raw_ci95", [0, 1])[1],
+                 s.get("n_with_distractors", 0), s.get("n_distractor_disturbed", 0),
+                 s.get("grasped", {}).get("target", 0), s.get("grasped", {}).get("distractor", 0),
+                 s.get("grasped", {}).get("none", 0)), "",
+             "By table height:", "", table_height_md(s), "",
              "By table position (cf. reference Table 6.1; success, count, 95% interval):", "",
              position_table_md(s), "",
              "By object (cf. reference Table 6.2):", "", object_table_md(s), "",
@@ -71,6 +115,8 @@ def _summary_md_block(s: dict, heading: str) -> List[str]:
         lines += ["| %s | %d |" % kv for kv in sorted(s["failure_codes"].items(),
                                                        key=lambda kv: -kv[1])]
         lines.append("")
+    if s.get("failures") and with_failures:
+        lines += ["Failed trials:", "", failure_table_md(s), ""]
     return lines
 
 
@@ -83,7 +129,7 @@ def summary_markdown(scenario_name: str, summary: dict, run: dict) -> str:
                  summary["trial_sim_time_s"], run.get("real_time_factor") or 0.0), ""]
     lines += _summary_md_block(summary, "## All trials")
     for g, gs in summary.get("by_group", {}).items():
-        lines += _summary_md_block(gs, "## Group `%s`" % g)
+        lines += _summary_md_block(gs, "## Group `%s`" % g, with_failures=False)
     return "\n".join(lines) + "\n"
 
 

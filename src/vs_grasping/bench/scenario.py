@@ -8,87 +8,131 @@ Scenario YAML (every length in m, angle in rad, time in s)::
 
     name: erl_grasping            # optional; default: the file's stem
     description: "..."            # optional, free text
-    table_height: 0.74            # m, must match the simulated table (TableSpec.height)
     seed: 1                       # int; per-trial seeds derive from it and the trial index
     repetitions: 1                # each trial is run this many times (also per group)
     success_lift: 0.02            # m, success when the object rose MORE than this (reference, RSBB)
     settle_time: 0.5              # s sim time between spawning and the grasp request
     trial_timeout: 600            # s WALL time for one grasp request before the trial is ABORTED
+    # the world (scenario default; a group or a trial may override each one):
+    table_height: 0.74            # m, table top, any value in [0.55, 0.90]; the simulator
+                                  # rebuilds its table per trial (sim/reset)
+    table_size: [1.20, 0.80]      # m, [width (base y), depth (base x)], width in [0.60, 2.00],
+                                  # depth in [0.50, 1.50]; near edge and centre line stay put
     # stack configuration (scenario default; a group or a trial may override each one):
     arm_mount_error: "0 0 0 0 0 0"     # "x y z roll pitch yaw" (m, rad) or a list of 6 numbers
-    camera_mount_error: "0 0 0 0 0 0"
+    camera_mount_error: "0 0 0 0 0 0"  # same, the believed camera mount (head axes)
     visual_feedback: true              # false = the open-loop baseline
     target_tracking: false
     stopping_distance: 0.005           # m
     servo_gain: ""                     # "" = the servo's default, else a number (1/s)
     # placement defaults (a group or a trial may override):
     yaw: 0.0                      # rad, or "random" (uniform in [-pi, pi) from the trial seed)
-    position_jitter: 0.0          # m, uniform in [-j, j] on x and y from the trial seed
-    distractors:                  # objects placed beside the target, not to be grasped
-      - {object: orange, position: [0.25, 0.30], yaw: 0.0}
+    position_jitter: 0.0          # m, uniform in [-j, j] on x and y of an explicit position
+    region: {x: [-0.25, 0.25], y: [0.0, 0.30]}   # m, grid frame: where `position: random` and
+                                  # random distractors are drawn (default: this reachable part
+                                  # of the table), cut to the trial's table less the margin
+    distractors:                  # objects placed beside the target, not to be grasped: a list
+      - {object: orange, position: [0.25, 0.30], yaw: 0.0}   # position/yaw may be "random"
+    # or random draws:  distractors: {count: [0, 3], objects: [orange, tall_mug, ...]}
+    #   count: an int or [min, max] (uniform); objects: the pool (default: every catalogue
+    #   object, the target's class included); each draw: object, position in `region`, yaw
+    #   uniform in [-pi, pi); a draw that breaks a rule redraws object and position together
     # then exactly one of:
-    trials:                       # explicit list
+    trials:                       # explicit list; position: [x, y] or "random" (in `region`)
       - {object: water_bottle, class: bottle, position: [0.0, 0.10], yaw: 0.0}
     grid:                         # generator: every object at every (x, y), object-major order
       objects: [water_bottle, tall_mug, coffee_cup, espresso_cup, orange]
       x: [-0.125, 0.0, 0.125]     # m, table grid frame (x to the robot's left)
       y: [0.0, 0.10, 0.20]        # m, away from the robot; positions ordered y, then x
+    random:                       # generator: per_object trials of each object at random
+      objects: [water_bottle, small_bottle]        # positions in `region` (object-major order)
+      per_object: 3
     groups:                       # several blocks, each with its own overrides and trials/grid
       - {name: open_loop, visual_feedback: false, trials: [...]}
       - {name: grid, grid: {...}}
 
+The table grid frame: origin 0.14 m behind the table's near edge on its centre line (base_link
+(0.50, -0.10) for the default table), at the table top's height; x to the robot's left, y away.
+
+Placement rules (deterministic: every draw comes from `random.Random(trial seed)`, in the order
+target position, target yaw, then the distractors): objects stay on the trial's table with their
+half-width + 1 cm margin (the simulator's spawn rule); no two objects closer than the sum of
+their footprint radii (handles included) + 2 cm (`MIN_GAP`); the target is by contract the
+requested class's object nearest to the robot (base_link origin, in xy), so a distractor of the
+target's class must be at least `SAME_CLASS_MARGIN` (5 cm) farther from the robot. Random draws
+that break a rule are redrawn (up to `MAX_DRAWS`), explicit positions that break one are refused.
+
 A trial's `class`, when given, must be the object's class. Unknown fields, wrong types, unknown
-objects, positions off the table (with the object's half-width + 1 cm margin, the simulator's own
-rule) and distractors that overlap the target or share its class are refused with a ValueError
-naming the field, e.g. ``trials[3].object: unknown object 'mug' (known: ...)``.
+objects, values out of range, positions off the table and explicit overlaps are refused with a
+ValueError naming the field, e.g. ``trials[3].object: unknown object 'mug' (known: ...)``.
 """
 import hashlib
 import math
 import os
 import random
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import List, Tuple
 
 import yaml
 
 from vs_grasping import PACKAGE_ROOT
 from vs_grasping.bench.field_checks import (check_bool, check_fields, check_number, check_pose6,
-                                            check_position, check_yaw, is_number)
+                                            check_position, check_yaw)
 from vs_grasping.bench.trial import Placement, StackConfig, Trial
-from vs_grasping.sim.objects import OBJECTS, TableSpec
+from vs_grasping.sim.objects import (OBJECTS, TABLE_DEPTH_RANGE, TABLE_HEIGHT_RANGE,
+                                     TABLE_WIDTH_RANGE, TableSpec)
 
 SCENARIO_DIR = os.path.join(PACKAGE_ROOT, "config", "scenarios")   # the built-in scenarios
 
 STACK_FIELDS = ("arm_mount_error", "camera_mount_error", "visual_feedback", "target_tracking",
                 "stopping_distance", "servo_gain")
-PLACEMENT_FIELDS = ("yaw", "position_jitter", "distractors")
-SCENARIO_FIELDS = ("name", "description", "table_height", "seed", "repetitions", "success_lift",
-                   "settle_time", "trial_timeout") + STACK_FIELDS + PLACEMENT_FIELDS + (
-                       "trials", "grid", "groups")
-GROUP_FIELDS = ("name", "repetitions") + STACK_FIELDS + PLACEMENT_FIELDS + ("trials", "grid")
-TRIAL_FIELDS = ("object", "class", "position") + STACK_FIELDS + PLACEMENT_FIELDS
+WORLD_FIELDS = ("table_height", "table_size")
+PLACEMENT_FIELDS = ("yaw", "position_jitter", "region", "distractors")
+SCENARIO_FIELDS = ("name", "description", "seed", "repetitions", "success_lift",
+                   "settle_time", "trial_timeout") + WORLD_FIELDS + STACK_FIELDS + \
+    PLACEMENT_FIELDS + ("trials", "grid", "random", "groups")
+GROUP_FIELDS = ("name", "repetitions") + WORLD_FIELDS + STACK_FIELDS + PLACEMENT_FIELDS + (
+    "trials", "grid", "random")
+TRIAL_FIELDS = ("object", "class", "position") + WORLD_FIELDS + STACK_FIELDS + PLACEMENT_FIELDS
 GRID_FIELDS = ("objects", "x", "y")
+RANDOM_FIELDS = ("objects", "per_object")
 DISTRACTOR_FIELDS = ("object", "class", "position", "yaw")
+DISTRACTOR_DRAW_FIELDS = ("count", "objects")
+
+REACHABLE_REGION = ((-0.25, 0.25), (0.0, 0.30))
+"""m, grid frame (x range, y range): the reachable part of the table where random positions are
+drawn by default (the reference grid spans x +-0.125, y 0..0.20)."""
+MIN_GAP = 0.02               # m, free space between two objects' footprints
+SAME_CLASS_MARGIN = 0.05     # m, a same-class distractor is at least this much farther away
+MAX_DRAWS = 1000             # random redraws of one placement before the trial is refused
+MAX_DISTRACTORS = 6
 
 DEFAULTS = {
-    "table_height": 0.74, "seed": 0, "repetitions": 1, "success_lift": 0.02, "settle_time": 0.5,
+    "table_height": TableSpec().height, "table_size": (TableSpec().width, TableSpec().depth),
+    "seed": 0, "repetitions": 1, "success_lift": 0.02, "settle_time": 0.5,
     "trial_timeout": 600.0, "arm_mount_error": (0.0,) * 6, "camera_mount_error": (0.0,) * 6,
     "visual_feedback": True, "target_tracking": False, "stopping_distance": 0.005,
-    "servo_gain": "", "yaw": 0.0, "position_jitter": 0.0, "distractors": (),
+    "servo_gain": "", "yaw": 0.0, "position_jitter": 0.0, "region": REACHABLE_REGION,
+    "distractors": (),
 }
 
 
 # ---------------------------------------------------------------------------------- geometry
-def grid_origin() -> Tuple[float, float]:
-    """base_link xy (m) of the table grid frame's origin, from the simulator's own config."""
-    from vs_grasping.sim.simulator import SimConfig      # lazy: pulls in pybullet
-    return tuple(float(v) for v in SimConfig().grid_origin)
+def grid_origin(table: TableSpec = TableSpec()) -> Tuple[float, float]:
+    """base_link xy (m) of the table grid frame's origin (TableSpec.grid_origin, the same as
+    the simulator's SimConfig.grid_origin)."""
+    return tuple(float(v) for v in table.grid_origin)
+
+
+def table_spec(height: float, size) -> TableSpec:
+    """The default table with top `height` (m) and `size` [width, depth] (m), validated."""
+    return TableSpec(height=float(height), width=float(size[0]), depth=float(size[1])).validate()
 
 
 def table_limits(object_id: str, origin=None, table: TableSpec = TableSpec()):
     """Allowed (x_min, x_max, y_min, y_max) of `object_id`'s centre in the table grid frame, m:
     the table top less the object's half-width + 1 cm (the simulator's spawn rule)."""
-    gx, gy = origin if origin is not None else grid_origin()
+    gx, gy = origin if origin is not None else grid_origin(table)
     margin = OBJECTS[object_id].width / 2 + 0.01
     # grid x = base y - gy, grid y = base x - gx
     return (table.centre_y - table.width / 2 + margin - gy,
@@ -97,9 +141,29 @@ def table_limits(object_id: str, origin=None, table: TableSpec = TableSpec()):
             table.near_edge_x + table.depth - margin - gx)
 
 
+def footprint_radius(object_id: str) -> float:
+    """Radius (m) of the smallest vertical cylinder about the object's axis that holds all its
+    parts (a mug's handle included)."""
+    r = 0.0
+    for part in OBJECTS[object_id].parts:
+        px, py = part.position[0], part.position[1]
+        if part.shape == "box":
+            ext = math.hypot(abs(px) + part.size[0] / 2, abs(py) + part.size[1] / 2)
+        else:
+            ext = math.hypot(px, py) + part.size[0]
+        r = max(r, ext)
+    return r
+
+
+def robot_distance(position, origin) -> float:
+    """Horizontal distance (m) from the robot (base_link origin) to a grid-frame position."""
+    return math.hypot(origin[0] + position[1], origin[1] + position[0])
+
+
 @dataclass
 class Scenario:
-    """A validated scenario: its trials in run order and the YAML it came from."""
+    """A validated scenario: its trials in run order and the YAML it came from. table_height:
+    the scenario-level default (m; groups and trials may override it)."""
     name: str
     description: str
     table_height: float
@@ -125,12 +189,19 @@ def _class_matches(d, object_id, path):
                          % (path, d["class"], object_id, OBJECTS[object_id].class_name))
 
 
-def _on_table(object_id, pos, path, origin):
-    x0, x1, y0, y1 = table_limits(object_id, origin)
+def _on_table(object_id, pos, path, origin, table):
+    x0, x1, y0, y1 = table_limits(object_id, origin, table)
     if not (x0 <= pos[0] <= x1 and y0 <= pos[1] <= y1):
         raise ValueError("%s: (%.3f, %.3f) m is off the table for %s (allowed x in [%.3f, %.3f], "
-                         "y in [%.3f, %.3f] m, grid frame)" % (path, pos[0], pos[1], object_id,
-                                                              x0, x1, y0, y1))
+                         "y in [%.3f, %.3f] m, grid frame, table %.2f x %.2f m)"
+                         % (path, pos[0], pos[1], object_id, x0, x1, y0, y1, table.width,
+                            table.depth))
+
+
+def _position_or_random(v, path):
+    if v == "random":
+        return v
+    return check_position(v, path)
 
 
 def _stack_value(name, v, path):
@@ -147,9 +218,53 @@ def _stack_value(name, v, path):
     raise AssertionError(name)
 
 
-def _distractors(v, path, origin):
+def _table_size(v, path):
+    if not isinstance(v, (list, tuple)) or len(v) != 2:
+        raise ValueError("%s: expected [width, depth] in m, got %r" % (path, v))
+    return (check_number(v[0], path + "[0] (width)", *TABLE_WIDTH_RANGE),
+            check_number(v[1], path + "[1] (depth)", *TABLE_DEPTH_RANGE))
+
+
+def _region(v, path):
+    check_fields(v, ("x", "y"), path)
+    out = []
+    for axis in ("x", "y"):
+        r = v.get(axis, REACHABLE_REGION[0 if axis == "x" else 1])
+        p = "%s.%s" % (path, axis)
+        if not isinstance(r, (list, tuple)) or len(r) != 2:
+            raise ValueError("%s: expected [min, max] in m, got %r" % (p, r))
+        lo, hi = check_number(r[0], p + "[0]", -1.0, 1.5), check_number(r[1], p + "[1]", -1.0, 1.5)
+        if lo > hi:
+            raise ValueError("%s: min %.3f > max %.3f m" % (p, lo, hi))
+        out.append((lo, hi))
+    return tuple(out)
+
+
+def _distractors(v, path):
+    """An explicit list -> tuple of Placement (position / yaw may be "random", resolved per
+    trial); a mapping {count, objects} -> dict(count=(lo, hi), objects=tuple)."""
+    if isinstance(v, dict):
+        check_fields(v, DISTRACTOR_DRAW_FIELDS, path)
+        if "count" not in v:
+            raise ValueError("%s.count: missing (required): an int or [min, max]" % path)
+        c, cp = v["count"], path + ".count"
+        if isinstance(c, (list, tuple)):
+            if len(c) != 2:
+                raise ValueError("%s: expected an int or [min, max], got %r" % (cp, c))
+            lo = check_number(c[0], cp + "[0]", 0, MAX_DISTRACTORS, integer=True)
+            hi = check_number(c[1], cp + "[1]", 0, MAX_DISTRACTORS, integer=True)
+            if lo > hi:
+                raise ValueError("%s: min %d > max %d" % (cp, lo, hi))
+        else:
+            lo = hi = check_number(c, cp, 0, MAX_DISTRACTORS, integer=True)
+        pool = v.get("objects", list(OBJECTS))
+        if not isinstance(pool, list) or not pool:
+            raise ValueError("%s.objects: expected a non-empty list of object ids" % path)
+        pool = tuple(_object_id(o, "%s.objects[%d]" % (path, i)) for i, o in enumerate(pool))
+        return {"count": (lo, hi), "objects": pool}
     if not isinstance(v, (list, tuple)):
-        raise ValueError("%s: expected a list of {object, position, yaw}, got %r" % (path, v))
+        raise ValueError("%s: expected a list of {object, position, yaw} or {count, objects}, "
+                         "got %r" % (path, v))
     out = []
     for i, d in enumerate(v):
         p = "%s[%d]" % (path, i)
@@ -159,16 +274,13 @@ def _distractors(v, path, origin):
                 raise ValueError("%s.%s: missing (required)" % (p, req))
         oid = _object_id(d["object"], p + ".object")
         _class_matches(d, oid, p)
-        pos = check_position(d["position"], p + ".position")
-        _on_table(oid, pos, p + ".position", origin)
-        yaw = d.get("yaw", 0.0)
-        if not is_number(yaw):
-            raise ValueError("%s.yaw: expected a number (rad), got %r" % (p, yaw))
-        out.append(Placement(oid, pos, float(yaw)))
+        pos = _position_or_random(d["position"], p + ".position")
+        yaw = check_yaw(d.get("yaw", 0.0), p + ".yaw")
+        out.append(Placement(oid, pos, yaw))
     return tuple(out)
 
 
-def _settings(d, names, path, inherited, origin):
+def _settings(d, names, path, inherited):
     """Validated values of the inheritable fields present in mapping `d`, over `inherited`."""
     s = dict(inherited)
     pre = path + "." if path else ""
@@ -178,12 +290,18 @@ def _settings(d, names, path, inherited, origin):
         v, p = d[name], pre + name
         if name in STACK_FIELDS:
             s[name] = _stack_value(name, v, p)
+        elif name == "table_height":
+            s[name] = check_number(v, p, *TABLE_HEIGHT_RANGE)
+        elif name == "table_size":
+            s[name] = _table_size(v, p)
         elif name == "yaw":
             s[name] = check_yaw(v, p)
         elif name == "position_jitter":
             s[name] = check_number(v, p, 0.0, 0.05)
+        elif name == "region":
+            s[name] = _region(v, p)
         elif name == "distractors":
-            s[name] = _distractors(v, p, origin)
+            s[name] = _distractors(v, p)
         elif name == "repetitions":
             s[name] = check_number(v, p, 1, 1000, integer=True)
         elif name == "success_lift":
@@ -203,17 +321,35 @@ def trial_seed(scenario_seed: int, index: int) -> int:
     return int.from_bytes(h[:4], "big") & 0x7FFFFFFF
 
 
+def _object_list(v, path):
+    if not isinstance(v, list) or not v:
+        raise ValueError("%s: expected a non-empty list" % path)
+    return [_object_id(o, "%s[%d]" % (path, i)) for i, o in enumerate(v)]
+
+
 def _specs_of_block(block, path):
-    """(object, spec dict, path) for every trial of a block with `trials` or `grid`."""
-    has_trials, has_grid = "trials" in block, "grid" in block
-    if has_trials == has_grid:
-        raise ValueError("%s: give exactly one of 'trials' or 'grid'" % (path or "scenario"))
+    """(spec dict, path) for every trial of a block with `trials`, `grid` or `random`."""
+    kinds = [k for k in ("trials", "grid", "random") if k in block]
+    if len(kinds) != 1:
+        raise ValueError("%s: give exactly one of 'trials', 'grid' or 'random'"
+                         % (path or "scenario"))
     pre = path + "." if path else ""
-    if has_trials:
+    if kinds[0] == "trials":
         trials = block["trials"]
         if not isinstance(trials, list) or not trials:
             raise ValueError("%strials: expected a non-empty list of trials" % pre)
         return [(t, "%strials[%d]" % (pre, i)) for i, t in enumerate(trials)]
+    if kinds[0] == "random":
+        gen, gp = block["random"], pre + "random"
+        check_fields(gen, RANDOM_FIELDS, gp)
+        for req in RANDOM_FIELDS:
+            if req not in gen:
+                raise ValueError("%s.%s: missing (required)" % (gp, req))
+        objects = _object_list(gen["objects"], gp + ".objects")
+        n = check_number(gen["per_object"], gp + ".per_object", 1, 1000, integer=True)
+        return [({"object": o, "position": "random"},
+                 "%s(objects[%d], #%d)" % (gp, oi, k))
+                for oi, o in enumerate(objects) for k in range(n)]
     grid, gp = block["grid"], pre + "grid"
     check_fields(grid, GRID_FIELDS, gp)
     for req in GRID_FIELDS:
@@ -221,7 +357,7 @@ def _specs_of_block(block, path):
             raise ValueError("%s.%s: missing (required)" % (gp, req))
         if not isinstance(grid[req], list) or not grid[req]:
             raise ValueError("%s.%s: expected a non-empty list" % (gp, req))
-    objects = [_object_id(o, "%s.objects[%d]" % (gp, i)) for i, o in enumerate(grid["objects"])]
+    objects = _object_list(grid["objects"], gp + ".objects")
     xs = [check_number(x, "%s.x[%d]" % (gp, i)) for i, x in enumerate(grid["x"])]
     ys = [check_number(y, "%s.y[%d]" % (gp, i)) for i, y in enumerate(grid["y"])]
     specs = []
@@ -236,26 +372,23 @@ def _specs_of_block(block, path):
 def parse_scenario(data: dict, name: str = "scenario", origin=None) -> Scenario:
     """Validate a loaded scenario mapping and expand it into the ordered list of trials.
 
-    `origin` is the grid frame's origin in base_link (m); default: the simulator's. Raises
-    ValueError naming the offending field."""
-    origin = origin if origin is not None else grid_origin()
+    `origin` is the grid frame's origin in base_link (m); default: the table's
+    (TableSpec.grid_origin, which resizing keeps). Raises ValueError naming the offending
+    field."""
+    origin = tuple(origin) if origin is not None else grid_origin()
     if data is None:
         data = {}
     check_fields(data, SCENARIO_FIELDS, "")
-    th = check_number(data.get("table_height", DEFAULTS["table_height"]), "table_height",
-                      0.0, 2.0)
-    if abs(th - TableSpec().height) > 1e-3:
-        raise ValueError("table_height: %.3f m, but the simulated table is %.3f m high"
-                         % (th, TableSpec().height))
     for k in ("name", "description"):
         if k in data and not isinstance(data[k], str):
             raise ValueError("%s: expected text, got %r" % (k, data[k]))
     top = _settings(data, [f for f in SCENARIO_FIELDS if f in DEFAULTS], "",
-                    {k: v for k, v in DEFAULTS.items()}, origin)
+                    {k: v for k, v in DEFAULTS.items()})
 
     if "groups" in data:
-        if "trials" in data or "grid" in data:
-            raise ValueError("groups: give either 'groups' or top-level 'trials'/'grid', not both")
+        if any(k in data for k in ("trials", "grid", "random")):
+            raise ValueError("groups: give either 'groups' or top-level 'trials'/'grid'/'random', "
+                             "not both")
         groups = data["groups"]
         if not isinstance(groups, list) or not groups:
             raise ValueError("groups: expected a non-empty list of groups")
@@ -266,7 +399,7 @@ def parse_scenario(data: dict, name: str = "scenario", origin=None) -> Scenario:
             gname = g.get("name", "group%d" % gi)
             if not isinstance(gname, str) or not gname:
                 raise ValueError("%s.name: expected text, got %r" % (gp, gname))
-            blocks.append((gname, g, gp, _settings(g, GROUP_FIELDS, gp, top, origin)))
+            blocks.append((gname, g, gp, _settings(g, GROUP_FIELDS, gp, top)))
         names = [b[0] for b in blocks]
         dup = [n for n in names if names.count(n) > 1]
         if dup:
@@ -284,41 +417,118 @@ def parse_scenario(data: dict, name: str = "scenario", origin=None) -> Scenario:
             _class_matches(spec, oid, tpath)
             if "position" not in spec:
                 raise ValueError("%s.position: missing (required)" % tpath)
-            pos0 = check_position(spec["position"], tpath + ".position")
-            tset = _settings(spec, [f for f in TRIAL_FIELDS if f in DEFAULTS], tpath, gset,
-                             origin)
+            pos0 = _position_or_random(spec["position"], tpath + ".position")
+            tset = _settings(spec, [f for f in TRIAL_FIELDS if f in DEFAULTS], tpath, gset)
+            table = table_spec(tset["table_height"], tset["table_size"])
             for rep in range(gset["repetitions"]):
                 index = len(trials)
                 seed = trial_seed(top["seed"], index)
-                rng = random.Random(seed)
-                j = tset["position_jitter"]
-                pos = pos0 if j == 0 else (pos0[0] + rng.uniform(-j, j),
-                                           pos0[1] + rng.uniform(-j, j))
-                _on_table(oid, pos, tpath + ".position", origin)
-                yaw = tset["yaw"] if tset["yaw"] != "random" else rng.uniform(-math.pi, math.pi)
-                _check_distractors(oid, pos, tset["distractors"], tpath)
+                target, distractors = _place(oid, pos0, tset, table, origin,
+                                             random.Random(seed), tpath)
                 stack = StackConfig(**{k: tset[k] for k in STACK_FIELDS})
                 trials.append(Trial(index, gname, rep, seed, oid, OBJECTS[oid].class_name,
-                                    (round(pos[0], 6), round(pos[1], 6)), round(yaw, 6),
-                                    tset["distractors"], stack, tset["success_lift"],
-                                    tset["settle_time"], tset["trial_timeout"]))
+                                    target.position, target.yaw, distractors, stack,
+                                    tset["success_lift"], tset["settle_time"],
+                                    tset["trial_timeout"], round(table.height, 6),
+                                    (round(table.width, 6), round(table.depth, 6))))
     return Scenario(name=data.get("name", name), description=data.get("description", ""),
-                    table_height=th, seed=top["seed"], trials=trials, source=data)
+                    table_height=top["table_height"], seed=top["seed"], trials=trials,
+                    source=data)
 
 
-def _check_distractors(oid, pos, distractors, path):
-    placed = [Placement(oid, pos)] + list(distractors)
-    for i, d in enumerate(distractors):
-        if OBJECTS[d.object].class_name == OBJECTS[oid].class_name:
-            raise ValueError("%s.distractors[%d].object: %s has the target's class %r (the "
-                             "grasp would be ambiguous)" % (path, i, d.object,
-                                                            OBJECTS[oid].class_name))
-        for j, other in enumerate(placed[:i + 1]):
-            gap = math.hypot(d.position[0] - other.position[0], d.position[1] - other.position[1])
-            if gap < (OBJECTS[d.object].width + OBJECTS[other.object].width) / 2 + 0.01:
-                what = "the target" if j == 0 else "distractors[%d]" % (j - 1)
-                raise ValueError("%s.distractors[%d].position: overlaps %s (%.3f m apart)"
-                                 % (path, i, what, gap))
+# ---------------------------------------------------------------------------------- placement
+def _draw_in(object_id, region, origin, table, rng, path):
+    """Uniform grid-frame position (m) of object_id in region cut to the table limits."""
+    x0, x1, y0, y1 = table_limits(object_id, origin, table)
+    (rx0, rx1), (ry0, ry1) = region
+    lo_x, hi_x, lo_y, hi_y = max(x0, rx0), min(x1, rx1), max(y0, ry0), min(y1, ry1)
+    if lo_x > hi_x or lo_y > hi_y:
+        raise ValueError("%s: the region x [%.3f, %.3f], y [%.3f, %.3f] m does not meet the "
+                         "table (%.2f x %.2f m) for %s" % (path, rx0, rx1, ry0, ry1, table.width,
+                                                           table.depth, object_id))
+    return (rng.uniform(lo_x, hi_x), rng.uniform(lo_y, hi_y))
+
+
+def _conflict(oid, pos, placed, origin):
+    """Why `oid` at `pos` may not join `placed` ([(label, Placement)], the target first), or
+    None. Rules: footprints + MIN_GAP apart; same class as the target: SAME_CLASS_MARGIN
+    farther from the robot."""
+    for label, other in placed:
+        gap = math.hypot(pos[0] - other.position[0], pos[1] - other.position[1])
+        if gap < footprint_radius(oid) + footprint_radius(other.object) + MIN_GAP:
+            return "overlaps %s (%.3f m apart)" % (label, gap)
+    if placed:
+        target = placed[0][1]
+        if OBJECTS[oid].class_name == OBJECTS[target.object].class_name:
+            d, dt = robot_distance(pos, origin), robot_distance(target.position, origin)
+            if d < dt + SAME_CLASS_MARGIN:
+                return ("has the target's class %r and is %.3f m from the robot, not %.2f m "
+                        "farther than the target (%.3f m): the target must be the nearest of "
+                        "its class" % (OBJECTS[oid].class_name, d, SAME_CLASS_MARGIN, dt))
+    return None
+
+
+def _place(oid, pos0, tset, table, origin, rng, path):
+    """(target Placement, distractor Placements) of one trial, drawn from `rng` (see the
+    module docstring for the order and the rules)."""
+    region = tset["region"]
+    dspec = tset["distractors"]
+    fixed = [(i, d) for i, d in enumerate(dspec)
+             if isinstance(dspec, tuple) and d.position != "random"]
+    for i, d in fixed:
+        _on_table(d.object, d.position, "%s.distractors[%d].position" % (path, i), origin, table)
+    # the target
+    if pos0 == "random":
+        for _ in range(MAX_DRAWS):
+            pos = _draw_in(oid, region, origin, table, rng, path + ".position")
+            probe = Placement(oid, pos)
+            if all(_conflict(d.object, d.position, [("the target", probe)], origin) is None
+                   for _, d in fixed):
+                break
+        else:
+            raise ValueError("%s.position: no random position in %d draws keeps clear of the "
+                             "explicit distractors" % (path, MAX_DRAWS))
+    else:
+        j = tset["position_jitter"]
+        pos = pos0 if j == 0 else (pos0[0] + rng.uniform(-j, j), pos0[1] + rng.uniform(-j, j))
+        _on_table(oid, pos, path + ".position", origin, table)
+    yaw = tset["yaw"] if tset["yaw"] != "random" else rng.uniform(-math.pi, math.pi)
+    target = Placement(oid, (round(pos[0], 6), round(pos[1], 6)), round(yaw, 6))
+    placed = [("the target", target)]
+    # the distractors, in order
+    if isinstance(dspec, dict):
+        lo, hi = dspec["count"]
+        n = rng.randint(lo, hi)
+        wanted = [(dspec["objects"], "random", "random") for _ in range(n)]   # pool: drawn below
+        wanted_paths = ["%s.distractors(draw %d)" % (path, k) for k in range(n)]
+    else:
+        wanted = [(d.object, d.position, d.yaw) for d in dspec]
+        wanted_paths = ["%s.distractors[%d]" % (path, k) for k in range(len(dspec))]
+    out = []
+    for k, ((d_oid, d_pos, d_yaw), dp) in enumerate(zip(wanted, wanted_paths)):
+        pool = d_oid if isinstance(d_oid, tuple) else None
+        if d_pos == "random":
+            for _ in range(MAX_DRAWS):
+                if pool is not None:        # a pool draw: object and position redrawn together
+                    d_oid = rng.choice(pool)
+                cand = _draw_in(d_oid, region, origin, table, rng, dp + ".position")
+                if _conflict(d_oid, cand, placed, origin) is None:
+                    break
+            else:
+                raise ValueError("%s.position: no free random position for %s in %d draws "
+                                 "(region too small or too crowded)"
+                                 % (dp, "/".join(pool) if pool else d_oid, MAX_DRAWS))
+        else:
+            cand = d_pos
+            why = _conflict(d_oid, cand, placed, origin)
+            if why is not None:
+                raise ValueError("%s.position: %s %s" % (dp, d_oid, why)
+                                 if "overlaps" in why else "%s.object: %s %s" % (dp, d_oid, why))
+        yaw_k = d_yaw if d_yaw != "random" else rng.uniform(-math.pi, math.pi)
+        p = Placement(d_oid, (round(cand[0], 6), round(cand[1], 6)), round(yaw_k, 6))
+        placed.append(("distractors[%d]" % k, p))
+        out.append(p)
+    return target, tuple(out)
 
 
 def load_scenario(path: str, origin=None) -> Scenario:

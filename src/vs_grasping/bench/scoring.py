@@ -5,6 +5,13 @@ Scoring is a motion-capture referee: the object's lift height is the highest ris
 height, from ground truth polled during the grasp; success when it exceeds `success_lift` (2 cm);
 `success_3cm` is the ERL referee box's 3 cm criterion. The grasp stack's own verdict is kept as
 `reported_success`; result codes are GraspObject's (srv/GraspObject.srv).
+
+Clutter: a distractor is disturbed when, between its placement (settled) and the end of the
+trial, its bottom centre moved more than DISTRACTOR_MOVED (3 cm), its axis tipped more than
+DISTRACTOR_TIPPED (30 deg), or it was lifted more than `success_lift`. `success_raw` is the target
+lifted; `success` (the benchmark's rate) is the target lifted AND no distractor disturbed.
+`grasped` says which object was lifted: "target" (the requested class's object nearest to the
+robot, what the stack must pick), "distractor" (`grasped_object` names it) or "none".
 """
 import csv
 import math
@@ -22,6 +29,8 @@ CODE_NAMES = {getattr(GraspObjectResponse, name): name
 SUCCESS = GraspObjectResponse.SUCCESS
 ABORTED = GraspObjectResponse.ABORTED   # harness failures (stack died, timeout) use it too
 ERL_LIFT = 0.03                        # m, the ERL referee box script's criterion
+DISTRACTOR_MOVED = 0.03                # m, a distractor moved farther was pushed
+DISTRACTOR_TIPPED = math.radians(30.0)  # rad, a distractor tipped farther was knocked over
 Z95 = 1.959963984540054                # two-sided 95% normal quantile
 
 # Result record keys required by DESIGN.md (more are added).
@@ -84,6 +93,63 @@ def write_ground_truth_csv(path: str, samples: Sequence[Sequence[float]]):
             w.writerow(["%.4f" % row[0]] + ["%.5f" % v for v in row[1:]])
 
 
+def axis_angle_between(q0, q1) -> float:
+    """Angle (rad) between the vertical axes (body z) of two orientations (quaternions x y z w)."""
+    def axis(q):
+        qx, qy, qz, qw = q
+        return (2.0 * (qx * qz + qy * qw), 2.0 * (qy * qz - qx * qw),
+                1.0 - 2.0 * (qx * qx + qy * qy))
+    a, b = axis(q0), axis(q1)
+    dot = sum(x * y for x, y in zip(a, b)) / math.sqrt(sum(x * x for x in a) * sum(y * y for y in b))
+    return math.acos(max(-1.0, min(1.0, dot)))
+
+
+def distractor_motion(initial, final, lift=0.0, success_lift=0.02) -> dict:
+    """How one distractor moved: initial / final poses [x, y, z, qx, qy, qz, qw] (bottom centre,
+    m, base_link); lift: its highest rise (m). Returns moved_m, tipped_deg, lift_m, disturbed."""
+    moved = math.sqrt(sum((a - b) ** 2 for a, b in zip(initial[:3], final[:3])))
+    tipped = axis_angle_between(initial[3:7], final[3:7])
+    lift = float(lift or 0.0)
+    return {"moved_m": moved, "tipped_deg": math.degrees(tipped), "lift_m": lift,
+            "disturbed": bool(moved > DISTRACTOR_MOVED or tipped > DISTRACTOR_TIPPED
+                              or lift > success_lift)}
+
+
+def clutter_outcome(trial: Trial, raw: dict) -> dict:
+    """distractor_disturbed, disturbed_distractors (body names), distractor_motion (one entry
+    per distractor), grasped ("target", "distractor", "none"), grasped_object (body name or "")
+    and lifted_objects of one trial, from the worker's raw object_names, distractors_initial,
+    distractors_final and object_lifts (missing: nothing disturbed, grasp judged by the target's
+    lift_height alone)."""
+    names = list(raw.get("object_names") or [])
+    lifts = dict(raw.get("object_lifts") or {})
+    init, final = raw.get("distractors_initial"), raw.get("distractors_final")
+    motion, disturbed = [], []
+    if names and init is not None and final is not None:
+        for name, d, p0, p1 in zip(names[1:], trial.distractors, init, final):
+            m = dict(distractor_motion(p0, p1, lifts.get(name, 0.0), trial.success_lift),
+                     name=name, object=d.object)
+            motion.append(m)
+            if m["disturbed"]:
+                disturbed.append(name)
+    target_name = names[0] if names else trial.object
+    lifted = [n for n, h in sorted(lifts.items(), key=lambda kv: -kv[1])
+              if is_lifted(h, trial.success_lift)]
+    target_lift = _finite_or_none(raw.get("lift_height"))
+    if target_name not in lifts and target_lift is not None \
+            and is_lifted(target_lift, trial.success_lift):
+        lifted.insert(0, target_name)
+    if target_name in lifted:
+        grasped, grasped_object = "target", target_name
+    elif lifted:
+        grasped, grasped_object = "distractor", lifted[0]
+    else:
+        grasped, grasped_object = "none", ""
+    return {"distractor_disturbed": bool(disturbed), "disturbed_distractors": disturbed,
+            "distractor_motion": motion, "grasped": grasped, "grasped_object": grasped_object,
+            "lifted_objects": lifted}
+
+
 def wilson_interval(successes: int, n: int, z: float = Z95) -> Tuple[float, float]:
     """Wilson score interval of a binomial proportion (95% by default); (0, 1) when n = 0."""
     if n <= 0:
@@ -125,8 +191,8 @@ def make_result(trial: Trial, raw: dict) -> dict:
         "camera_mount_error": list(trial.stack.camera_mount_error),
         "target_tracking": trial.stack.target_tracking,
         "stopping_distance": trial.stack.stopping_distance,
-        "success": bool(scored and is_lifted(lift, trial.success_lift)),
-        "success_3cm": bool(scored and is_lifted(lift, ERL_LIFT)),
+        "table_height": trial.table_height, "table_size": list(trial.table_size),
+        "success_raw": bool(scored and is_lifted(lift, trial.success_lift)),
         "code": int(g.get("code", ABORTED)) if abort is None else ABORTED,
         "code_name": str(g.get("code_name", CODE_NAMES[ABORTED])) if abort is None
                      else CODE_NAMES[ABORTED],
@@ -147,12 +213,18 @@ def make_result(trial: Trial, raw: dict) -> dict:
         "wall_time": _finite_or_none(raw.get("wall_time")) or 0.0,
         "worker": raw.get("worker"),
     }
+    r.update(clutter_outcome(trial, raw) if scored else {
+        "distractor_disturbed": False, "disturbed_distractors": [], "distractor_motion": [],
+        "grasped": "none", "grasped_object": "", "lifted_objects": []})
+    clean = not r["distractor_disturbed"]
+    r["success"] = r["success_raw"] and clean
+    r["success_3cm"] = bool(scored and is_lifted(lift, ERL_LIFT)) and clean
     return r
 
 
 # ---------------------------------------------------------------------------------- summary
-def _rate(results):
-    n, k = len(results), sum(1 for r in results if r["success"])
+def _rate(results, key="success"):
+    n, k = len(results), sum(1 for r in results if r.get(key, r["success"]))
     lo, hi = wilson_interval(k, n)
     return {"n": n, "successes": k, "success_rate": k / n if n else None,
             "ci95_low": lo, "ci95_high": hi}
@@ -173,12 +245,42 @@ def position_key(position) -> str:
     return "%.3f,%.3f" % (position[0], position[1])
 
 
+def table_key(height) -> str:
+    """'0.740' (m): the key of by_table_height."""
+    return "%.3f" % height
+
+
+def failure_entry(r: dict) -> dict:
+    """One row of the summary's failure list (index, code_name, object, yaw rad, table height
+    m and size [width, depth] m, grasped, disturbed distractors, message)."""
+    code = r["code_name"]
+    if code == CODE_NAMES[SUCCESS]:
+        code = "SUCCESS_NOT_LIFTED" if not r.get("success_raw", r["success"]) else \
+            "DISTRACTOR_DISTURBED"
+    return {"index": r["index"], "code_name": code, "object": r["object"], "yaw": r["yaw"],
+            "position": r["position"], "table_height": r.get("table_height"),
+            "table_size": r.get("table_size"), "grasped": r.get("grasped", ""),
+            "disturbed_distractors": r.get("disturbed_distractors", []),
+            "message": r["message"]}
+
+
 def summarize(results: Sequence[dict], with_groups: bool = True) -> dict:
-    """Aggregate trial records (see make_result): rates with 95% Wilson intervals overall, by
-    position (keys 'x,y' m), by object and (when there are several) by group; failure codes;
-    mean/median final error (m, trials with a finite one); mean servo and episode time (s)."""
+    """Aggregate trial records (see make_result): rates with 95% Wilson intervals overall (the
+    benchmark's `success`: target lifted and no distractor disturbed; and `success_raw`: target
+    lifted), by position (keys 'x,y' m), by object, by table height (keys '0.740' m) and (when
+    there are several) by group; disturbed-distractor and grasped-object counts; failure codes
+    and the failure list; mean/median final error (m, trials with a finite one); mean servo and
+    episode time (s)."""
     results = list(results)
     overall = _rate(results)
+    raw_rate = _rate(results, "success_raw")
+    by_table = {}
+    for r in results:
+        by_table.setdefault(table_key(r.get("table_height", 0.74)), []).append(r)
+    grasped = {"target": 0, "distractor": 0, "none": 0}
+    for r in results:
+        g = r.get("grasped", "none")
+        grasped[g] = grasped.get(g, 0) + 1
     k3 = sum(1 for r in results if r["success_3cm"])
     lo3, hi3 = wilson_interval(k3, len(results))
     by_position, by_object = {}, {}
@@ -189,13 +291,18 @@ def summarize(results: Sequence[dict], with_groups: bool = True) -> dict:
     for r in results:
         outcomes[r["code_name"]] = outcomes.get(r["code_name"], 0) + 1
         if not r["success"]:
-            name = (r["code_name"] if r["code_name"] != CODE_NAMES[SUCCESS]
-                    else "SUCCESS_NOT_LIFTED")
+            name = failure_entry(r)["code_name"]
             failures[name] = failures.get(name, 0) + 1
     s = {
         "n_trials": overall["n"], "n_success": overall["successes"],
         "success_rate": overall["success_rate"],
         "success_rate_ci95": [overall["ci95_low"], overall["ci95_high"]],
+        "success_rate_raw": raw_rate["success_rate"],
+        "n_success_raw": raw_rate["successes"],
+        "success_rate_raw_ci95": [raw_rate["ci95_low"], raw_rate["ci95_high"]],
+        "n_with_distractors": sum(1 for r in results if r.get("distractors")),
+        "n_distractor_disturbed": sum(1 for r in results if r.get("distractor_disturbed")),
+        "grasped": grasped,
         "success_rate_3cm": k3 / len(results) if results else None,
         "success_rate_3cm_ci95": [lo3, hi3],
         "by_position": {k: dict(_rate(v), x=v[0]["position"][0], y=v[0]["position"][1])
@@ -204,7 +311,12 @@ def summarize(results: Sequence[dict], with_groups: bool = True) -> dict:
                                                            kv[1][0]["position"][0]))},
         "by_object": {k: dict(_rate(v), **{"class": v[0]["class"]})
                       for k, v in by_object.items()},
+        "by_table_height": {k: dict(_rate(v), table_height=float(k),
+                                    n_distractor_disturbed=sum(
+                                        1 for r in v if r.get("distractor_disturbed")))
+                            for k, v in sorted(by_table.items())},
         "failure_codes": failures,
+        "failures": [failure_entry(r) for r in results if not r["success"]],
         "outcome_codes": outcomes,
         "reported_vs_scored_disagreements": sum(
             1 for r in results if r["reported_success"] != r["success"]),

@@ -47,15 +47,17 @@ class Trial:
     group: str
     repetition: int                             # 0-based
     seed: int                                   # per-trial seed (derived, deterministic)
-    object: str
+    object: str                                 # the target: its class's object nearest the robot
     class_name: str
-    position: Tuple[float, float]               # m, table grid frame (after jitter)
+    position: Tuple[float, float]               # m, table grid frame (after jitter / draw)
     yaw: float                                  # rad
     distractors: Tuple[Placement, ...]
     stack: StackConfig
     success_lift: float                         # m
     settle_time: float                          # s, sim
     trial_timeout: float                        # s, wall
+    table_height: float = 0.74                  # m, table top (the simulator rebuilds it)
+    table_size: Tuple[float, float] = (1.20, 0.80)   # m, [width (base y), depth (base x)]
 
     @property
     def dirname(self) -> str:
@@ -72,6 +74,8 @@ class Trial:
         d = dict(d)
         d["class_name"] = d.pop("class")
         d["position"] = tuple(d["position"])
+        if "table_size" in d:
+            d["table_size"] = tuple(d["table_size"])
         d["distractors"] = tuple(Placement(p["object"], tuple(p["position"]), p["yaw"])
                                  for p in d["distractors"])
         s = dict(d["stack"])

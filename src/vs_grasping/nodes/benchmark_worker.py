@@ -47,10 +47,13 @@ class RosLink:
         except rospy.ROSException:
             return False
 
-    def reset(self):
-        """Arm to its resting pose, every object removed: (status code, message)."""
+    def reset(self, table_height=0.0, table_width=0.0, table_depth=0.0):
+        """Arm to its resting pose, every object removed, the table rebuilt to this height and
+        size (m; 0 = keep): (status code, message)."""
         with _service_call():
-            r = self._reset(arm_pose="", arm_positions=[], remove_objects=True)
+            r = self._reset(arm_pose="", arm_positions=[], remove_objects=True,
+                            table_height=table_height, table_width=table_width,
+                            table_depth=table_depth)
         return r.status.code, r.status.message
 
     def spawn(self, object_id, name, x, y, yaw):
@@ -61,18 +64,22 @@ class RosLink:
 
     @staticmethod
     def ground_truth_reader():
-        """read(name) -> GroundTruth of one object, through a proxy of its own (one per thread)."""
+        """read(names) -> [GroundTruth] of the named objects (one call), through a proxy of its
+        own (one per thread); a refused call gives one GroundTruth with its status."""
         proxy = rospy.ServiceProxy("sim/get_ground_truth", GetGroundTruth)
 
-        def read(name):
+        def read(names):
             with _service_call():
-                gt = proxy(names=[name])
+                gt = proxy(names=list(names))
             if gt.status.code != 0:
-                return GroundTruth(gt.status.code, gt.status.message)
-            p, q = gt.object_poses[0].position, gt.object_poses[0].orientation
+                return [GroundTruth(gt.status.code, gt.status.message)]
             h = gt.hand_tool_pose.position
-            return GroundTruth(0, gt.status.message, gt.sim_time, (p.x, p.y, p.z),
-                               (q.x, q.y, q.z, q.w), (h.x, h.y, h.z))
+            out = []
+            for pose in gt.object_poses:
+                p, q = pose.position, pose.orientation
+                out.append(GroundTruth(0, gt.status.message, gt.sim_time, (p.x, p.y, p.z),
+                                       (q.x, q.y, q.z, q.w), (h.x, h.y, h.z)))
+            return out
         return read
 
     def grasp(self, object_class) -> dict:

@@ -5,12 +5,13 @@ trajectory and finger supervision, the test services). Publishes /clock (the sta
 time), /joint_states, head camera RGB (rgb8) and registered depth (32FC1, m, REP-118) with
 camera_info; takes arm joint velocity commands, joint trajectories (action), finger goals (action)
 and head pan commands; offers /sim/* services for tests and scoring (never for the grasp stack):
-reset, spawn_object, get_ground_truth, spawn_box (static box obstacle by name) and get_contacts
+reset (also rebuilds the table: height, width, depth), spawn_object, get_ground_truth,
+spawn_box (static box obstacle by name) and get_contacts
 (which robot links touched which named bodies since the last clear, ground truth).
 
 Parameters (private, read once, validated; sim.driver.BridgeParams documents each): ~gui,
 ~renderer, ~real_time_factor, ~camera_rate, ~joint_state_rate, ~camera_width, ~camera_height,
-~velocity_timeout, ~depth_noise, ~initial_pose.
+~velocity_timeout, ~depth_noise, ~initial_pose, ~table_height, ~table_width, ~table_depth.
 """
 import numpy as np
 import rospy
@@ -129,7 +130,8 @@ class PyBulletBridge:
     # ------------------------------------------------------------------ services
     def _on_reset(self, req):
         return ResetSimResponse(status(*self.driver.reset(
-            self.poses, req.arm_pose, req.arm_positions, req.remove_objects)))
+            self.poses, req.arm_pose, req.arm_positions, req.remove_objects, req.table_height,
+            req.table_width, req.table_depth)))
 
     def _on_spawn(self, req):
         code, message, name = self.driver.spawn_object(req.object_id, req.x, req.y, req.yaw,

@@ -11,7 +11,8 @@ and the fingers' goals until they end, as the Kinova driver's actions do:
   fingers: SUCCESS within 2 (of 0..100) of the goal; STALLED when they stopped short of it for
     0.3 s (on an object: normal when grasping) or after 5 s; PREEMPTED (held where they are).
 Codes are vs_grasping/SimStatus's (the generated class's constants). The simulator's services
-(reset, spawn_object, spawn_box, get_contacts, get_ground_truth) answer (code, message, ...).
+(reset, which also rebuilds the table, spawn_object, spawn_box, get_contacts,
+get_ground_truth) answer (code, message, ...).
 Sim time in s, joint values in rad, poses 4x4 in base_link (m). Thread-safe: every simulator
 call holds `lock`.
 """
@@ -19,7 +20,7 @@ import math
 import queue
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Optional, Sequence
 
 import numpy as np
@@ -29,6 +30,7 @@ from vs_grasping.robot.camera import CameraIntrinsics
 from vs_grasping.robot.geometry import position_quaternion_to_matrix
 from vs_grasping.robot.names import ARM_JOINTS
 from vs_grasping.robot.trajectory import JointTrajectory
+from vs_grasping.sim.objects import TableSpec
 from vs_grasping.sim.simulator import SimConfig, Simulator
 
 POLL = 0.02                  # s of sim time between two checks of a running action
@@ -53,6 +55,9 @@ class BridgeParams:
     velocity_timeout: float = 0.1      # s; a joint velocity command older than this is zeroed
     depth_noise: bool = False          # structured-light depth noise
     initial_pose: str = "resting"      # named arm pose at start
+    table_height: float = 0.74         # m, table top at start, in [0.55, 0.90] (sim/reset changes it)
+    table_width: float = 1.20          # m, along base_link y, in [0.60, 2.00]
+    table_depth: float = 0.80          # m, along base_link x, in [0.50, 1.50]
 
     def validate(self):
         if self.real_time_factor < 0:
@@ -61,7 +66,16 @@ class BridgeParams:
             raise ValueError("~camera_rate must be in (0, 60] Hz and ~joint_state_rate in (0, 240] Hz")
         if self.camera_width < 16 or self.camera_height < 16:
             raise ValueError("~camera_width/~camera_height must be >= 16 px")
+        try:
+            self.table()
+        except ValueError as e:
+            raise ValueError("~table_height/~table_width/~table_depth: %s" % e)
         return self
+
+    def table(self) -> TableSpec:
+        """The start table (validated TableSpec)."""
+        return TableSpec(height=self.table_height, width=self.table_width,
+                         depth=self.table_depth).validate()
 
 
 @dataclass
@@ -110,7 +124,8 @@ def start_simulator(params: BridgeParams, poses):
                          % (params.initial_pose, ", ".join(poses)))
     intrinsics = CameraIntrinsics().scaled(params.camera_width, params.camera_height)
     config = SimConfig(gui=params.gui, renderer=params.renderer, camera=intrinsics,
-                       velocity_timeout=params.velocity_timeout, depth_noise=params.depth_noise)
+                       velocity_timeout=params.velocity_timeout, depth_noise=params.depth_noise,
+                       table=params.table())
     sim = Simulator(config, logger=None)
     sim.reset(poses[params.initial_pose])
     return sim, intrinsics
@@ -266,9 +281,12 @@ class SimDriver:
         return None
 
     # ------------------------------------------------------------------ services
-    def reset(self, poses, arm_pose="", arm_positions=(), remove_objects=False):
+    def reset(self, poses, arm_pose="", arm_positions=(), remove_objects=False,
+              table_height=0.0, table_width=0.0, table_depth=0.0):
         """(code, message): the arm to a named pose of `poses` (default resting) or to
-        arm_positions (rad, tests only), objects removed on request."""
+        arm_positions (rad, tests only), objects removed on request, the table rebuilt with
+        table_height / table_width / table_depth (m; 0 = keep each; a change needs
+        remove_objects). INVALID_REQUEST with the reason, nothing changed, when refused."""
         name = arm_pose or "resting"
         if arm_positions:
             q, name = list(arm_positions), "%s rad" % np.round(arm_positions, 3).tolist()
@@ -276,11 +294,34 @@ class SimDriver:
             q = poses[name]
         else:
             return SimStatus.INVALID_REQUEST, "unknown pose '%s'" % name
+        dims = {}
+        for key, v in (("height", table_height), ("width", table_width),
+                       ("depth", table_depth)):
+            if not math.isfinite(v) or v < 0:
+                return SimStatus.INVALID_REQUEST, "table_%s %r m: give > 0 or 0 (keep)" % (key, v)
+            if v > 0:
+                dims[key] = v
+        with self.lock:
+            table = self.sim.config.table
         try:
-            self.in_sim_thread(lambda: self.sim.reset(q, remove_objects=remove_objects))
+            wanted = replace(table, **dims).validate()
         except ValueError as e:
             return SimStatus.INVALID_REQUEST, str(e)
-        return SimStatus.SUCCESS, "reset to %s" % name
+        if wanted != table and not remove_objects:
+            return SimStatus.INVALID_REQUEST, ("changing the table (%s) needs remove_objects: "
+                                               "objects would be left floating or buried"
+                                               % ", ".join(sorted(dims)))
+
+        def job():
+            self.sim._check_arm_positions(q)          # refuse before changing anything
+            self.sim.reset(q, remove_objects=remove_objects)
+            return self.sim.set_table(wanted.height, wanted.width, wanted.depth)
+        try:
+            t = self.in_sim_thread(job)
+        except ValueError as e:
+            return SimStatus.INVALID_REQUEST, str(e)
+        return SimStatus.SUCCESS, "reset to %s; table top %.3f m, %.2f x %.2f m (width x depth)" % (
+            name, t.height, t.width, t.depth)
 
     def spawn_object(self, object_id, x, y, yaw, name=""):
         """(code, message, body name): a catalogue object on the table grid."""

@@ -117,13 +117,41 @@ def visible_surface_point(object_id, centre_xy, viewer_xy, table_height):
     return np.array([*(centre - sight * spec.width / 2), table_height + spec.height / 2])
 
 
+TABLE_HEIGHT_RANGE = (0.55, 0.90)      # m, table tops the simulator builds (and scenarios take)
+TABLE_WIDTH_RANGE = (0.60, 2.00)       # m, along base_link y
+TABLE_DEPTH_RANGE = (0.50, 1.50)       # m, along base_link x
+
+
 @dataclass(frozen=True)
 class TableSpec:
-    """A 74 cm dining table in front of the robot (base_link frame, m)."""
-    height: float = 0.74               # top surface above the floor
+    """The dining table in front of the robot (base_link frame, m); 74 cm x 1.20 x 0.80 m by
+    default. Any height in TABLE_HEIGHT_RANGE, width / depth in TABLE_WIDTH_RANGE /
+    TABLE_DEPTH_RANGE (`validate`). A resized table keeps its near edge and centre line, so the
+    table grid frame (`grid_origin`: `grid_inset` m behind the near edge, on the centre line,
+    z = `height`) moves with the near edge only."""
+    height: float = 0.74               # top surface above the floor (base_link z = 0)
     near_edge_x: float = 0.36          # m in front of base_link
     depth: float = 0.80                # along base x
     width: float = 1.20                # along base y
     centre_y: float = -0.10
     thickness: float = 0.03
     rgba: Tuple[float, float, float, float] = (0.62, 0.45, 0.30, 1.0)
+    grid_inset: float = 0.14           # m from the near edge to the grid's near row
+
+    def validate(self) -> "TableSpec":
+        """self, or ValueError naming the field and its range."""
+        for name, (lo, hi) in (("height", TABLE_HEIGHT_RANGE), ("width", TABLE_WIDTH_RANGE),
+                               ("depth", TABLE_DEPTH_RANGE)):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and lo - 1e-9 <= v <= hi + 1e-9):
+                raise ValueError("table %s %r m outside [%.2f, %.2f] m" % (name, v, lo, hi))
+        if not 0.01 <= self.thickness < self.height:
+            raise ValueError("table thickness %r m must be in [0.01, height)" % self.thickness)
+        if not 0.0 <= self.grid_inset < self.depth:
+            raise ValueError("table grid_inset %r m must be in [0, depth)" % self.grid_inset)
+        return self
+
+    @property
+    def grid_origin(self) -> Tuple[float, float]:
+        """base_link xy (m) of the table grid frame's origin (the grid's near-row centre)."""
+        return (self.near_edge_x + self.grid_inset, self.centre_y)

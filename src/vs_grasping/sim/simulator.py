@@ -20,7 +20,7 @@ import shutil
 import sys
 import tempfile
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Dict, Optional, Sequence
 
 import numpy as np
@@ -56,8 +56,7 @@ class SimConfig:
     finger_tip_ratio: float = FINGER_TIP_RATIO       # tip joint target / the proximal angle
     head_speed: float = 1.5                 # rad/s
     arm_force_scale: float = 1.0            # x URDF effort limits
-    grid_origin: Sequence[float] = (0.50, -0.10)   # m, base_link xy of the grid's near-row centre
-    table: TableSpec = field(default_factory=TableSpec)
+    table: TableSpec = field(default_factory=TableSpec)   # the table at start (set_table changes it)
     depth_noise: bool = False               # add structured-light depth noise (sigma grows with z^2)
     contact_every: int = 1                  # physics steps between contact-record samples (0 = off)
     touch_distance: float = 0.0             # m, a contact point this close (or penetrating) counts
@@ -72,13 +71,18 @@ class SimConfig:
             raise ValueError("velocity_timeout must be > 0 s")
         if not 0.0 < self.finger_max_closure <= FINGER_MAX_CLOSURE:
             raise ValueError("finger_max_closure must be in (0, %g] rad" % FINGER_MAX_CLOSURE)
-        if len(self.grid_origin) != 2:
-            raise ValueError("grid_origin must be [x, y] in m")
+        self.table.validate()
         if self.contact_every < 0:
             raise ValueError("contact_every must be >= 0 steps (0 = no contact record)")
         if not -0.01 <= self.touch_distance <= 0.01:
             raise ValueError("touch_distance must be in [-0.01, 0.01] m")
         return self
+
+    @property
+    def grid_origin(self):
+        """base_link xy (m) of the table grid frame's origin: TableSpec.grid_origin (0.14 m
+        behind the table's near edge, on its centre line; (0.50, -0.10) for the default table)."""
+        return self.table.grid_origin
 
 
 @dataclass
@@ -264,6 +268,31 @@ class Simulator:
             linkJointTypes=[pybullet.JOINT_FIXED] * 4, linkJointAxis=[[0, 0, 1]] * 4)
         c.changeDynamics(self.bodies["table"], -1, lateralFriction=0.6)
 
+    def set_table(self, height: Optional[float] = None, width: Optional[float] = None,
+                  depth: Optional[float] = None) -> TableSpec:
+        """Rebuild the table with a new top height / width / depth (m; None keeps each), same
+        near edge and centre line (the grid frame's xy stays, its z is the new top). Only with
+        no object or box on the table (remove them first: they would float or be buried);
+        ValueError naming the field outside TableSpec's ranges, or with objects present.
+        Returns the new TableSpec (also `config.table`); nothing is rebuilt when equal."""
+        old = self.config.table
+        new = replace(old, height=old.height if height is None else float(height),
+                      width=old.width if width is None else float(width),
+                      depth=old.depth if depth is None else float(depth)).validate()
+        if new == old:
+            return old
+        if self._object_ids or self._boxes:
+            raise ValueError("the table can change only with no objects on it (%s present): "
+                             "reset with remove_objects first"
+                             % ", ".join(list(self._object_ids) + list(self._boxes)))
+        self.client.removeBody(self.bodies.pop("table"))
+        self.config.table = new
+        self._build_table()
+        self._body_names = {}
+        self.log.info("table rebuilt: top %.3f m, %.2f x %.2f m (width x depth)",
+                      new.height, new.width, new.depth)
+        return new
+
     def set_table_color(self, rgba):
         """Change the table top's colour (for rendering variety)."""
         self.client.changeVisualShape(self.bodies["table"], -1, rgbaColor=list(rgba))
@@ -271,7 +300,7 @@ class Simulator:
     # ------------------------------------------------------------------ objects
     def grid_to_base(self, x, y):
         """Table grid frame (x to the robot's left, y away from it; m) -> base_link xy (m)."""
-        gx, gy = self.config.grid_origin
+        gx, gy = self.config.table.grid_origin
         return gx + y, gy + x
 
     def spawn_object(self, object_id: str, x: float, y: float, yaw: float = 0.0,
