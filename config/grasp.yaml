@@ -11,6 +11,8 @@ head_settle: 0.3                # s after the head reached a pan before images c
 observe_frames: 5               # detections averaged (median) for g after aiming at the object
 observe_timeout: 2.0            # s to collect them; fewer are used if that is all there is
 head_pan_offset: -0.15          # rad, head aimed this much right of the object so the wrist tags stay in view
+object_separation: 0.06         # m, horizontal: sweep detections this close are one object (the nearest object to the robot, horizontal distance from base_link's origin, is grasped); re-measurements keep only detections this close to it
+min_object_detections: 2        # a sweep object detected fewer times is a flicker, chosen only if no object was detected more often
 
 # --- final approach
 visual_feedback: true           # false = the reference's open-loop baseline (no servo: the hand goes to the grasp point through the believed kinematics)
@@ -28,6 +30,7 @@ reaim_offsets: [0.15, -0.15, 0.3]  # rad, head pans tried around the believed ha
 max_reaims: 3                   # head re-aims per request
 max_candidates: 4               # pregrasp approaches tried per request (next-candidate recovery)
 max_regrasps: 1                 # retries from a pregrasp after a grasp that was not verified
+max_resweeps: 1                 # re-sweeps of the table per request when a failed grasp moved the object out of where it was (arm to rest, localizer restarted, map rebuilt)
 back_off: 0.08                  # m, hand retreat along the approach before a retry
 
 # --- grasp and verification
@@ -43,6 +46,7 @@ resting_pose: resting           # named pose of config/arm_poses.yaml at the end
 state_timeouts:
   SWEEP_HEAD: 30.0
   TURN_HEAD_TO_OBJECT: 15.0
+  RESWEEP: 120.0                # the arm to rest, then the whole sweep again
   MOVE_TO_PREGRASP: 90.0
   CHECK_TAGS: 20.0
   VISUAL_SERVO: 60.0

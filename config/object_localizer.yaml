@@ -18,6 +18,11 @@ min_depth_pixels: 20                  # px, fewer valid depth pixels there: NO_V
 min_depth: 0.1                        # m, depths at or below are invalid (zeros, noise)
 max_depth: 10.0                       # m, depths at or above are invalid
 
+# --- clutter: several boxes of the class (perception/localizer.py, "Clutter")
+association_distance: 0.06            # m, horizontal in base_link: a box whose point is this close to the chosen object's is that object (less than the objects' spacing, more than the view-to-view spread of g)
+switch_margin: 0.03                   # m, another box replaces the chosen object only if this much nearer the robot (horizontal distance from base_link's origin) ...
+switch_frames: 3                      # images, ... in this many consecutive images (a flicker never switches; a farther box never does)
+
 # --- approach handling
 target_tracking: false                # false: g locked once the hand is within approach_distance (reference system); true: keep measuring, mask the hand, gate outliers, hold
 approach_distance: 0.15               # m, hand-to-g distance that locks g (tracking off) / counts as "hand near" (tracking on)

@@ -33,6 +33,7 @@ def test_a_grasp_is_served_logged_and_cleaned_up(tmp_path):
     r = s.run("bottle", feedback=lambda state, message: transitions.append(state))
     assert r["code"] == SUCCESS and r["success"] and r["code_name"] == "SUCCESS", r["message"]
     GraspObjectResponse(**r)                         # exactly the service's fields
+    np.testing.assert_allclose(r["object_position"], G + [0.03, 0.0, 0.0])   # the grasp point
     assert r["final_error"] == pytest.approx(0.006) and r["duration"] > 0
     assert transitions[0] == "START_LOCALIZER" and transitions[-1] == "succeeded"
     assert s.states[-1][0] is False and s.states[-1][3] == "succeeded"   # idle again
@@ -49,7 +50,7 @@ def test_unknown_class_and_busy_answer_at_once():
     assert s.try_begin()
     r = s.run("bottle")
     assert (r["code"], r["code_name"], r["message"]) == (BUSY, "BUSY", "busy with another grasp")
-    assert math.isnan(r["final_error"])
+    assert math.isnan(r["final_error"]) and all(math.isnan(v) for v in r["object_position"])
 
 
 def test_a_pipeline_error_aborts_and_stops_the_arm():
@@ -108,6 +109,13 @@ def test_core_detections_goals_and_the_measured_error():
     obs = core.observe_target(ctx, frames=3, timeout=1.0)
     assert obs is not None and obs.count == 3
     np.testing.assert_allclose(obs.point, G + [0, 0, 0.002])
+    clock.sleep(0.01)
+    core.add_detection(G + [0.0, 0.2, 0.0])            # another object of the class
+    core.add_detection(G + [0.01, 0.0, 0.0])
+    assert core.observe_target(ctx, frames=1, timeout=0.1).count == 2
+    obs = core.observe_target(ctx, frames=1, timeout=0.1, near=G, radius=0.06)
+    assert obs is not None and obs.count == 1          # only the chosen object's
+    np.testing.assert_allclose(obs.point, G + [0.01, 0.0, 0.0])
     assert core.held_servo_goal() is None              # no offset yet
     core.set_servo_goal_offset([0.03, 0.0, 0.0])
     assert core.live_goal_offset([0.1, 0.2, 0.5]) == pytest.approx([0.03, 0.0, 0.0])

@@ -49,6 +49,16 @@ class FakeRobot(GraspRobot):
         self.rest_ok = True
         self.servo_goals = []
         self.held = None
+        self.obj = G.copy()                       # where the object is (m, base_link)
+        self.others = []                          # [(point, pans seen at)]: others of the class
+        self.after_close = []                     # callables, one per closing of the fingers
+
+    def move_object(self, point, seen_at):
+        """The object is now at `point`, detected at the pans `seen_at` (() = gone)."""
+        self.obj, self.seen_at = np.array(point, float), list(seen_at)
+
+    def _visible(self, pan):
+        return any(abs(pan - p) < 0.45 for p in self.seen_at)
 
     @staticmethod
     def _next(queue):
@@ -74,8 +84,11 @@ class FakeRobot(GraspRobot):
     def turn_head(self, pan, ctx):
         self.pan = pan
         self.calls.append(("turn_head", round(pan, 3)))
-        if any(abs(pan - p) < 0.45 for p in self.seen_at):
-            self.detections.append((self.clock.now(), G + 0.001))
+        if self._visible(pan):
+            self.detections.append((self.clock.now(), self.obj + 0.001))
+        for point, pans in self.others:
+            if any(abs(pan - p) < 0.45 for p in pans):
+                self.detections.append((self.clock.now(), np.asarray(point, float)))
 
     def head_pan_towards(self, point, offset):
         return float(np.arctan2(point[1], point[0]) + offset)
@@ -83,10 +96,17 @@ class FakeRobot(GraspRobot):
     def detections_since(self, t):
         return [Observation(p, 1) for ts, p in self.detections if ts >= t]
 
-    def observe_target(self, ctx, frames, timeout):
-        if any(abs(self.pan - p) < 0.45 for p in self.seen_at):
-            return Observation(G.copy(), frames)
-        return None
+    def observe_target(self, ctx, frames, timeout, near=None, radius=np.inf):
+        self.calls.append(("observe_target",))
+        seen = [self.obj] if self._visible(self.pan) else []
+        seen += [np.asarray(p, float) for p, pans in self.others
+                 if any(abs(self.pan - q) < 0.45 for q in pans)]
+        if near is not None:
+            seen = [p for p in seen if np.hypot(*(p - near)[:2]) <= radius]
+        if not seen:
+            return None
+        return Observation(min(seen, key=lambda p: np.hypot(*(p - (near if near is not None
+                                                                  else p))[:2])).copy(), frames)
 
     def move_to_pregrasp(self, target, object_class, exclude, ctx, feedback):
         ctx.check_preempt()
@@ -151,7 +171,10 @@ class FakeRobot(GraspRobot):
         self.calls.append(("set_fingers", closure))
         if closure == 0.0:
             return MotionOutcome(True, "", (0.0, 0.0, 0.0))
-        return MotionOutcome(True, "", tuple(self._next(self.closures)))
+        out = MotionOutcome(True, "", tuple(self._next(self.closures)))
+        if self.after_close:
+            self.after_close.pop(0)()
+        return out
 
     def go_to_named_pose(self, name, ctx):
         self.calls.append(("go_to_named_pose", name))
@@ -322,6 +345,95 @@ def test_object_dropped_in_the_lift_is_retried(clock):
     assert states.count("LIFT_AND_LOWER") == 2 and "dropped" in ud["recoveries"][0]
 
 
+def test_clutter_the_object_nearest_to_the_robot_is_grasped(clock):
+    # G is 0.61 m from base_link's origin; another bottle 0.76 m away seen at every pan, and a
+    # nearer false box seen once (a flicker)
+    robot = FakeRobot(clock)
+    robot.others = [((0.75, 0.10, 0.82), (-0.6, -0.2, 0.2)), ((0.35, -0.25, 0.82), (-0.9,))]
+    code, message, ud, _ = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    assert ud["objects_seen"] == 3
+    np.testing.assert_allclose(ud["target"], G, atol=0.002)
+    # a real nearer one is chosen instead, and re-measured, not mixed with G
+    robot = FakeRobot(clock)
+    near = np.array([0.45, -0.05, 0.82])
+    robot.others = [(near, (-0.6, -0.2, 0.2))]
+    code, message, ud, _ = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    np.testing.assert_allclose(ud["target"], near, atol=1e-9)
+    np.testing.assert_allclose(gs.object_position(ud), near + [0.03, 0.0, 0.0])   # grasp point
+
+
+def test_group_objects_and_nearest():
+    pts = [G, G + [0.01, 0.0, 0.0], [0.45, 0.2, 0.8], G + [0.0, 0.02, 0.0], [0.3, 0.0, 0.8]]
+    objects = gs.group_objects(pts, 0.06)
+    assert [o.count for o in objects] == [3, 1, 1]
+    assert gs.nearest_object(objects, 2).count == 3         # single sightings are flickers
+    assert gs.nearest_object(objects, 1).point[0] == pytest.approx(0.3)
+    assert gs.nearest_object(gs.group_objects([G], 0.06), 2).count == 1   # all there is
+
+
+def test_object_moved_by_a_failed_close_is_found_by_a_re_sweep_and_grasped(clock):
+    robot = FakeRobot(clock, closures=((100.0, 99.0, 99.5), (60.0, 55.0, 55.0)))
+    moved = G + [0.05, 0.25, 0.0]                  # pushed to the left, out of the aimed view
+    robot.after_close = [lambda: robot.move_object(moved, (0.2,))]
+    code, message, ud, states = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    assert states.count("RESWEEP") == 1 and states.count("SWEEP_HEAD") == 1
+    i = states.index("RESWEEP")
+    assert states[i - 1] == "TURN_HEAD_TO_OBJECT" and states[i + 1] == "TURN_HEAD_TO_OBJECT"
+    np.testing.assert_allclose(ud["target"], moved, atol=1e-9)
+    np.testing.assert_allclose(gs.object_position(ud), moved + [0.03, 0.0, 0.0])
+    assert any("re-sweep the table" in r for r in ud["recoveries"])
+    names = robot.names()
+    # the map cleared and rebuilt; the arm out of the view and the localizer restarted first
+    assert names.count("start_mapping") == 2
+    second = len(names) - 1 - names[::-1].index("start_mapping")
+    before = names[:second]
+    assert before[-3:] == ["go_to_named_pose", "stop_localizer", "start_localizer"]
+    assert names.count("move_to_pregrasp") == 2
+    assert ud["excluded"] and len(ud["excluded"]) == 1      # every approach allowed again
+
+
+def test_object_dropped_in_the_lift_and_rolled_away_is_found_by_a_re_sweep(clock):
+    robot = FakeRobot(clock, closures=((60.0, 55.0, 55.0), (100.0, 99.0, 99.0),
+                                       (60.0, 55.0, 55.0)))
+    moved = G + [0.1, -0.2, 0.0]
+    robot.after_close = [lambda: None, lambda: robot.move_object(moved, (-0.6,))]
+    code, message, ud, states = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    assert "RESWEEP" in states and "dropped" in ud["recoveries"][0]
+    np.testing.assert_allclose(ud["target"], moved, atol=1e-9)
+
+
+def test_object_gone_after_a_failed_grasp_re_sweeps_then_grasp_failed_saying_so(clock):
+    robot = FakeRobot(clock, closures=((100.0, 100.0, 100.0),))
+    robot.after_close = [lambda: robot.move_object(G, ())]   # flung off the table
+    code, message, ud, states = run(robot, clock)
+    assert code == gs.GRASP_FAILED, message
+    assert states[-2:] == ["RESWEEP", "grasp_failed"]
+    assert "closed on nothing" in message and "re-sweep of the table" in message
+    assert "found no 'bottle'" in message
+    assert robot.names().count("start_mapping") == 2 and not robot.mapping
+    assert robot.names().count("move_to_pregrasp") == 1
+
+
+def test_object_gone_without_re_sweeps_left_is_grasp_failed(clock):
+    robot = FakeRobot(clock, closures=((100.0, 100.0, 100.0),))
+    robot.after_close = [lambda: robot.move_object(G, ())]
+    code, message, ud, states = run(robot, clock, max_resweeps=0)
+    assert code == gs.GRASP_FAILED and "no re-sweep is left" in message, message
+    assert "RESWEEP" not in states
+
+
+def test_a_retry_with_the_object_still_in_place_does_not_re_sweep(clock):
+    robot = FakeRobot(clock, closures=((100.0, 99.0, 99.5), (60.0, 55.0, 55.0)))
+    robot.after_close = [lambda: robot.move_object(G + [0.03, 0.0, 0.0], robot.seen_at)]
+    code, message, ud, states = run(robot, clock)
+    assert code == gs.SUCCESS and "RESWEEP" not in states, message
+    np.testing.assert_allclose(ud["target"], G + [0.03, 0.0, 0.0])
+
+
 def test_a_lift_stopped_by_the_arm_is_halved_and_lowered_by_what_it_rose(clock):
     robot = FakeRobot(clock, moves=("fail", "ok"))
     code, message, ud, states = run(robot, clock)
@@ -385,6 +497,10 @@ def test_preemption_during_the_servo_ends_preempted(clock):
 def test_config_rejects_bad_values_naming_the_key():
     with pytest.raises(ValueError, match="lift_height"):
         GraspConfig(lift_height=0.5).validate()
+    for bad in (dict(max_resweeps=6), dict(object_separation=0.0),
+                dict(min_object_detections=0)):
+        with pytest.raises(ValueError, match=list(bad)[0]):
+            GraspConfig(**bad).validate()
     with pytest.raises(ValueError, match="unknown parameter.*lift_heigth"):
         fill_dataclass(GraspConfig, {"lift_heigth": 0.05})
     with pytest.raises(ValueError, match="max_candidates: expected an integer"):

@@ -141,15 +141,111 @@ def test_no_valid_depth_and_not_detected_are_reported():
     assert core.update([], plane_depth(), cam, 0.3).status == loc.IDLE
 
 
-def test_best_scored_box_of_the_class_is_used():
+def test_without_a_base_transform_the_box_nearest_to_the_camera_is_used():
     cam = geometry()
     core = loc.ObjectLocalizer(["cup", "bottle"])
     core.set_target("cup")
-    dets = [det([0, 0, 20, 20], score=0.4), det([300, 200, 340, 240], score=0.8),
+    dets = [det([0, 0, 20, 20], score=0.8), det([300, 200, 340, 240], score=0.4),
             det([500, 300, 540, 340], "bottle", 0.99)]
-    res = core.update(dets, plane_depth(), cam, 0.0)
+    res = core.update(dets, plane_depth(), cam, 0.0)          # the corner box is farther
     np.testing.assert_allclose(res.box, [300, 200, 340, 240])
-    assert res.score == pytest.approx(0.8)
+    assert res.score == pytest.approx(0.4) and "nearest of 2 'cup' boxes" in res.message
+
+
+# Clutter: three cups in a row on the table, seen by a camera 1 m above base_link's origin looking
+# along base x (optical z = base x, optical x = -base y, optical y = -base z).
+BASE_FROM_CAMERA = np.array([[0.0, 0.0, 1.0, 0.0], [-1.0, 0.0, 0.0, 0.0],
+                             [0.0, -1.0, 0.0, 1.0], [0.0, 0.0, 0.0, 1.0]])
+CUPS = {"near": ([100, 220, 140, 260], 0.6), "mid": ([300, 220, 340, 260], 0.9),
+        "far": ([500, 220, 540, 260], 1.2)}                  # box, depth m (= base x)
+
+
+def cups_frame(*names, scores=None):
+    depth = plane_depth(3.0)
+    dets = []
+    for n in names:
+        box, d = CUPS[n]
+        depth[box[1]:box[3], box[0]:box[2]] = d
+        dets.append(det(box, score=(scores or {}).get(n, 0.9)))
+    return dets, depth
+
+
+def base_x(res):
+    """The result's g in base_link x (m): which cup it is."""
+    return (BASE_FROM_CAMERA[:3, :3] @ res.point + BASE_FROM_CAMERA[:3, 3])[0]
+
+
+def test_clutter_the_cup_nearest_to_the_robot_is_chosen_and_kept():
+    cam = geometry()
+    core = loc.ObjectLocalizer(["cup"])
+    core.set_target("cup")
+    # three cups: the nearest, although the far one scores higher
+    res = core.update(*cups_frame("far", "near", "mid", scores={"far": 0.95, "near": 0.5}),
+                      cam, 0.0, base_from_camera=BASE_FROM_CAMERA)
+    assert res.status == loc.DETECTED and "nearest of 3 'cup' boxes" in res.message
+    assert base_x(res) == pytest.approx(0.6, abs=1e-3)
+    # the far and middle ones flicker: the near one stays chosen in every image
+    for t, names in enumerate([("near",), ("near", "far"), ("mid", "near"), ("near",)]):
+        res = core.update(*cups_frame(*names), cam, 0.1 * (t + 1),
+                          base_from_camera=BASE_FROM_CAMERA)
+        assert res.status == loc.DETECTED and base_x(res) == pytest.approx(0.6, abs=1e-3)
+    # the chosen one missing from an image: not reported as one of the others
+    res = core.update(*cups_frame("mid", "far"), cam, 1.0, base_from_camera=BASE_FROM_CAMERA)
+    assert res.status == loc.NOT_DETECTED and not res.has_point
+    assert "chosen 'cup' not in view" in res.message
+    # the head turns (the same class announced again): the base_link choice is kept
+    core.set_target("cup")
+    res = core.update(*cups_frame("mid", "far"), cam, 1.1, base_from_camera=BASE_FROM_CAMERA)
+    assert res.status == loc.NOT_DETECTED
+    res = core.update(*cups_frame("near", "mid"), cam, 1.2, base_from_camera=BASE_FROM_CAMERA)
+    assert base_x(res) == pytest.approx(0.6, abs=1e-3)
+    # a new request ("" in between) chooses afresh among what it sees
+    core.set_target("")
+    core.set_target("cup")
+    res = core.update(*cups_frame("mid", "far"), cam, 1.3, base_from_camera=BASE_FROM_CAMERA)
+    assert res.status == loc.DETECTED and base_x(res) == pytest.approx(0.9, abs=1e-3)
+
+
+def test_clutter_a_nearer_cup_coming_into_view_replaces_the_choice_after_switch_frames():
+    cam = geometry()
+    cfg = loc.LocalizerConfig(switch_frames=3)
+    core = loc.ObjectLocalizer(["cup"], cfg)
+    core.set_target("cup")
+    res = core.update(*cups_frame("mid", "far"), cam, 0.0, base_from_camera=BASE_FROM_CAMERA)
+    assert base_x(res) == pytest.approx(0.9, abs=1e-3)          # the nearest in view
+    for t in (0.1, 0.2):                                        # one flicker is not enough
+        res = core.update(*cups_frame("near", "mid", "far"), cam, t,
+                          base_from_camera=BASE_FROM_CAMERA)
+        assert base_x(res) == pytest.approx(0.9, abs=1e-3)
+    res = core.update(*cups_frame("near", "mid"), cam, 0.3, base_from_camera=BASE_FROM_CAMERA)
+    assert base_x(res) == pytest.approx(0.6, abs=1e-3) and "switched" in res.message
+    res = core.update(*cups_frame("mid", "far"), cam, 0.4, base_from_camera=BASE_FROM_CAMERA)
+    assert res.status == loc.NOT_DETECTED                       # never back to a farther one
+    # a near flicker that does not last resets its count
+    core.set_target("")
+    core.set_target("cup")
+    core.update(*cups_frame("mid"), cam, 1.0, base_from_camera=BASE_FROM_CAMERA)
+    for t, names in enumerate([("near", "mid"), ("mid",), ("near", "mid"), ("near", "mid")]):
+        res = core.update(*cups_frame(*names), cam, 1.1 + 0.1 * t,
+                          base_from_camera=BASE_FROM_CAMERA)
+        assert base_x(res) == pytest.approx(0.9, abs=1e-3)
+
+
+def test_clutter_choice_in_tracking_mode_is_not_gated_as_an_outlier():
+    cam = geometry()
+    core = loc.ObjectLocalizer(["cup"], loc.LocalizerConfig(target_tracking=True, switch_frames=1))
+    core.set_target("cup")
+    core.update(*cups_frame("mid"), cam, 0.0, base_from_camera=BASE_FROM_CAMERA)
+    res = core.update(*cups_frame("near", "mid"), cam, 0.1, base_from_camera=BASE_FROM_CAMERA)
+    assert res.status == loc.DETECTED and base_x(res) == pytest.approx(0.6, abs=1e-3)
+    res = core.update(*cups_frame("mid"), cam, 0.2, base_from_camera=BASE_FROM_CAMERA)
+    assert res.status == loc.HELD and base_x(res) == pytest.approx(0.6, abs=1e-3)
+
+
+def test_clutter_config_is_validated():
+    for bad in (dict(association_distance=0.0), dict(switch_margin=-0.1), dict(switch_frames=0)):
+        with pytest.raises(ValueError, match=list(bad)[0]):
+            loc.LocalizerConfig(**bad).validate()
 
 
 def test_distorted_camera_rectifies_the_box_centre():
@@ -338,14 +434,19 @@ def test_tracking_gates_outliers_then_reacquires_a_moved_object(cup_scene):
     core = loc.ObjectLocalizer(["cup"], cfg)
     core.set_target("cup")
     g0 = core.update(dets, depth, cam, 0.0).point
-    far = depth + 0.10                                         # everything 10 cm farther
+    # 5 cm farther: past the 4 cm gate, within association_distance (6 cm) of the chosen object
+    far = depth + 0.05
     for i in range(1, 5):
         res = core.update(dets, far, cam, 0.1 * i)
         assert res.status == loc.HELD and "gate" in res.message
         np.testing.assert_array_equal(res.point, g0)
     res = core.update(dets, far, cam, 0.5)                     # 5th agreeing outlier
     assert res.status == loc.DETECTED and "re-acquired" in res.message
-    assert np.linalg.norm(res.point - g0) > 0.08
+    assert np.linalg.norm(res.point - g0) > 0.04
+    # a box farther from the chosen object than association_distance may be another of its
+    # class: not taken for it (the grasp pipeline re-sweeps, restarting the localizer)
+    res = core.update(dets, depth + 0.15, cam, 0.6)
+    assert res.status == loc.HELD and "chosen 'cup' not in view" in res.message
 
 
 def test_tracking_holds_while_the_object_is_hidden_by_the_hand(cup_scene):

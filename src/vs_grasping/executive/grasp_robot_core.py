@@ -116,14 +116,20 @@ class GraspRobotCore(GraspRobot):
         with self.lock:
             return [Observation(p, 1) for (ts, p) in self.detections if ts >= t]
 
-    def observe_target(self, ctx, frames, timeout):
+    def observe_target(self, ctx, frames, timeout, near=None, radius=math.inf):
         t0 = ctx.now()
-        while ctx.now() - t0 < timeout:
+
+        def seen_near():
             seen = self.detections_since(t0)
-            if len(seen) >= frames:
+            if near is None:
+                return seen
+            c = np.asarray(near, float)
+            return [o for o in seen if np.hypot(*(o.point - c)[:2]) <= radius]
+        while ctx.now() - t0 < timeout:
+            if len(seen_near()) >= frames:
                 break
             ctx.sleep(POLL)
-        seen = self.detections_since(t0)
+        seen = seen_near()
         if not seen:
             return None
         return Observation(np.median([o.point for o in seen], axis=0), len(seen))

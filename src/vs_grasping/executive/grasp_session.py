@@ -7,7 +7,8 @@ fresh blackboard and an EpisodeLog; a pipeline error ends the request ABORTED (t
 instead of leaving the node wedged; every failure stops the arm; the localizer and the servo goal
 are always released; the episode log and plot are written to `log_dir` ("" = none).
 The reply is a dict of vs_grasping/GraspObject's response fields (codes: grasp_states', i.e. the
-generated classes' constants).
+generated classes' constants; object_position an (x, y, z) tuple, m, base_link, that the node
+turns into a geometry_msgs/Point).
 
 Injected: the robot (grasp_states.GraspRobot), the robot's clock (s; ROS time = sim time in
 simulation) and sleep, a logging.Logger-like logger, and publish_state(active, object_class,
@@ -24,7 +25,8 @@ import numpy as np
 
 from vs_grasping.executive.episode_log import EpisodeLog
 from vs_grasping.executive.grasp_states import (ABORTED, BUSY, CODE_NAMES, SUCCESS, UNKNOWN_CLASS,
-                                                build_grasp_machine, new_userdata, result_code)
+                                                build_grasp_machine, new_userdata, object_position,
+                                                result_code)
 
 
 def grasp_reply(code, message, duration, ud=None):
@@ -34,7 +36,8 @@ def grasp_reply(code, message, duration, ud=None):
                 message=message, final_error=float(ud.get("final_error", math.nan)),
                 duration=duration, servo_time=float(ud.get("servo_time", 0.0)),
                 recoveries=len(ud.get("recoveries", [])),
-                recovery_log=list(ud.get("recoveries", [])), log="", plot="")
+                recovery_log=list(ud.get("recoveries", [])), log="", plot="",
+                object_position=object_position(ud))
 
 
 class GraspSession:

@@ -11,7 +11,15 @@ Recoveries (each logged in userdata 'recoveries' and counted in the result):
   - the servo stuck at a joint limit / singularity, or out of time: the next candidate;
   - a path or its execution failing: the next candidate;
   - the grasp not verified (fingers closed on nothing, object dropped in the lift): open, back
-    off, re-measure the object and retry from a pregrasp, `max_regrasps` times.
+    off, re-measure the object and retry from a pregrasp, `max_regrasps` times. A failed grasp
+    may have moved the object (pushed, flung, dropped): when it is not seen where it was, RESWEEP
+    takes the arm out of the view, restarts the localizer (its object choice too) and repeats the
+    mapping sweep (the map cleared and rebuilt), so the object is found anywhere on the table
+    (`max_resweeps` per request); only when that sweep finds nothing the request ends
+    GRASP_FAILED, saying that the table was re-swept.
+Clutter: the sweep's detections (base_link) are grouped into objects (`object_separation`) and the
+one nearest to the robot (horizontal distance from base_link's origin, as the localizer chooses)
+becomes g; later re-measurements keep only detections of that object.
 When a recovery runs out of candidates the result carries the code of the failure that started
 it (e.g. MARKER_LOST), not NO_PREGRASP.
 
@@ -74,6 +82,7 @@ class StateTimeouts:
     BACK_OFF: float = 60.0
     OPEN_FOR_RETRY: float = 20.0
     RETRY_BACK_OFF: float = 60.0
+    RESWEEP: float = 120.0                # the arm to rest, then the sweep
 
     def get(self, state_name, default=None):
         return getattr(self, state_name) if state_name in self.names() else default
@@ -120,6 +129,11 @@ class GraspConfig:
     max_candidates: int = 4               # pregrasp approaches tried per request
     max_reaims: int = 3                   # head re-aims per request
     max_regrasps: int = 1                 # retries after a grasp that was not verified
+    max_resweeps: int = 1                 # table re-sweeps per request (object lost after one)
+    object_separation: float = 0.06       # m, horizontal: sweep detections this close are one
+                                          # object; re-measurements keep those this close to g
+    min_object_detections: int = 2        # a sweep object seen fewer times is a flicker (unless
+                                          # no object was seen more often)
     lift_height: float = 0.06             # m, lift of the verification
     lower_gap: float = 0.01               # m, put back this much above where it stood
     lift_hold: float = 0.3                # s held up before checking and lowering
@@ -149,6 +163,10 @@ class GraspConfig:
         check("max_candidates", 1 <= int(self.max_candidates) <= 20, "in [1, 20]")
         check("max_reaims", 0 <= int(self.max_reaims) <= 10, "in [0, 10]")
         check("max_regrasps", 0 <= int(self.max_regrasps) <= 5, "in [0, 5]")
+        check("max_resweeps", 0 <= int(self.max_resweeps) <= 5, "in [0, 5]")
+        check("object_separation", 0.01 <= self.object_separation <= 0.3, "in [0.01, 0.3] m")
+        check("min_object_detections", 1 <= int(self.min_object_detections) <= 100,
+              "in [1, 100]")
         check("lift_height", 0.02 < self.lift_height <= 0.2, "in (0.02, 0.2] m")
         check("lift_hold", 0.0 <= self.lift_hold <= 10.0, "in [0, 10] s")
         check("lower_gap", 0.0 <= self.lower_gap < self.lift_height, "in [0, lift_height) m")
@@ -168,6 +186,38 @@ class Observation:
     """A measured object point: g in base_link (m), how many detections were averaged."""
     point: np.ndarray
     count: int
+
+
+@dataclass
+class SeenObject:
+    """One object of the sweep: the median of its detections (base_link, m), how many, and its
+    horizontal distance from base_link's origin (m)."""
+    point: np.ndarray
+    count: int
+    distance: float
+
+
+def group_objects(points, separation):
+    """Detections (base_link, m) -> [SeenObject]: a detection within `separation` (horizontal)
+    of an object's running median joins it (greedy, in arrival order), else starts one."""
+    groups = []                                  # [[points], median]
+    for p in points:
+        p = np.asarray(p, float)
+        near = [g for g in groups if np.hypot(*(p - g[1])[:2]) <= separation]
+        if near:
+            g = min(near, key=lambda g: np.hypot(*(p - g[1])[:2]))
+            g[0].append(p)
+            g[1] = np.median(g[0], axis=0)
+        else:
+            groups.append([[p], p])
+    return [SeenObject(m, len(ps), float(np.hypot(m[0], m[1]))) for ps, m in groups]
+
+
+def nearest_object(objects, min_count):
+    """The object nearest to the robot among those seen at least min_count times (all of them
+    when none was): the localizer's rule, so the two agree on which one is meant."""
+    steady = [o for o in objects if o.count >= min_count] or list(objects)
+    return min(steady, key=lambda o: o.distance) if steady else None
 
 
 @dataclass
@@ -212,7 +262,10 @@ class GraspRobot:
     def head_pan_towards(self, point, offset): raise NotImplementedError   # rad, clipped
     def detections_since(self, t):                               # [Observation] seen since t
         raise NotImplementedError
-    def observe_target(self, ctx, frames, timeout): raise NotImplementedError  # Observation|None
+    def observe_target(self, ctx, frames, timeout, near=None, radius=math.inf):
+        """Observation | None: the median of the detections (up to `frames`, `timeout` s),
+        only those within `radius` m (horizontal) of `near` (base_link) when given."""
+        raise NotImplementedError
     def move_to_pregrasp(self, target, object_class, exclude, ctx, feedback):
         raise NotImplementedError                                # -> PregraspOutcome
     def wait_for_hand(self, ctx, timeout): raise NotImplementedError   # bool: tags seen
@@ -234,6 +287,7 @@ def new_userdata(object_class):
     return {"object_class": object_class, "target": None, "detections": [],
             "approach": None, "grasp_pose": None, "head_pan": 0.0, "excluded": [],
             "recoveries": [], "reaims": 0, "regrasps": 0, "pending_code": None,
+            "look_again": False, "resweeps": 0, "grasp_failure": "", "objects_seen": 0,
             "final_error": float("nan"), "servo_time": 0.0, "code": ABORTED, "message": "",
             "servo_error": float("nan"), "substate": ""}
 
@@ -282,10 +336,19 @@ class StartLocalizer(GraspState):
 
 
 class SweepHead(GraspState):
-    """Pan the head over sweep_pans while the map integrates depth; collect detections."""
+    """Pan the head over sweep_pans while the map integrates depth; collect detections; g is
+    the object nearest to the robot (see the module doc's Clutter)."""
     name, outcomes = "SWEEP_HEAD", ("detected", "not_detected")
 
     def execute(self, ud, ctx):
+        return self.sweep(ud, ctx)
+
+    def not_found(self, ud):
+        self.fail(ud, NOT_DETECTED, "no '%s' detected during the head sweep (pans %s rad)"
+                  % (ud["object_class"], _pans(self.cfg.sweep_pans)))
+        return "not_detected"
+
+    def sweep(self, ud, ctx):
         self.robot.start_mapping()
         t0 = ctx.now()
         try:
@@ -296,34 +359,75 @@ class SweepHead(GraspState):
             self.robot.stop_mapping()
         seen = self.robot.detections_since(t0)
         if not seen:
-            self.fail(ud, NOT_DETECTED, "no '%s' detected during the head sweep (pans %s rad)"
-                      % (ud["object_class"], ", ".join("%+.2f" % p for p in self.cfg.sweep_pans)))
-            return "not_detected"
-        points = np.array([o.point for o in seen])
-        ud["detections"] = len(seen)
-        ud["target"] = np.median(points, axis=0)             # robust to a stray box
-        ctx.log.info("sweep: %d detections, g = (%.3f, %.3f, %.3f) m", len(seen), *ud["target"])
+            return self.not_found(ud)
+        objects = group_objects([o.point for o in seen], self.cfg.object_separation)
+        chosen = nearest_object(objects, self.cfg.min_object_detections)
+        ud["detections"], ud["objects_seen"] = chosen.count, len(objects)
+        ud["target"] = chosen.point                   # a median: robust to a stray box
+        ud["grasp_pose"], ud["look_again"] = None, False
+        ctx.log.info("sweep: %d detections of %d '%s' object(s) (%s); the nearest to the robot "
+                     "(%.2f m): g = (%.3f, %.3f, %.3f) m", len(seen), len(objects),
+                     ud["object_class"], "; ".join("%d at (%.2f, %.2f)" % (o.count, *o.point[:2])
+                                                   for o in objects),
+                     chosen.distance, *chosen.point)
         return "detected"
+
+
+class Resweep(SweepHead):
+    """After a failed grasp the object is not where it was: look for it again on the whole
+    table. The arm goes to rest first (the hand near the table hides part of it from the head and
+    from the map), the localizer restarts (its kept choice is the old place), then the mapping
+    sweep runs again (the map cleared and rebuilt: the old one has the object where it was)."""
+    name, outcomes = "RESWEEP", ("detected", "not_detected")
+
+    def execute(self, ud, ctx):
+        ud["resweeps"] += 1
+        up = self.robot.move_hand_relative(np.array([0.0, 0.0, self.cfg.rest_clearance]), ctx)
+        if not up.success:
+            ctx.log.warning("raising the hand before the re-sweep failed: %s", up.message)
+        rest = self.robot.go_to_named_pose(self.cfg.resting_pose, ctx)
+        if not rest.success:       # sweep anyway: most of the table is still in view
+            ctx.log.warning("arm not at '%s' for the re-sweep: %s", self.cfg.resting_pose,
+                            rest.message)
+        self.robot.stop_localizer()
+        self.robot.start_localizer(ud["object_class"])
+        return self.sweep(ud, ctx)
+
+    def not_found(self, ud):
+        self.fail(ud, GRASP_FAILED, "%s; the object was not where it was, and a re-sweep of the "
+                  "table (pans %s rad, the map rebuilt) found no '%s'" % (
+                      ud["grasp_failure"] or "grasp failed", _pans(self.cfg.sweep_pans),
+                      ud["object_class"]))
+        return "not_detected"
 
 
 class TurnHeadToObject(GraspState):
     """Aim the head at g (offset so the wrist tags stay in view) and re-measure g there."""
-    name, outcomes = "TURN_HEAD_TO_OBJECT", ("aimed", "not_detected")
+    name, outcomes = "TURN_HEAD_TO_OBJECT", ("aimed", "not_detected", "lost")
 
     def execute(self, ud, ctx):
         pan = self.robot.head_pan_towards(ud["target"], self.cfg.head_pan_offset)
         self.robot.turn_head(pan, ctx)
         ud["head_pan"] = pan
         ctx.sleep(self.cfg.head_settle)
-        obs = self.robot.observe_target(ctx, self.cfg.observe_frames, self.cfg.observe_timeout)
+        # only detections of the chosen object (another of its class may be in view)
+        obs = self.robot.observe_target(ctx, self.cfg.observe_frames, self.cfg.observe_timeout,
+                                        near=ud["target"], radius=self.cfg.object_separation)
+        ud["grasp_pose"] = None                  # chosen afresh for this g
         if obs is None:
-            if ud["regrasps"] > 0:   # a retry after a failed grasp: the object may have gone
-                self.fail(ud, GRASP_FAILED, "object no longer seen after the failed grasp")
+            if ud["look_again"]:     # a retry after a failed grasp: the object may have moved
+                if ud["resweeps"] < self.cfg.max_resweeps:
+                    self.recover(ud, ctx, "object not seen where it was after the failed grasp",
+                                 "re-sweep the table", GRASP_FAILED)
+                    return "lost"
+                self.fail(ud, GRASP_FAILED, "%s; the object was not seen where it was, and no "
+                          "re-sweep is left (max_resweeps %d)" % (
+                              ud["grasp_failure"] or "grasp failed", self.cfg.max_resweeps))
                 return "not_detected"
             ctx.log.warning("object not re-measured at pan %+.2f rad; using the sweep's g", pan)
             self.robot.hold_target(None if self.cfg.target_tracking else ud["target"])
             return "aimed"
-        ud["target"] = obs.point
+        ud["target"], ud["look_again"] = obs.point, False
         ctx.log.info("g = (%.3f, %.3f, %.3f) m from %d detections at pan %+.2f rad",
                      *obs.point, obs.count, pan)
         # tracking off: the servo uses this g, measured before the arm moved into the view
@@ -574,10 +678,15 @@ def _fmt(positions):
     return "closure " + "/".join("%.0f" % p for p in positions)
 
 
+def _pans(pans):
+    return ", ".join("%+.2f" % p for p in pans)
+
+
 def _regrasp_or_fail(state, ud, ctx, why):
     if ud["regrasps"] < state.cfg.max_regrasps:
         ud["regrasps"] += 1
         ud["excluded"] = []              # the object may have moved: every approach again
+        ud["look_again"], ud["grasp_failure"] = True, why
         state.recover(ud, ctx, why, "open, back off, re-measure, retry from a pregrasp",
                       GRASP_FAILED)
         return "empty"
@@ -602,7 +711,10 @@ def build_grasp_machine(robot: GraspRobot, config: GraspConfig, clock, sleep, lo
     sm.add("SWEEP_HEAD", SweepHead(robot, c),
            dict(common, detected="TURN_HEAD_TO_OBJECT", not_detected="not_detected"))
     sm.add("TURN_HEAD_TO_OBJECT", TurnHeadToObject(robot, c),
-           dict(common, aimed="MOVE_TO_PREGRASP", not_detected="grasp_failed"))
+           dict(common, aimed="MOVE_TO_PREGRASP", not_detected="grasp_failed",
+                lost="RESWEEP"))
+    sm.add("RESWEEP", Resweep(robot, c),
+           dict(common, detected="TURN_HEAD_TO_OBJECT", not_detected="grasp_failed"))
     sm.add("MOVE_TO_PREGRASP", MoveToPregrasp(robot, c),
            dict(common, reached="CHECK_TAGS", no_pregrasp="no_pregrasp",
                 planning_failed="planning_failed", exhausted="recovery_exhausted"))
@@ -631,6 +743,17 @@ def build_grasp_machine(robot: GraspRobot, config: GraspConfig, clock, sleep, lo
     sm.add("RETREAT", BackOff(robot, c, "RETREAT", c.retreat), dict(common, done="GO_TO_RESTING"))
     sm.add("GO_TO_RESTING", GoToResting(robot, c), dict(common, done="succeeded"))
     return sm
+
+
+def object_position(ud):
+    """(x, y, z) m, base_link, of the object the request went for: the grasp point (the
+    planner's centre estimate) once a pregrasp was chosen for the current g, else g; NaN when
+    none was found."""
+    if ud.get("grasp_pose") is not None:
+        return tuple(float(v) for v in np.asarray(ud["grasp_pose"])[:3, 3])
+    if ud.get("target") is not None:
+        return tuple(float(v) for v in np.asarray(ud["target"])[:3])
+    return (math.nan,) * 3
 
 
 def result_code(outcome, ud):

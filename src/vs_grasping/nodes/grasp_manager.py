@@ -22,6 +22,7 @@ from dataclasses import dataclass, fields
 import rospy
 import actionlib
 import tf2_ros
+from geometry_msgs.msg import Point
 
 from vs_grasping.executive.grasp_session import GraspSession
 from vs_grasping.executive.grasp_states import PREEMPTED, GraspConfig
@@ -88,13 +89,20 @@ class GraspManagerNode:
                             self.robot.arm.latest_arm_state)
 
     # ------------------------------------------------------------------ requests
+    @staticmethod
+    def _fields(reply):
+        """The session's reply dict -> message fields (object_position: (x, y, z) -> Point)."""
+        out = dict(reply)
+        out["object_position"] = Point(*out.get("object_position", (math.nan,) * 3))
+        return out
+
     def on_service(self, req):
-        return GraspObjectResponse(**self.session.run(req.object_class))
+        return GraspObjectResponse(**self._fields(self.session.run(req.object_class)))
 
     def on_goal(self, gh):
         object_class = gh.get_goal().object_class
         if not self.session.try_begin():
-            gh.set_rejected(GraspObjectResult(**self.session.busy_reply()), "busy")
+            gh.set_rejected(GraspObjectResult(**self._fields(self.session.busy_reply())), "busy")
             return
         gh.set_accepted()
         threading.Thread(target=self._run_goal, args=(gh, object_class), daemon=True).start()
@@ -104,7 +112,7 @@ class GraspManagerNode:
             gh.publish_feedback(GraspObjectFeedback(state=state, servo_error=self.servo_error,
                                                     message=message))
         r = self.session.run(object_class, locked=True, feedback=feedback)
-        result = GraspObjectResult(**r)
+        result = GraspObjectResult(**self._fields(r))
         if r["code"] == PREEMPTED:
             gh.set_canceled(result, r["message"])
         elif r["success"]:

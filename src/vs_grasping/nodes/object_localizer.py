@@ -12,7 +12,9 @@ Subscribes (relative names, remappable):
   camera/rgb/camera_info             sensor_msgs/CameraInfo
   object_localizer/target_class      std_msgs/String: class to localize ("" stops); the grasp
                                      manager's "start localizer for class X"
-  tf                                 the hand's pose (~hand_frames) for occlusion / approach
+  tf                                 the hand's pose (~hand_frames) for occlusion / approach;
+                                     base_link <- camera at the image stamp (the choice among
+                                     several boxes of the class: nearest to the robot, kept)
 Publishes:
   object_localizer/detection         vs_grasping/ObjectDetection, one per processed image
   object_localizer/target_point      geometry_msgs/PointStamped, g in the camera optical frame
@@ -23,7 +25,7 @@ Publishes:
 Parameters (private): ~model, ~metadata, ~target_class, ~score_threshold, ~nms_iou, ~threads,
   ~central_fraction, ~depth_percentile, ~min_depth_pixels, ~min_depth, ~max_depth,
   ~target_tracking, ~approach_distance, ~gate_distance, ~occlusion_limit, ~reacquire_frames,
-  ~hold_timeout, ~hand_frames, ~hand_spheres, ~hand_max_age, ~publish_debug_image, ~max_rate
+  ~hold_timeout, ~association_distance, ~switch_margin, ~switch_frames, ~hand_frames, ~hand_spheres, ~hand_max_age, ~publish_debug_image, ~max_rate
   (perception.object_stream.LocalizerParams).
 """
 import threading
@@ -42,7 +44,9 @@ from vs_grasping.nodes.ros_io import (RosLogger, depth_from_image, numpy_to_imag
 from vs_grasping.perception import localizer as loc
 from vs_grasping.perception.detector import ModelError
 from vs_grasping.perception.object_stream import FramePairs, LocalizerParams, ObjectStream
-from vs_grasping.robot.names import TARGET_FRAME
+from vs_grasping.robot.names import BASE_FRAME, TARGET_FRAME
+
+BASE_TF_WAIT = 0.1     # s, wait for base_link <- camera at the image stamp (the head may be turning)
 
 RGB_ENCODINGS = ("rgb8", "bgr8", "rgba8", "bgra8")
 
@@ -147,12 +151,23 @@ class ObjectLocalizerNode:
             return loc.hand_spheres(transform_to_matrix(t), self.p.hand_spheres)
         return None
 
+    def _base_from_camera(self, frame, stamp):
+        """4x4 of the camera frame in base_link at the image stamp, or None (then the localizer
+        cannot tell a chosen object from the others in this image, and says so)."""
+        try:
+            return transform_to_matrix(self.tf_buffer.lookup_transform(
+                BASE_FRAME, frame, stamp, rospy.Duration(BASE_TF_WAIT)))
+        except tf2_ros.TransformException:
+            return None
+
     def process(self, rgb_msg, depth_msg, geometry, info):
         stamp = rgb_msg.header.stamp
         header = Header(stamp=stamp, frame_id=rgb_msg.header.frame_id
                         or (info.header.frame_id if info else ""))
         frame = self.stream.process(lambda: decode(rgb_msg, depth_msg), geometry,
-                                    stamp.to_sec(), hand=lambda: self._hand(header.frame_id, stamp))
+                                    stamp.to_sec(), hand=lambda: self._hand(header.frame_id, stamp),
+                                    base_from_camera=lambda: self._base_from_camera(
+                                        header.frame_id, stamp))
         out = object_detection_to_msg(frame.localization, header, frame.detector_ms)
         if out.has_point:
             self.point_pub.publish(PointStamped(header=out.header, point=out.point))

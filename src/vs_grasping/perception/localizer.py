@@ -4,7 +4,8 @@ No rospy: numbers and arrays in, numbers and arrays out (perception.object_strea
 for the `object_localizer` node).
 
 Measurement, as in the reference system:
-  1. keep only boxes of the requested class; take the best-scored one;
+  1. keep only boxes of the requested class; which of them is the object: see "Clutter" below
+     (the reference took the best-scored box: with two cups that flips between them);
   2. sample the central region of the box (`central_fraction` of its width and height, centred)
      in the depth image registered to the RGB image; ignore zeros, NaN and depths outside
      [min_depth, max_depth] m; d = the `depth_percentile`-th percentile (25) of what is left;
@@ -14,6 +15,19 @@ Measurement, as in the reference system:
      the optical axis, REP-118), so the ray is rescaled to z = 1 first; g = d * r with the unit
      ray would put g up to ~10 % short at the image border.
 g is in the camera optical frame (x right, y down, z forward), metres.
+
+Clutter (several boxes of the class; ObjectChoice): every box with valid depth is measured; the
+object is the one nearest to the robot: the smallest horizontal distance of its point from
+base_link's origin (the robot body's frame; fixed, unlike the arm's believed mount, which may be
+miscalibrated; the planner checks the reach) when the image comes with base_from_camera, else the
+smallest distance from the camera. That choice is kept while the head sweeps and the arm moves:
+its base_link point is followed (a box within `association_distance` of it is the same object);
+another box replaces it only when it is nearer by more than `switch_margin` in
+`switch_frames` consecutive images (the near object coming into view during the sweep); a
+farther box never does, so a far one that flickers, or the chosen one missing from an image
+(NOT_DETECTED, "the chosen object not in view"), never flips the choice. set_target() with
+another class (or "") forgets the choice; with the same class (the grasp pipeline re-announces it
+after turning the head) only the camera-frame points are forgotten, the base_link choice stays.
 
 Approach handling (`target_tracking`):
   off (default, the reference system): g is re-measured in every image until the hand comes
@@ -67,6 +81,10 @@ class LocalizerConfig:
     occlusion_limit: float = 0.25     # tracking on: hand covers more of the central region: hold
     reacquire_frames: int = 10        # tracking on: agreeing outliers that replace a held g
     hold_timeout: float = 2.0         # s, tracking on: unseen object with the hand away: give up
+    association_distance: float = 0.06  # m (horizontal), a box's point this close to the chosen
+                                        # object's is that object (objects stand farther apart)
+    switch_margin: float = 0.03       # m, another box must be this much nearer the robot ...
+    switch_frames: int = 3            # ... in this many consecutive images to replace the choice
 
     def validate(self):
         if not 0.0 < self.central_fraction <= 1.0:
@@ -84,6 +102,13 @@ class LocalizerConfig:
             raise ValueError("occlusion_limit must be in [0, 1]")
         if self.reacquire_frames < 1:
             raise ValueError("reacquire_frames must be >= 1")
+        if not 0.0 < self.association_distance <= 0.5:
+            raise ValueError("association_distance must be in (0, 0.5] m, got %r"
+                             % self.association_distance)
+        if not 0.0 <= self.switch_margin <= 1.0:
+            raise ValueError("switch_margin must be in [0, 1] m, got %r" % self.switch_margin)
+        if not 1 <= int(self.switch_frames) <= 100:
+            raise ValueError("switch_frames must be in [1, 100], got %r" % self.switch_frames)
         return self
 
 
@@ -251,26 +276,141 @@ class _Estimate:
     depth_pixels: int
 
 
-def measure(detections, depth, geometry, class_name, config, exclude=None):
-    """Stateless measurement (steps 1-3 of the module doc): (Localization, estimate or None)."""
-    cands = [d for d in detections if d.class_name == class_name]
-    if not cands:
+@dataclass
+class Candidate:
+    """One box of the class with valid depth: g (camera optical frame, m) and `position`, the
+    point the choice works with (base_link m when the image came with base_from_camera, else
+    g); `distance`: m to the robot (horizontal from base_link's origin, else from the camera)."""
+    box: np.ndarray
+    score: float
+    point: np.ndarray
+    depth: float
+    depth_pixels: int
+    position: np.ndarray
+    distance: float
+
+
+def measure_candidates(detections, depth, geometry, class_name, config, exclude=None,
+                       base_from_camera=None):
+    """Every box of the class measured: ([Candidate] with valid depth, [(score, box, valid
+    pixels)] of those without)."""
+    good, no_depth = [], []
+    t = None if base_from_camera is None else np.asarray(base_from_camera, float)
+    for det in detections:
+        if det.class_name != class_name:
+            continue
+        box = np.asarray(det.box, dtype=float)
+        d, n, _ = sample_depth(depth, box, config, exclude)
+        if d is None:
+            no_depth.append((float(det.score), box, n))
+            continue
+        cx, cy = 0.5 * (box[0] + box[2]), 0.5 * (box[1] + box[3])
+        g = d * geometry.ray(cx - 0.5, cy - 0.5)
+        if t is not None:
+            p = t[:3, :3] @ g + t[:3, 3]
+            dist = float(np.hypot(p[0], p[1]))
+        else:
+            p, dist = g.copy(), float(np.linalg.norm(g))
+        good.append(Candidate(box, float(det.score), g, d, n, p, dist))
+    return good, no_depth
+
+
+def nearest(cands):
+    """The default choice of a stateless measure(): the candidate nearest to the robot."""
+    return (min(cands, key=lambda c: c.distance), "") if cands else (None, "")
+
+
+def measure(detections, depth, geometry, class_name, config, exclude=None,
+            base_from_camera=None, choose=nearest):
+    """Steps 1-3 of the module doc: (Localization, estimate or None). choose([Candidate]) ->
+    (the candidate that is the object or None, a note for the message)."""
+    cands, no_depth = measure_candidates(detections, depth, geometry, class_name, config,
+                                         exclude, base_from_camera)
+    if not cands and not no_depth:
         return Localization(NOT_DETECTED, "no '%s' box above the score threshold" % class_name,
                             class_name), None
-    best = max(cands, key=lambda d: d.score)
-    box = np.asarray(best.box, dtype=float)
-    d, n, _ = sample_depth(depth, box, config, exclude)
-    if d is None:
+    if not cands:
+        score, box, n = max(no_depth, key=lambda b: b[0])
         return Localization(NO_VALID_DEPTH, "'%s' box (score %.2f) has %d valid depth pixels in "
-                            "its central region (< %d)" % (class_name, best.score, n,
+                            "its central region (< %d)" % (class_name, score, n,
                                                           config.min_depth_pixels),
-                            class_name, best.score, box, depth_pixels=n), None
-    cx, cy = 0.5 * (box[0] + box[2]), 0.5 * (box[1] + box[3])
-    g = d * geometry.ray(cx - 0.5, cy - 0.5)
-    est = _Estimate(g, 0.0, box, best.score, d, n)
-    return Localization(DETECTED, "'%s' at %.3f m (score %.2f)" % (class_name, float(np.linalg.norm(g)),
-                                                                   best.score),
-                        class_name, best.score, box, g, d, n), est
+                            class_name, score, box, depth_pixels=n), None
+    best, note = choose(cands)
+    if best is None:
+        return Localization(NOT_DETECTED, "the chosen '%s' not in view (%d other '%s' box(es) "
+                            "ignored)%s" % (class_name, len(cands), class_name, note),
+                            class_name), None
+    others = len(cands) + len(no_depth) - 1
+    est = _Estimate(best.point, 0.0, best.box, best.score, best.depth, best.depth_pixels)
+    msg = "'%s' at %.3f m (score %.2f)" % (class_name, float(np.linalg.norm(best.point)),
+                                           best.score)
+    if others:
+        msg += ", the nearest of %d '%s' boxes (%.2f m from the robot)%s" % (
+            others + 1, class_name, best.distance, note)
+    return Localization(DETECTED, msg, class_name, best.score, best.box, best.point, best.depth,
+                        best.depth_pixels), est
+
+
+class ObjectChoice:
+    """Which box of the class is the object, kept across images (the module doc's Clutter)."""
+
+    def __init__(self, config: LocalizerConfig):
+        self.config = config
+        self.reset()
+
+    def reset(self):
+        self.position = None          # the chosen object's point (base_link m, or camera)
+        self.distance = math.inf      # m, its distance to the robot
+        self.in_base = False          # position in base_link (else camera frame)
+        self.switched = False         # the last choose() replaced an earlier choice
+        self._challenger, self._streak = None, 0
+
+    def _apart(self, a, b):
+        """m between two positions: horizontal in base_link (the head's view changes height
+        of the visible surface point little), 3-D in the camera frame."""
+        return float(np.hypot(*(a - b)[:2])) if self.in_base else float(np.linalg.norm(a - b))
+
+    def choose(self, cands, in_base):
+        """(candidate or None, note); `in_base`: the candidates' positions are base_link."""
+        cfg = self.config
+        self.switched = False
+        if self.position is not None and in_base != self.in_base:
+            if self.in_base:          # a base_link choice cannot be checked in this image
+                return None, " (no base_link transform for this image)"
+            self.reset()              # camera-frame choice upgraded to base_link
+        if self.position is None:
+            best = min(cands, key=lambda c: c.distance)
+            self._take(best, in_base)
+            return best, ""
+        same = [c for c in cands if self._apart(c.position, self.position)
+                <= cfg.association_distance]
+        own = min(same, key=lambda c: self._apart(c.position, self.position)) if same else None
+        nearer = [c for c in cands if all(c is not o for o in same)
+                  and c.distance < self.distance - cfg.switch_margin]
+        if nearer:
+            near = min(nearer, key=lambda c: c.distance)
+            if self._challenger is not None and self._apart(near.position, self._challenger) \
+                    <= cfg.association_distance:
+                self._streak += 1
+            else:
+                self._streak = 1
+            self._challenger = near.position
+            if self._streak >= cfg.switch_frames:
+                was = self.distance
+                self._take(near, in_base)
+                self.switched = True
+                return near, " (switched from the one %.2f m away)" % was
+        else:
+            self._challenger, self._streak = None, 0
+        if own is None:
+            return None, ""
+        # follow it (a nudged object stays chosen); a challenger's count goes on
+        self.position, self.distance = own.position.copy(), own.distance
+        return own, ""
+
+    def _take(self, cand, in_base):
+        self.position, self.distance, self.in_base = cand.position.copy(), cand.distance, in_base
+        self._challenger, self._streak = None, 0
 
 
 class ObjectLocalizer:
@@ -278,7 +418,9 @@ class ObjectLocalizer:
 
     class_names: the detector's classes. update() is called once per image with that image's
     detections, its registered depth (HxW float32 m, NaN/0 invalid), the CameraGeometry, the
-    image stamp (s) and optionally the hand spheres (camera frame) from the hand's pose.
+    image stamp (s) and optionally the hand spheres (camera frame) from the hand's pose and
+    base_from_camera (4x4: the camera optical frame in base_link at the image's stamp), which
+    the choice among several boxes of the class needs to follow the object while the head turns.
     """
 
     def __init__(self, class_names: Sequence[str], config: Optional[LocalizerConfig] = None,
@@ -287,17 +429,25 @@ class ObjectLocalizer:
         self.config = (config or LocalizerConfig()).validate()
         self.log = logger or logging.getLogger(__name__)
         self.target = ""
+        self.choice = ObjectChoice(self.config)
+        self._base = None              # base_from_camera of the image being processed
         self.reset()
 
-    def reset(self):
+    def reset(self, keep_choice=False):
+        """Forget the estimates (camera frame); the chosen object too unless keep_choice and it
+        is held in base_link (a camera-frame choice means nothing once the head turned)."""
         self._good: Optional[_Estimate] = None
         self._locked = False
         self._outliers: List[_Estimate] = []
+        if not (keep_choice and self.choice.in_base):
+            self.choice.reset()
 
     def set_target(self, class_name) -> Tuple[bool, str]:
-        """Start localizing `class_name` ("" stops); forgets the previous estimate."""
-        self.reset()
-        self.target = (class_name or "").strip()
+        """Start localizing `class_name` ("" stops); forgets the previous estimate, and the
+        chosen object unless the class is the one already localized (see the module doc)."""
+        name = (class_name or "").strip()
+        self.reset(keep_choice=bool(name) and name == self.target)
+        self.target = name
         if not self.target:
             return True, "idle"
         if self.target not in self.class_names:
@@ -312,7 +462,8 @@ class ObjectLocalizer:
         """Last good point (camera optical frame, m) or None."""
         return None if self._good is None else self._good.point.copy()
 
-    def update(self, detections, depth, geometry, stamp, hand=None) -> Localization:
+    def update(self, detections, depth, geometry, stamp, hand=None,
+               base_from_camera=None) -> Localization:
         cfg = self.config
         if not self.target:
             return Localization(IDLE, "no class requested", target_tracking=cfg.target_tracking)
@@ -321,6 +472,7 @@ class ObjectLocalizer:
                 self.target, ", ".join(self.class_names)), self.target,
                 target_tracking=cfg.target_tracking)
         mask = hand_mask(geometry, hand, depth.shape) if hand else None
+        self._base = base_from_camera
         if cfg.target_tracking:
             res = self._update_tracking(detections, depth, geometry, stamp, hand, mask)
         else:
@@ -339,7 +491,7 @@ class ObjectLocalizer:
             self._locked = True
             return self._repeat(LOCKED, "hand within %.2f m: point locked (target_tracking off)"
                                 % cfg.approach_distance, stamp, mask)
-        res, est = measure(detections, depth, geometry, self.target, cfg)
+        res, est = self._measure(detections, depth, geometry, None)
         self._flag_occlusion(res, mask)
         if est is not None:
             est.stamp = stamp
@@ -349,8 +501,10 @@ class ObjectLocalizer:
     # ------------------------------------------------------------------ tracking on
     def _update_tracking(self, detections, depth, geometry, stamp, hand, mask):
         cfg = self.config
-        res, est = measure(detections, depth, geometry, self.target, cfg, exclude=mask)
+        res, est = self._measure(detections, depth, geometry, mask)
         self._flag_occlusion(res, mask)
+        if self.choice.switched:       # a nearer object replaced the choice: not an outlier
+            self._good, self._outliers = None, []
         good = self._good
         if est is not None:
             est.stamp = stamp
@@ -388,6 +542,11 @@ class ObjectLocalizer:
         return res
 
     # ------------------------------------------------------------------ helpers
+    def _measure(self, detections, depth, geometry, exclude):
+        in_base = self._base is not None
+        return measure(detections, depth, geometry, self.target, self.config, exclude,
+                       self._base, lambda cands: self.choice.choose(cands, in_base))
+
     def _accept(self, est):
         self._good = est
         self._outliers = []

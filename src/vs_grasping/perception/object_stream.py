@@ -47,6 +47,9 @@ class LocalizerParams:
     occlusion_limit: float = 0.25
     reacquire_frames: int = 10
     hold_timeout: float = 2.0
+    association_distance: float = 0.06
+    switch_margin: float = 0.03
+    switch_frames: int = 3
     hand_frames: List[str] = field(default_factory=lambda: ["hand_visual", HAND_FRAME])
     hand_spheres: List[List[float]] = field(default_factory=lambda: [
         [0.0, 0.0, 0.0, 0.08], [0.0, 0.0, -0.10, 0.07], [0.0, 0.0, -0.20, 0.06]])
@@ -149,14 +152,16 @@ class ObjectStream:
         with self.lock:
             return self.core.target
 
-    def process(self, images, geometry, stamp, hand=None) -> LocalizedFrame:
+    def process(self, images, geometry, stamp, hand=None, base_from_camera=None) -> LocalizedFrame:
         """Localize the target in one RGB + registered depth pair.
 
         images: (rgb, depth) arrays, or a callable returning them (called only with a camera
         model; its ValueError, e.g. an unusable encoding, gives BAD_INPUT). geometry:
         localizer.CameraGeometry, None before the first camera_info (NO_CAMERA_INFO). stamp: the
         image's time, s. hand: the hand's spheres (localizer.hand_spheres, camera frame), or a
-        callable returning them (called after detection), or None."""
+        callable returning them (called after detection), or None. base_from_camera: 4x4 of the
+        camera optical frame in base_link at the image's stamp (or a callable returning it, or
+        None): the choice among several boxes of the class (localizer's module doc)."""
         tracking = self.params.target_tracking
         if geometry is None:
             return LocalizedFrame(loc.Localization(
@@ -177,8 +182,9 @@ class ObjectStream:
             dets = self.detector.detect(rgb, classes=[target])
             detector_ms = self.detector.last_timing.total_ms
         spheres = hand() if callable(hand) else hand
+        base = base_from_camera() if callable(base_from_camera) else base_from_camera
         with self.lock:
-            res = self.core.update(dets, depth, geometry, stamp, spheres)
+            res = self.core.update(dets, depth, geometry, stamp, spheres, base)
         return LocalizedFrame(res, dets, detector_ms, rgb, depth, spheres)
 
     def debug_image(self, frame, geometry):
