@@ -146,6 +146,22 @@ class TestSimBridge(unittest.TestCase):
         gt = truth(names=["orange"])
         self.assertEqual(gt.status.code, SimStatus.SUCCESS)
         self.assertAlmostEqual(gt.object_poses[0].position.z, 0.74, delta=0.005)
+        # the table rebuilt by sim/reset: an object stands on the new top; a bad height refused
+        bad = reset(arm_pose="", remove_objects=True, table_height=0.54)
+        self.assertEqual(bad.status.code, SimStatus.INVALID_REQUEST)
+        self.assertIn("0.54", bad.status.message)
+        try:
+            r = reset(arm_pose="", remove_objects=True, table_height=0.6, table_width=0.9,
+                      table_depth=0.7)
+            self.assertEqual(r.status.code, SimStatus.SUCCESS, r.status.message)
+            ok = spawn(object_id="small_bottle", name="", x=0.0, y=0.1, yaw=0.5)
+            self.assertEqual(ok.status.code, SimStatus.SUCCESS, ok.status.message)
+            rospy.sleep(0.5)
+            gt = truth(names=["small_bottle"])
+            self.assertAlmostEqual(gt.object_poses[0].position.z, 0.6, delta=0.005)
+        finally:
+            reset(arm_pose="", remove_objects=True, table_height=0.74, table_width=1.2,
+                  table_depth=0.8)
 
 
 if __name__ == "__main__":

@@ -21,13 +21,16 @@ import yaml
 from vs_grasping.bench.benchmark_worker import GroundTruth, ServiceFailure, Worker
 from vs_grasping.bench.report import summary_markdown, write_heatmap
 from vs_grasping.bench.result_store import ResultStore
-from vs_grasping.bench.scenario import (SCENARIO_DIR, load_scenario, parse_scenario,
-                                        resolve_scenario, table_limits, trial_seed)
+from vs_grasping.bench.scenario import (MIN_GAP, SCENARIO_DIR, footprint_radius, load_scenario,
+                                        parse_scenario, resolve_scenario, robot_distance,
+                                        table_limits, table_spec, trial_seed)
 from vs_grasping.bench.scoring import (ABORTED, ERL_LIFT, RESULT_KEYS, center_height,
-                                       center_point, ground_truth_measurements,
+                                       center_point, distractor_motion,
+                                       ground_truth_measurements,
                                        ground_truth_sample, is_lifted, lift_height, make_result,
                                        summarize, wilson_interval)
 from vs_grasping.bench.trial import Trial
+from vs_grasping.sim.objects import BENCHMARK_OBJECTS, EVALUATION_ONLY, OBJECTS
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 SCENARIOS = os.path.join(HERE, "..", "config", "scenarios")
@@ -214,6 +217,90 @@ def test_trial_round_trips_through_json():
     assert t.dirname == "000_tall_mug_0.000_0.100"
 
 
+def test_household_and_camera_error_scenarios_load():
+    h = load_scenario(os.path.join(SCENARIOS, "household.yaml"), ORIGIN)
+    assert len(h.trials) >= 60 and len({t.stack for t in h.trials}) == 1
+    assert {t.table_height for t in h.trials} == {0.60, 0.74, 0.85}
+    assert len({t.table_size for t in h.trials}) == 3
+    assert {t.object for t in h.trials} == set(BENCHMARK_OBJECTS) | set(EVALUATION_ONLY)
+    assert all(t.class_name == OBJECTS[t.object].class_name for t in h.trials)
+    assert {len(t.distractors) for t in h.trials} == {0, 1, 2, 3}
+    assert len({t.yaw for t in h.trials}) == len(h.trials)
+    c = load_scenario(os.path.join(SCENARIOS, "camera_error.yaml"), ORIGIN)
+    stacks = list(dict.fromkeys(t.stack for t in c.trials))
+    assert [s.camera_mount_error for s in stacks] == [
+        (0, 0, 0, 0, 0.05236, 0), (0, 0, 0, 0, 0, 0.05236), (0.02, 0, 0, 0, 0, 0),
+        (0.02, 0, 0, 0, 0.05236, 0.05236)]
+    assert [s.arm_mount_error[1] for s in stacks] == [0, 0, 0, -0.08]
+    assert "camera_mount_error:=0 0 0 0 0.05236 0" in stacks[0].launch_args()
+
+
+def test_table_height_and_size_at_every_level():
+    trial = {"object": "orange", "position": [0, 0.1]}
+    assert parse({"table_height": 0.55, "trials": [trial]}).trials[0].table_height == 0.55
+    assert parse({"table_height": 0.90, "trials": [trial]}).trials[0].table_height == 0.90
+    s = parse({"table_height": 0.6, "table_size": [1.0, 0.6], "groups": [
+        {"name": "a", "trials": [trial, dict(trial, table_height=0.85, table_size=[2.0, 1.5])]},
+        {"name": "b", "table_height": 0.7, "trials": [trial]}]})
+    assert [(t.table_height, t.table_size) for t in s.trials] == [
+        (0.6, (1.0, 0.6)), (0.85, (2.0, 1.5)), (0.7, (1.0, 0.6))]
+    assert s.table_height == 0.6
+    t = Trial.from_dict(json.loads(json.dumps(s.trials[1].to_dict())))
+    assert t == s.trials[1]
+    # a narrow table: positions are checked against the trial's own table
+    assert "off the table" in error_of({"table_size": [0.6, 0.8], "trials": [
+        {"object": "orange", "position": [0.3, 0.1]}]})
+
+
+def test_random_yaw_and_positions_are_seeded_inside_the_region_and_apart():
+    data = {"seed": 11, "yaw": "random", "table_size": [0.9, 0.7],
+            "distractors": {"count": [0, 3]},
+            "random": {"objects": list(OBJECTS), "per_object": 6}}
+    a, b = parse(data), parse(copy.deepcopy(data))
+    assert [t.to_dict() for t in a.trials] == [t.to_dict() for t in b.trials]
+    assert [t.yaw for t in parse(dict(data, seed=12)).trials] != [t.yaw for t in a.trials]
+    table = table_spec(0.74, (0.9, 0.7))
+    counts = set()
+    for t in a.trials:
+        assert -math.pi <= t.yaw < math.pi
+        placed = [(t.object, t.position)] + [(d.object, d.position) for d in t.distractors]
+        counts.add(len(t.distractors))
+        for oid, (x, y) in placed:
+            x0, x1, y0, y1 = table_limits(oid, ORIGIN, table)
+            assert -0.25 <= x <= 0.25 and 0.0 <= y <= 0.30
+            assert x0 <= x <= x1 and y0 <= y <= y1
+        for i in range(len(placed)):
+            for j in range(i):
+                (oi, pi), (oj, pj) = placed[i], placed[j]
+                assert math.dist(pi, pj) >= footprint_radius(oi) + footprint_radius(oj) + MIN_GAP
+        for d in t.distractors:                  # the target stays its class's nearest object
+            if OBJECTS[d.object].class_name == t.class_name:
+                assert robot_distance(d.position, ORIGIN) >= robot_distance(t.position,
+                                                                            ORIGIN) + 0.05
+    assert counts == {0, 1, 2, 3}
+    region = parse({"region": {"x": [0.0, 0.1], "y": [0.2, 0.25]},
+                    "trials": [{"object": "orange", "position": "random"}] * 5})
+    assert all(0.0 <= t.position[0] <= 0.1 and 0.2 <= t.position[1] <= 0.25
+               for t in region.trials)
+
+
+def test_distractor_counts_pools_and_explicit_random_fields():
+    base = {"trials": [{"object": "water_bottle", "position": [0, 0.1]}] * 4}
+    two = parse(dict(base, distractors={"count": 2, "objects": ["orange", "water_bottle"]}))
+    assert all(len(t.distractors) == 2 for t in two.trials)
+    assert {d.object for t in two.trials for d in t.distractors} <= {"orange", "water_bottle"}
+    assert all(not t.distractors for t in parse(dict(base, distractors={"count": 0})).trials)
+    mixed = parse(dict(base, distractors=[
+        {"object": "orange", "position": [0.2, 0.25], "yaw": "random"},
+        {"object": "tall_mug", "position": "random"}])).trials
+    assert all(t.distractors[0].position == (0.2, 0.25) for t in mixed)
+    assert len({t.distractors[0].yaw for t in mixed}) == 4
+    assert len({t.distractors[1].position for t in mixed}) == 4
+    # same class as the target, farther from the robot: allowed
+    far = parse(dict(base, distractors=[{"object": "small_bottle", "position": [0.0, 0.25]}]))
+    assert far.trials[0].distractors[0].object == "small_bottle"
+
+
 # ------------------------------------------------------------------------------ scoring
 def test_lift_height_and_success_criteria():
     assert lift_height([0.80, 0.801, 0.84, 0.83, 0.80], 0.80) == pytest.approx(0.04)
@@ -257,6 +344,44 @@ def test_make_result_has_the_design_schema_and_decides_success_by_lift():
     ab = make_result(t, {"abort": "the grasp stack died", "worker": "w1"})
     assert (ab["success"], ab["code"], ab["code_name"]) == (False, ABORTED, "ABORTED")
     assert ab["message"] == "benchmark: the grasp stack died" and ab["aborted_by_benchmark"]
+
+
+def test_a_disturbed_distractor_fails_the_benchmark_but_not_the_raw_rate():
+    trial = parse({"distractors": [{"object": "orange", "position": [0.2, 0.25]},
+                                   {"object": "tall_mug", "position": [-0.2, 0.25]}],
+                   "trials": [{"object": "water_bottle", "position": [0, 0.1]},
+                              {"object": "water_bottle", "position": [0, 0.1]}]}).trials
+    upright, tipped = [0.8, 0.1, 0.74, 0, 0, 0, 1], [0.8, 0.1, 0.78, 0.5 ** 0.5, 0, 0, 0.5 ** 0.5]
+    assert not distractor_motion(upright, [0.82, 0.1, 0.74, 0, 0, 0, 1])["disturbed"]
+    assert distractor_motion(upright, [0.84, 0.1, 0.74, 0, 0, 0, 1])["moved_m"] == \
+        pytest.approx(0.04)
+    m = distractor_motion(upright, [0.8, 0.1, 0.74, 0, 0.2588, 0, 0.9659])   # tipped 30 deg
+    assert m["tipped_deg"] == pytest.approx(30.0, abs=0.05)
+    assert distractor_motion(upright, tipped)["disturbed"]
+    names = ["water_bottle", "distractor0_orange", "distractor1_tall_mug"]
+    ok = dict(fake_raw(trial[0])["grasp"], success=True, code=0, code_name="SUCCESS")
+    raw = dict(fake_raw(trial[0]), grasp=ok, lift_height=0.06, object_names=names,
+               distractors_initial=[upright, upright], distractors_final=[upright, tipped],
+               object_lifts={names[0]: 0.06, names[1]: 0.0, names[2]: 0.0})
+    r = make_result(trial[0], raw)
+    assert r["success_raw"] and not r["success"] and r["grasped"] == "target"
+    assert r["distractor_disturbed"] and r["disturbed_distractors"] == ["distractor1_tall_mug"]
+    assert r["distractor_motion"][1]["tipped_deg"] == pytest.approx(90.0)
+    # the wrong object lifted (and put back): a distractor grasped, the target not
+    raw2 = dict(raw, grasp=dict(ok, success=False, code=-8, code_name="GRASP_FAILED"),
+                lift_height=0.0, distractors_final=[upright, upright],
+                object_lifts={names[0]: 0.0, names[1]: 0.05, names[2]: 0.0})
+    r2 = make_result(trial[1], raw2)
+    assert (r2["grasped"], r2["grasped_object"]) == ("distractor", "distractor0_orange")
+    assert not r2["success_raw"] and r2["disturbed_distractors"] == ["distractor0_orange"]
+    s = summarize([r, r2])
+    assert (s["success_rate"], s["success_rate_raw"], s["n_distractor_disturbed"]) == (0, 0.5, 2)
+    assert s["grasped"] == {"target": 1, "distractor": 1, "none": 0}
+    assert s["by_table_height"]["0.740"]["n"] == 2
+    assert [f["code_name"] for f in s["failures"]] == ["DISTRACTOR_DISTURBED", "GRASP_FAILED"]
+    md = summary_markdown("t", s, {"workers": 1})
+    assert "By table height:" in md and "| 0 | DISTRACTOR_DISTURBED | water_bottle |" in md
+    assert "0.74, 1.20 x 0.80" in md and "a distractor disturbed in 2" in md
 
 
 def test_ground_truth_samples_give_the_lift_and_the_closest_hand_distance():

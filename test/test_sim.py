@@ -292,3 +292,33 @@ def test_contact_record_names_the_links_that_touched(sim, kin):
     touched = sim.contact_record(["table"])
     assert touched and all(start < c.first_time <= c.last_time <= sim.time for c in touched)
     assert {c.body for c in sim.contact_record()} >= {"table"}
+
+
+@pytest.mark.parametrize("height", [0.55, 0.90])
+def test_tables_of_any_height_carry_objects_and_stay_in_view(sim, height):
+    """set_table rebuilds the table (0.55 and 0.90 m, a smaller top): a spawned object stands on
+    it (its bottom at the table height), the grid frame keeps its xy, the head camera sees the
+    table and the object; changes with objects present or out of range are refused."""
+    from vs_grasping.robot.camera import CameraIntrinsics
+    origin = sim.config.grid_origin
+    try:
+        t = sim.set_table(height=height, width=0.9, depth=0.7)
+        assert (t.height, t.width, t.depth) == (height, 0.9, 0.7) and sim.config.table == t
+        assert sim.config.grid_origin == origin
+        name = sim.spawn_object("water_bottle", 0.0, 0.10, 0.3)
+        sim.run(0.5)
+        pose = sim.body_pose(name)
+        assert pose[2, 3] == pytest.approx(height, abs=2e-3)
+        assert pose[:2, 3] == pytest.approx(np.array(sim.grid_to_base(0.0, 0.10)), abs=2e-3)
+        _, _, seg = sim.render(CameraIntrinsics().scaled(80, 60), segmentation=True)
+        ids = seg & ((1 << 24) - 1)
+        assert (ids == sim.bodies["table"]).sum() > 200 and (ids == sim.bodies[name]).sum() > 5
+        with pytest.raises(ValueError, match="no objects on it"):
+            sim.set_table(height=0.74)
+        sim.reset(remove_objects=True)
+        with pytest.raises(ValueError, match=r"table height 0.54 m outside \[0.55, 0.90\]"):
+            sim.set_table(height=0.54)
+        assert sim.config.table == t                       # unchanged by the refusal
+    finally:
+        sim.reset(remove_objects=True)
+        sim.set_table(height=0.74, width=1.20, depth=0.80)

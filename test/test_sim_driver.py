@@ -120,6 +120,27 @@ def test_services(driver):
     assert driver.contacts(["ghost"])[0] == SimStatus.NOT_FOUND
 
 
+def test_reset_rebuilds_the_table_or_says_why_not(driver):
+    try:
+        code, msg = driver.reset(POSES, remove_objects=True, table_height=0.6, table_depth=0.7)
+        assert code == SimStatus.SUCCESS and "table top 0.600 m, 1.20 x 0.70 m" in msg
+        assert driver.spawn_object("orange", 0.0, 0.1, 0.0)[0] == SimStatus.SUCCESS
+        driver.wait(0.3)
+        assert driver.ground_truth(["orange"])[3][0][2, 3] == pytest.approx(0.6, abs=2e-3)
+        code, msg = driver.reset(POSES, remove_objects=False, table_height=0.8)
+        assert code == SimStatus.INVALID_REQUEST and "needs remove_objects" in msg
+        code, msg = driver.reset(POSES, remove_objects=True, table_height=0.95)
+        assert code == SimStatus.INVALID_REQUEST and "table height 0.95 m outside" in msg
+        code, msg = driver.reset(POSES, remove_objects=True, table_width=-1.0)
+        assert code == SimStatus.INVALID_REQUEST and "table_width" in msg
+        assert driver.sim.config.table.height == 0.6                 # refusals change nothing
+        code, msg = driver.reset(POSES)                               # 0 = keep: no objects needed
+        assert code == SimStatus.SUCCESS and "table top 0.600 m" in msg
+    finally:
+        assert driver.reset(POSES, remove_objects=True, table_height=0.74, table_width=1.2,
+                            table_depth=0.8)[0] == SimStatus.SUCCESS
+
+
 def test_velocity_commands_are_refused_during_a_trajectory(driver):
     with pytest.raises(ValueError, match="trajectory is being executed"):
         driver.set_arm_velocity(ARM_JOINTS, [0.0] * 6, trajectory_active=lambda: True)
@@ -140,3 +161,7 @@ def test_bridge_parameters_load_and_refuse_bad_keys():
         fill_dataclass(BridgeParams, {"real_time_factor": -1.0})
     with pytest.raises(ValueError, match="initial_pose 'nowhere'"):
         start_simulator(BridgeParams(initial_pose="nowhere"), POSES)
+    with pytest.raises(ValueError, match=r"~table_height/~table_width/~table_depth: table height "
+                                         r"0.5 m outside \[0.55, 0.90\]"):
+        fill_dataclass(BridgeParams, {"table_height": 0.5})
+    assert fill_dataclass(BridgeParams, {"table_height": 0.9}).table().height == 0.9

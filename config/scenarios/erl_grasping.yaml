@@ -6,7 +6,7 @@
 # results.json also reports the ERL referee box's 3 cm criterion (success_rate_3cm).
 name: erl_grasping
 description: "5 objects x 3x3 grid (reference Tables 6.1/6.2), calibrated robot, visual servoing"
-table_height: 0.74          # m, the simulated table's height (checked)
+table_height: 0.74          # m, the table top (any value in 0.55-0.90 m is built)
 seed: 1                     # per-trial seeds derive from it and the trial index
 repetitions: 1              # grasps per (object, position)
 success_lift: 0.02          # m, the reference's (RSBB) success threshold

@@ -277,6 +277,8 @@ def _progress(r, done, total):
                 "n/a" if fe is None else "%.1f mm" % (1e3 * fe),
                 "n/a" if r["episode_time"] is None else "%.1f" % r["episode_time"],
                 r["wall_time"], r["worker"])
+            + (" (distractor disturbed: %s)" % ", ".join(r["disturbed_distractors"])
+               if r.get("distractor_disturbed") else "")
             + ("" if r["success"] or not r["message"] else " -- " + r["message"]))
 
 
@@ -316,9 +318,12 @@ def main(argv=None, worker_argv=None):
         return 2
     if args.dry_run:
         for t in scenario.trials:
-            say("#%03d %-10s %-12s %-6s (%.3f, %.3f) yaw %.3f  %s" % (
-                t.index, t.group, t.object, t.class_name, t.position[0], t.position[1], t.yaw,
-                " ".join(t.stack.launch_args())))
+            say("#%03d %-10s %-12s %-6s (%.3f, %.3f) yaw %.3f table %.2f m %.2fx%.2f "
+                "distractors [%s]  %s" % (
+                    t.index, t.group, t.object, t.class_name, t.position[0], t.position[1],
+                    t.yaw, t.table_height, t.table_size[0], t.table_size[1],
+                    ", ".join("%s (%.3f, %.3f)" % (d.object, *d.position)
+                              for d in t.distractors), " ".join(t.stack.launch_args())))
         return 0
     out = os.path.abspath(args.out)
     store = ResultStore(out, scenario, args.retry_aborted, logger=say)

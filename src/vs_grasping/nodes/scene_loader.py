@@ -1,14 +1,15 @@
 """scene_loader: place a scenario's first trial (target + distractors) on the simulated table.
 
 Used by sim_grasp.launch's `scenario` arg, so `roslaunch ... scenario:=FILE` opens on a scene
-ready for `rosservice call /grasp_object`. Simulator only (sim/spawn_object); exits when done.
+ready for `rosservice call /grasp_object`. Simulator only: sim/reset builds the trial's table
+(height, size; objects removed), sim/spawn_object places the objects; exits when done.
 Parameters: ~scenario (path of a scenario YAML, or a name under config/scenarios/),
 ~trial (index of the trial to place, default 0).
 """
 import rospy
 
 from vs_grasping.bench.scenario import load_scenario, resolve_scenario
-from vs_grasping.srv import SpawnObject
+from vs_grasping.srv import ResetSim, SpawnObject
 
 
 def main():
@@ -23,7 +24,15 @@ def main():
         rospy.logfatal("scene_loader: %s" % e)
         raise SystemExit(2)
     trial = scenario.trials[index]
+    rospy.wait_for_service("sim/reset", timeout=120.0)
     rospy.wait_for_service("sim/spawn_object", timeout=120.0)
+    reply = rospy.ServiceProxy("sim/reset", ResetSim)(
+        arm_pose="", arm_positions=[], remove_objects=True, table_height=trial.table_height,
+        table_width=trial.table_size[0], table_depth=trial.table_size[1])
+    if reply.status.code != 0:
+        rospy.logerr("scene_loader: sim/reset: %s", reply.status.message)
+        raise SystemExit(1)
+    rospy.loginfo("scene_loader: %s", reply.status.message)
     spawn = rospy.ServiceProxy("sim/spawn_object", SpawnObject)
     placements = [(trial.object, trial.position, trial.yaw, "")] + [
         (d.object, d.position, d.yaw, "distractor_%d" % i)
