@@ -38,7 +38,9 @@ collision:
   edge_resolution: 0.02        # rad, max joint step between checked configurations if edge_step is 0
 
 pregrasp:
-  table_height: 0.74           # m, table top in base_link
+  table_height: 0.74           # m, PRIOR table top in base_link: used only when octomap_builder has no support surface under the object (warned); the measured plane is used otherwise
+  surface_service: octomap_builder/get_support_surface   # support plane under the object point ("" = none: the prior)
+  surface_timeout: 2.0         # s, wait for that service
   height_threshold: 0.04       # m, object point above the table: > horizontal wrist, else angled
   standoff: 0.08               # m, pregrasp distance before the object's near side along the approach
   angled_pitch: 0.6            # rad, approach pitch (down) of the angled-wrist pregrasp
@@ -58,7 +60,16 @@ pregrasp:
   top_margin: 0.01             # m, such a raised grasp stays this far below the object's top
   lift_step: 0.004             # m of that raise per deviation unit: a grasp closing above a round object's centre squeezes it out (0 = raising is free)
   lift_check: 0.06            # m, the verification lift straight up from the grasp must be reachable (grasp.yaml lift_height)
-  half_depth:                  # m, default object half depth along the approach, per class
+  handle_clearance: 0.012      # m, finger points (closures 0-50 at the grasp, open along the approach) this far from a measured handle's box
+  handle_deviation: 50         # deviation units added to a candidate whose fingers come closer (tried after every other one; 0 = handle ignored)
+  measure_shape: true          # measure the object's radius, top and handle in the map (planning/object_shape.py); its radius replaces half_depth
+  object_shape:                # that measurement (m, rad)
+    search_radius: 0.10        # m, xy around the prior centre
+    handle_margin: 0.003       # m, a handle voxel's whole cell lies this far outside its layer's body circle
+    handle_window: 1.0         # rad, angular width of the handle's window
+    min_handle_points: 2       # voxels a handle needs
+    handle_share: 0.6          # fraction of the voxels outside the body the window must hold
+  half_depth:                  # m, object half depth along the approach per class: the prior when the map shows no body
     bottle: 0.0325
     cup: 0.04
     orange: 0.0375

@@ -11,6 +11,7 @@
   <arg name="params" default="$(find vs_grasping)/config/planning.yaml" doc="YAML with the octomap, collision, pregrasp, planner and execution sections"/>
   <arg name="octomap_service" default="/octomap_builder/get" doc="map service the planner fetches the OctoMap from"/>
   <arg name="aim_head" default="true" doc="turn the head to the checked pan before moving the arm"/>
+  <arg name="surface_service" default="/octomap_builder/get_support_surface" doc="support surface service the planner asks for the table under the object (empty: the prior pregrasp/table_height)"/>
 
   <node name="octomap_builder" pkg="vs_grasping" type="octomap_builder" output="screen">
     <rosparam command="load" file="$(arg params)"/>
@@ -20,5 +21,6 @@
     <rosparam command="load" file="$(arg params)"/>
     <param name="octomap_service" value="$(arg octomap_service)"/>
     <param name="aim_head" value="$(arg aim_head)"/>
+    <param name="pregrasp/surface_service" value="$(arg surface_service)"/>
   </node>
 </launch>

@@ -68,13 +68,15 @@ class FakeMap(SceneMap):
 class FakeSelector:
     def __init__(self, found=True, behind=True):
         self.found, self.has_behind = found, behind
-        self.asked = []
+        self.asked, self.surfaces, self.shapes = [], [], []
 
     def object_centre(self, g, half_depth):
         return np.asarray(g) + [half_depth, 0.0, 0.0]
 
-    def select(self, g, half_depth, exclude):
+    def select(self, g, half_depth, exclude, surface=None, shape=None):
         self.asked.append((np.array(g), half_depth, exclude))
+        self.surfaces.append(surface)
+        self.shapes.append(shape)
         if not self.found:
             return PregraspChoice(NO_PREGRASP, "no pregrasp qualifies among 432 candidates")
         pose = np.eye(4)
@@ -130,12 +132,13 @@ def shipped_params():
     return fill_dataclass(PregraspPlannerParams, d, "pregrasp_planner")
 
 
-def pipeline(arm=None, scene=None, selector=None, planner=None):
+def pipeline(arm=None, scene=None, selector=None, planner=None, surface_source=None):
     p = shipped_params()
     sleeps, heads = [], []
     pipe = PregraspPipeline(p, selector or FakeSelector(), FakeChecker(), planner or FakePlanner(),
                             arm or FakeArm(), scene or FakeMap(), sleep=sleeps.append,
-                            aim_head=heads.append, logger=Logger())
+                            aim_head=heads.append, logger=Logger(),
+                            surface_source=surface_source)
     pipe.sleeps, pipe.heads = sleeps, heads
     return pipe
 
@@ -229,3 +232,55 @@ def test_the_nodes_parameters_refuse_unknown_and_mistyped_keys_by_name():
         fill_dataclass(PregraspPlannerParams, {"aim_head": "yes"}, "pregrasp_planner")
     with pytest.raises(ValueError, match="exclusion_radius"):
         fill_dataclass(PregraspPlannerParams, {"pregrasp": {"exclusion_radius": 2.0}})
+
+
+class TiltedTable:
+    """A support plane tilted 3 deg about base_link y, 6 cm below G (what the surface port
+    answers: mapping.support_surface.SupportSurface's plane interface)."""
+
+    def __init__(self, height=G[2] - 0.06, tilt=np.radians(3.0)):
+        self.normal = np.array([np.sin(tilt), 0.0, np.cos(tilt)])
+        self.offset = float(self.normal @ [G[0], G[1], height])
+
+    def height_at(self, xy):
+        p = np.asarray(xy, float)
+        return (self.offset - p[..., 0] * self.normal[0] - p[..., 1] * self.normal[1]) \
+            / self.normal[2]
+
+    def signed_distance(self, points):
+        return np.asarray(points, float) @ self.normal - self.offset
+
+
+def mug_voxels(height, res=0.015):
+    """A 12 cm high, 8 cm wide body on the plane at `height`, centred 4 cm beyond G."""
+    zs = np.arange(height + res / 2, height + 0.12, res)
+    ang = np.linspace(0, 2 * np.pi, 16, endpoint=False)
+    return np.array([[G[0] + 0.04 + 0.04 * np.cos(a), G[1] + 0.04 * np.sin(a), z]
+                     for z in zs for a in ang])
+
+
+def test_the_surface_port_is_asked_under_the_object_point_and_its_plane_used():
+    asked, table, selector = [], TiltedTable(), FakeSelector()
+    pipe = pipeline(selector=selector, scene=FakeMap(mug_voxels(G[2] - 0.06)),
+                    surface_source=lambda p: asked.append(np.array(p)) or table)
+    r = pipe.run(request(execute=False))
+    assert r.code == PlanningStatus.SUCCESS, r.message
+    np.testing.assert_allclose(asked[0], G)                   # below = the object point
+    assert selector.surfaces[0] is table                       # the measured plane, not a height
+    assert not any("prior table height" in line for line in pipe.log.lines)
+    shape = selector.shapes[0]                                 # measured over that plane
+    assert shape is not None and shape.measured, shape
+    assert shape.height == pytest.approx(0.12, abs=0.02)
+
+
+@pytest.mark.parametrize("port", [None, lambda p: None,
+                                  lambda p: (_ for _ in ()).throw(LookupError("no plane"))])
+def test_without_a_surface_the_prior_table_height_is_used_with_a_warning(port):
+    selector = FakeSelector()
+    pipe = pipeline(selector=selector, surface_source=port)
+    r = pipe.run(request(execute=False))
+    assert r.code == PlanningStatus.SUCCESS, r.message
+    prior = shipped_params().pregrasp.table_height
+    assert selector.surfaces[0].height_at(G[:2]) == pytest.approx(prior)
+    warned = [line for line in pipe.log.lines if "prior table height" in line]
+    assert len(warned) == 1 and ("%.3f" % prior) in warned[0]

@@ -8,6 +8,9 @@ Interfaces (relative names, remappable):
   service ~plan  vs_grasping/PlanPregrasp            choose + plan (+ execute if requested)
   action  ~plan_and_execute vs_grasping/PlanAndExecutePregrasp   same, with feedback and cancel
   uses    octomap_builder/get (vs_grasping/OctomapGet), param ~octomap_service
+          octomap_builder/get_support_surface (vs_grasping/GetSupportSurface), param
+          ~pregrasp/surface_service ("" = none): the table under the object point; without an
+          answer the prior ~pregrasp/table_height is used (warned)
           arm/follow_joint_trajectory (via KinovaManipulation), /joint_states
           head/pan_command (std_msgs/Float64) when ~aim_head: the head is turned to the pan the
           tag visibility was checked with before the arm moves
@@ -21,7 +24,7 @@ import numpy as np
 import rospy
 import actionlib
 import tf2_ros
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PointStamped, PoseStamped
 from sensor_msgs.msg import CameraInfo
 from std_msgs.msg import Float64
 
@@ -29,7 +32,8 @@ from vs_grasping.msg import (PlanAndExecutePregraspAction, PlanAndExecutePregras
                              PlanAndExecutePregraspResult, PlanningStatus)
 from vs_grasping.nodes.manipulation import KinovaManipulation
 from vs_grasping.nodes.ros_io import (RosLogger, intrinsics_from_camera_info, matrix_to_pose,
-                                      read_params, transform_to_matrix)
+                                      read_params, support_surface_from_msg,
+                                      transform_to_matrix)
 from vs_grasping.planning.collision import ArmCollisionChecker
 from vs_grasping.planning.kinematics import ArmKinematics
 from vs_grasping.planning.motion_planner import JointSpacePlanner
@@ -40,7 +44,7 @@ from vs_grasping.planning.pregrasp_pipeline import (MapSnapshot, MapUnavailable,
 from vs_grasping.robot.camera import CameraIntrinsics
 from vs_grasping.robot.names import BASE_FRAME, HAND_FRAME
 from vs_grasping.robot.poses import load_named_poses
-from vs_grasping.srv import OctomapGet, PlanPregrasp, PlanPregraspResponse
+from vs_grasping.srv import GetSupportSurface, OctomapGet, PlanPregrasp, PlanPregraspResponse
 
 NAME = "pregrasp_planner"
 
@@ -61,6 +65,27 @@ class OctomapServiceMap(SceneMap):
             raise MapUnavailable(reply.status.message)
         occupied = np.array([[q.x, q.y, q.z] for q in reply.occupied]).reshape(-1, 3)
         return MapSnapshot(occupied, reply.resolution)
+
+
+class SupportSurfaceService:
+    """The pipeline's surface port: octomap_builder's get_support_surface under a point."""
+
+    def __init__(self, service, timeout):
+        self.service, self.timeout = service, timeout
+
+    def __call__(self, point):
+        try:
+            rospy.wait_for_service(self.service, timeout=self.timeout)
+            below = PointStamped()
+            below.header.frame_id = BASE_FRAME
+            below.point.x, below.point.y, below.point.z = (float(v) for v in point)
+            reply = rospy.ServiceProxy(self.service, GetSupportSurface)(has_below=True,
+                                                                        below=below)
+        except (rospy.ROSException, rospy.ServiceException) as e:
+            raise LookupError("service %s: %s" % (self.service, e)) from None
+        if reply.status.code != PlanningStatus.SUCCESS:
+            raise LookupError(reply.status.message)
+        return support_surface_from_msg(reply.surface)
 
 
 class PregraspPlannerNode:
@@ -84,7 +109,10 @@ class PregraspPlannerNode:
             OctomapServiceMap(self.params.octomap_service), sleep=rospy.sleep,
             frames=self._base_from,
             aim_head=(lambda pan: head_pub.publish(Float64(pan))) if self.params.aim_head
-            else None, logger=log)
+            else None, logger=log,
+            surface_source=SupportSurfaceService(self.params.pregrasp.surface_service,
+                                                 self.params.pregrasp.surface_timeout)
+            if self.params.pregrasp.surface_service else None)
         rospy.Service("~plan", PlanPregrasp, self.on_plan)
         self.action = actionlib.SimpleActionServer("~plan_and_execute",
                                                    PlanAndExecutePregraspAction,

@@ -18,6 +18,7 @@ from vs_grasping.mapping.octomap_core import OctomapConfig
 from vs_grasping.params import fill_dataclass
 from vs_grasping.planning.collision import CollisionConfig
 from vs_grasping.planning.motion_planner import PlannerConfig
+from vs_grasping.planning.object_shape import ObjectShapeConfig
 from vs_grasping.planning.pregrasp import PregraspConfig
 
 
@@ -43,12 +44,20 @@ class OctomapSection(OctomapConfig):
 
 @dataclass
 class PregraspSection(PregraspConfig):
-    """The pregrasp section: PregraspSelector's settings plus the pipeline's map crop."""
+    """The pregrasp section: PregraspSelector's settings plus the pipeline's map crop, support
+    surface service and object shape measurement."""
     half_depth: Dict[str, float] = field(default_factory=lambda: {"default": 0.035})
     exclusion_radius: float = 0.13      # m, map sphere around the target ignored for planning
+    surface_service: str = "octomap_builder/get_support_surface"   # "" = none: the prior
+    surface_timeout: float = 2.0        # s, wait for that service
+    measure_shape: bool = True          # measure the object's radius, top and handle in the map
+    object_shape: ObjectShapeConfig = field(default_factory=ObjectShapeConfig)
 
     def validate(self):
         super().validate()
+        self.object_shape.validate()
+        if not 0.0 <= self.surface_timeout <= 30.0:
+            raise ValueError("pregrasp/surface_timeout must be in [0, 30] s")
         if not 0.0 < self.exclusion_radius <= 0.5:
             raise ValueError("pregrasp/exclusion_radius must be in (0, 0.5] m")
         for k, v in self.half_depth.items():

@@ -49,6 +49,20 @@ cosine + 0.5 x normalised joint-limit clearance). A candidate qualifies when
       above the centre squeeze a round object out of the hand (in the contact physics an orange
       grasped 12 mm high slipped out under 5 mm of hand error, one raised 0-3 mm did not), so a
       hand turned to clear the table without raising wins over a raised one.
+Support surface: the table clearance (d), the reference rule's height and the object's top are
+measured from a support plane (an object with height_at(xy) and signed_distance(points), e.g.
+mapping.support_surface.SupportSurface fitted to the same depth data as the object point, so a
+camera mount error tilts and shifts both together); without one, the horizontal plane at the
+prior `table_height`. A finger point's clearance is its signed distance to the plane (a tilted
+plane is used as such, not as one height); a raise for clearance goes straight up and adds
+n_z x raise to it. The verification lift stays straight up in base_link: the executive lifts so.
+Object shape (planning.object_shape.ObjectShape, measured from the map, optional): its radius
+replaces half_depth, its top the top above, and its handle region is kept free:
+  (e) no finger point (the fingers' collision boxes sampled on a 3x3x3 grid, at closures 0 to 50
+      at the grasp, and open along the approach) comes within `handle_clearance` of the
+      handle's box; a candidate that does is tried only after every other one (deviation +
+      `handle_deviation`): fingers closing on a handle fling a mug off the table, while one
+      with the handle behind it or clear of the fingers is grasped by its body.
 Head aim: pan = atan2 of the object point seen from the pan axis + head_pan_offset (default
 -0.15 rad: the head turns slightly to the right of the object, towards the arm that comes from
 the robot's right, so the wrist stays in view), clipped to the pan limits.
@@ -76,7 +90,8 @@ NO_PREGRASP = PlanningStatus.NO_PREGRASP
 @dataclass
 class PregraspConfig:
     """Settings of the pregrasp choice (units in the names' docs; see module docstring)."""
-    table_height: float = 0.74          # m, table top above base_link
+    table_height: float = 0.74          # m, prior table top above base_link: used only when no
+                                        # support surface is given (the pipeline warns then)
     height_threshold: float = 0.04      # m, object point height above the table: > horizontal
     standoff: float = 0.08              # m, pregrasp distance from the object point along a
     angled_pitch: float = 0.6           # rad, approach pitch (down) of the angled-wrist pregrasp
@@ -111,6 +126,11 @@ class PregraspConfig:
     lift_step: float = 0.004            # m of that raise per deviation unit (0: raising is free)
     lift_check: float = 0.06            # m, straight lift above the grasp that must be reachable
                                         # (grasp.yaml's lift_height)
+    handle_clearance: float = 0.012     # m, finger points this far from a measured handle's box
+    handle_deviation: int = 50          # deviation units added to a candidate whose fingers come
+                                        # closer (tried after all others; 0: handle ignored)
+    handle_closures: Sequence[float] = (0.0, 10.0, 20.0, 30.0, 40.0, 50.0)  # finger closures
+                                        # (0-100) checked against the handle at the grasp
     finger_max_closure: float = FINGER_MAX_CLOSURE   # rad, proximal finger joint at closure 100
     finger_tip_ratio: float = FINGER_TIP_RATIO       # tip joint angle / proximal angle
     seed: int = 0                       # IK restart seed (deterministic)
@@ -134,6 +154,14 @@ class PregraspConfig:
             raise ValueError("lift_check must be in [0, 0.3] m")
         if not 0.0 <= self.lift_step <= 0.1:
             raise ValueError("lift_step must be in [0, 0.1] m (0: no cost)")
+        if not 0.0 <= self.handle_clearance <= 0.05:
+            raise ValueError("handle_clearance must be in [0, 0.05] m")
+        if not 0 <= self.handle_deviation <= 1000:
+            raise ValueError("handle_deviation must be in [0, 1000] deviation units")
+        if not self.handle_closures or not all(0.0 <= c <= 100.0 for c in self.handle_closures):
+            raise ValueError("handle_closures must be closures in [0, 100]")
+        if not 0.3 <= self.table_height <= 1.5:
+            raise ValueError("table_height (the prior) must be in [0.3, 1.5] m")
         if not (self.yaw_offsets and self.pitch_offsets and self.roll_offsets):
             raise ValueError("yaw/pitch/roll offsets must not be empty")
         return self
@@ -210,17 +238,41 @@ class HeadModel:
         return float(np.clip(math.atan2(d[1], d[0]) + offset, self.lower, self.upper))
 
 
-def centre_height_from_map(occupied, centre_xy, radius, table_height, resolution):
-    """The object's centre height (m, base_link) from the mapped voxels above the table within
-    `radius` (m) of its centre's xy: half-way between the table top and the lower face of the
-    highest voxel. None when the map has no such voxel. The detector's box centre sits above the
-    object's middle when the camera looks down on it (the box includes the top face), so this is
-    the better height for the grasp; the map saw the object's top during the sweep."""
+class HorizontalPlane:
+    """A horizontal support plane z = height (m, base_link): the prior when no support surface
+    was measured. Same interface as mapping.support_surface.SupportSurface's plane."""
+
+    def __init__(self, height):
+        self.normal, self.offset = np.array([0.0, 0.0, 1.0]), float(height)
+
+    def height_at(self, xy):
+        p = np.asarray(xy, float)
+        z = np.full(p.shape[:-1], self.offset) if p.ndim > 1 else self.offset
+        return float(z) if np.ndim(z) == 0 else z
+
+    def signed_distance(self, points):
+        d = np.asarray(points, float) @ self.normal - self.offset
+        return float(d) if np.ndim(d) == 0 else d
+
+
+def as_surface(table):
+    """A support plane from a plane object (returned as is) or a table height (m)."""
+    return table if hasattr(table, "signed_distance") else HorizontalPlane(float(table))
+
+
+def centre_height_from_map(occupied, centre_xy, radius, table, resolution):
+    """The object's centre height (m, base_link) from the mapped voxels above the support plane
+    within `radius` (m) of its centre's xy: half-way between the plane under the centre and the
+    lower face of the highest voxel. table: the support plane (height_at, signed_distance) or a
+    table height (m). None when the map has no such voxel. The detector's box centre sits above
+    the object's middle when the camera looks down on it (the box includes the top face), so
+    this is the better height for the grasp; the map saw the object's top during the sweep."""
+    surface = as_surface(table)
     occ = np.asarray(occupied, float).reshape(-1, 3)
     if not len(occ):
         return None
     near = np.linalg.norm(occ[:, :2] - np.asarray(centre_xy, float)[:2], axis=1) <= radius
-    above = occ[:, 2] > table_height + 1.5 * resolution      # not the table top's own layer
+    above = surface.signed_distance(occ) > 1.5 * resolution   # not the table top's own layer
     pts = occ[near & above]
     if not len(pts):
         return None
@@ -228,7 +280,7 @@ def centre_height_from_map(occupied, centre_xy, radius, table_height, resolution
     # keeps a raised grasp (for table clearance) below the real rim, where the fingers would
     # squeeze a short cup out
     top = float(pts[:, 2].max()) - resolution / 2
-    return 0.5 * (table_height + top)
+    return 0.5 * (surface.height_at(centre_xy) + top)
 
 
 class FingerSweep:
@@ -236,26 +288,45 @@ class FingerSweep:
     several closures, from the URDF's finger chains (m)."""
 
     def __init__(self, urdf_xml, max_closure, tip_ratio, closures=(0.0, 25.0, 50.0),
-                 fingers=(1, 2, 3), prefix="j2s6s300_"):
+                 fingers=(1, 2, 3), prefix="j2s6s300_", dense_closures=(0.0,)):
         from vs_grasping.robot.shapes import collision_shapes
         hand = np.linalg.inv(fixed_transform(urdf_xml, WRIST_LINK, "hand_tool"))
-        points = []
+        points, dense = [], {c: [] for c in dense_closures}
+        grid = np.array([[sx, sy, sz, 1.0] for sx in (-1, 0, 1) for sy in (-1, 0, 1)
+                         for sz in (-1, 0, 1)])
         for n in fingers:
             proximal, tip = "%slink_finger_%d" % (prefix, n), "%slink_finger_tip_%d" % (prefix, n)
             kin = ArmKinematics(urdf_xml, root=WRIST_LINK, tip=tip)
             shapes = collision_shapes(urdf_xml, links=(proximal, tip))
-            for c in closures:
+            for c in sorted(set(closures) | set(dense_closures)):
                 q = np.array(closure_to_angles(c, max_closure, tip_ratio))
                 for link, frame in ((proximal, kin.fk_frame(q, proximal)), (tip, kin.fk(q))):
                     for shape in shapes.get(link, []):
                         if shape.kind != "box":
                             continue
-                        half = np.asarray(shape.size) / 2
-                        corners = np.array([[sx, sy, sz, 1.0] for sx in (-1, 1)
-                                            for sy in (-1, 1) for sz in (-1, 1)]) \
-                            * np.r_[half, 1.0]
-                        points.append((hand @ frame @ shape.origin @ corners.T).T[:, :3])
+                        half = np.r_[np.asarray(shape.size) / 2, 1.0]
+                        pose = hand @ frame @ shape.origin
+                        if c in closures:       # corners: a box's lowest point is one of them
+                            corners = grid[np.all(grid[:, :3] != 0, axis=1)] * half
+                            points.append((pose @ corners.T).T[:, :3])
+                        if c in dense:          # faces too: a thin handle fits between corners
+                            dense[c].append((pose @ (grid * half).T).T[:, :3])
         self.points = np.concatenate(points) if points else np.zeros((0, 3))
+        self.dense = {c: np.concatenate(v) if v else np.zeros((0, 3)) for c, v in dense.items()}
+
+    def clearance(self, hand_pose, surface):
+        """Smallest signed distance (m) of the finger points to the support plane (positive
+        above) with hand_tool at hand_pose (4x4)."""
+        if not len(self.points):
+            return math.inf
+        return float(np.min(surface.signed_distance(self.points @ hand_pose[:3, :3].T
+                                                    + hand_pose[:3, 3])))
+
+    def swept(self, hand_pose, closures=None):
+        """(N, 3) dense finger points (base_link) at the closures (all dense ones: None)."""
+        cs = self.dense if closures is None else closures
+        pts = np.concatenate([self.dense[c] for c in cs])
+        return pts @ hand_pose[:3, :3].T + hand_pose[:3, 3]
 
     def lowest(self, hand_pose):
         """Lowest z (m, base_link) of the finger points with hand_tool at hand_pose (4x4)."""
@@ -285,21 +356,24 @@ class PregraspSelector:
         self._plate_corners = np.array([[sx * h, sy * h, 0.0, 1.0] for sx in (-1, 1)
                                         for sy in (-1, 1)]).T
         self.fingers = FingerSweep(urdf_xml, self.config.finger_max_closure,
-                                   self.config.finger_tip_ratio)
+                                   self.config.finger_tip_ratio,
+                                   dense_closures=tuple(self.config.handle_closures))
         self._rng = np.random.default_rng(self.config.seed)
 
     # --- the reference rule ----------------------------------------------------------------------
-    def reference(self, object_point):
-        """('horizontal' | 'angled', pitch rad) of the reference rule for this object point."""
-        height = float(object_point[2]) - self.config.table_height
+    def reference(self, object_point, surface=None):
+        """('horizontal' | 'angled', pitch rad) of the reference rule for this object point
+        (height above the support plane: the prior table height without one)."""
+        surface = as_surface(self.config.table_height if surface is None else surface)
+        height = float(object_point[2]) - surface.height_at(object_point)
         if height > self.config.height_threshold:
             return "horizontal", 0.0
         return "angled", self.config.angled_pitch
 
-    def candidates(self, object_point):
+    def candidates(self, object_point, surface=None):
         """All candidates, sorted by deviation from the reference (reference first)."""
         cfg = self.config
-        _, ref_pitch = self.reference(object_point)
+        _, ref_pitch = self.reference(object_point, surface)
         out = []
         for dy in cfg.yaw_offsets:
             for dp in cfg.pitch_offsets:
@@ -417,13 +491,25 @@ class PregraspSelector:
         sight /= max(np.linalg.norm(sight), 1e-9)
         return g + half_depth * np.r_[sight, 0.0]
 
-    def _placed_candidates(self, g, centre, half_depth, top, excluded, rejections):
+    def handle_distance(self, pre, grasp, handle):
+        """m, closest finger point to the handle's box: closing at the grasp (the dense
+        closures) and open along the straight approach from the pregrasp."""
+        d = float(np.min(handle.distance(self.fingers.swept(grasp))))
+        for s in np.linspace(0.0, 1.0, self.config.path_checks + 2)[:-1]:
+            pose = grasp.copy()
+            pose[:3, 3] = (1 - s) * pre[:3, 3] + s * grasp[:3, 3]
+            d = min(d, float(np.min(handle.distance(self.fingers.swept(pose, (0.0,))))))
+        return d
+
+    def _placed_candidates(self, g, centre, half_depth, top, excluded, rejections, surface,
+                           handle=None):
         """[(candidate, pregrasp pose, grasp pose)] of the candidates not excluded and not
-        stopped by the table, sorted by deviation including the table-clearance lift (cheap:
-        no IK). Counts the others in rejections."""
+        stopped by the table, sorted by deviation including the table-clearance lift and the
+        handle penalty (cheap: no IK). Counts the others in rejections."""
         cfg = self.config
         placed = []
-        for cand in self.candidates(g):
+        n_z = max(float(surface.normal[2]), 1e-3) if hasattr(surface, "normal") else 1.0
+        for cand in self.candidates(g, surface):
             if any(np.allclose(cand.approach, e, atol=1e-6) for e in excluded):
                 rejections["excluded"] = rejections.get("excluded", 0) + 1
                 continue
@@ -435,8 +521,10 @@ class PregraspSelector:
             grasp[:3, 3] = centre - max(0.0, half_depth - cfg.max_grasp_depth) * a
             # low objects: raise the grasp until the fingers clear the table, as long as the
             # hand still closes below the object's top (height from g: the centre height)
-            lift = max(0.0, cfg.table_height + cfg.table_clearance
-                       - min(self.fingers.lowest(pre), self.fingers.lowest(grasp)))
+            # (clearance along the plane's normal: a raise of h adds n_z h to it)
+            lift = max(0.0, (cfg.table_clearance - min(self.fingers.clearance(pre, surface),
+                                                       self.fingers.clearance(grasp, surface)))
+                       / n_z)
             if grasp[2, 3] + lift > top - cfg.top_margin:
                 rejections["fingers_hit_table"] = rejections.get("fingers_hit_table", 0) + 1
                 continue
@@ -445,30 +533,45 @@ class PregraspSelector:
             if cfg.lift_step > 0.0:
                 # a raised grasp closes above the centre: a round object is squeezed out of it
                 cand = replace(cand, deviation=cand.deviation + round(lift / cfg.lift_step))
+            if handle is not None and cfg.handle_deviation > 0 and \
+                    self.handle_distance(pre, grasp, handle) < cfg.handle_clearance:
+                # fingers closing on the handle fling the mug: tried after every other one
+                rejections["near_handle"] = rejections.get("near_handle", 0) + 1
+                cand = replace(cand, deviation=cand.deviation + cfg.handle_deviation)
             placed.append((cand, pre, grasp))
         placed.sort(key=lambda item: item[0].deviation)     # stable: offsets' order kept
         return placed
 
     # --- choice ----------------------------------------------------------------------------------
-    def select(self, object_point, half_depth=0.03, head_pan=None, exclude=()):
+    def select(self, object_point, half_depth=0.03, head_pan=None, exclude=(), surface=None,
+               shape=None):
         """Choose the pregrasp for the object point g (base_link, m); half_depth (m) moves the
         final grasp beyond g along the approach. head_pan: the pan the pipeline will use (None:
         head_pan_for(g)). exclude: (yaw offset, pitch, roll) triplets (rad) of candidates not to
-        choose (tried already). Returns a PregraspChoice (never raises for unreachable objects)."""
+        choose (tried already). surface: the support plane under the object (height_at,
+        signed_distance; None: the prior table_height). shape: the measured ObjectShape or None
+        (its radius replaces half_depth, its top the one from g, its handle is kept clear).
+        Returns a PregraspChoice (never raises for unreachable objects)."""
         g = np.asarray(object_point, dtype=float).reshape(3)
         if not np.all(np.isfinite(g)):
             return PregraspChoice(NO_PREGRASP, "object point is not finite")
         cfg = self.config
         pan = self.head.pan_towards(g, cfg.head_pan_offset) if head_pan is None else head_pan
-        family, _ = self.reference(g)
+        surface = as_surface(cfg.table_height if surface is None else surface)
+        measured = shape is not None and shape.measured
+        if measured:
+            half_depth = float(shape.radius)       # what the map shows, not the class's number
+        family, _ = self.reference(g, surface)
         centre = self.object_centre(g, half_depth)
-        top = 2.0 * g[2] - cfg.table_height         # g is at the object's centre height
+        # g is at the object's centre height: its top twice as far above the plane, or measured
+        top = float(shape.top) if measured else 2.0 * g[2] - surface.height_at(g)
+        handle = shape.handle if measured else None
         rejections = {}
         evaluated = 0
         level, level_best = None, None
         excluded = [np.asarray(e, float) for e in exclude]
         for cand, pre, grasp in self._placed_candidates(g, centre, half_depth, top, excluded,
-                                                        rejections):
+                                                        rejections, surface, handle):
             if level is not None and cand.deviation != level:
                 if level_best is not None:
                     break

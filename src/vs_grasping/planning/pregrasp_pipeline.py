@@ -1,8 +1,9 @@
 """The pregrasp planning pipeline behind pregrasp_planner (ROS-free): one request from the object
 point to the arm standing at the chosen pregrasp.
 
-    target frame -> base_link; the scene map with the target's neighbourhood left out (and the
-    object's centre height taken from it); the pregrasp choice (PregraspSelector); a start the
+    target frame -> base_link; the support surface under the object point; the scene map with
+    the target's neighbourhood left out (the object's centre height and shape, handle included,
+    measured from it first: planning.object_shape); the pregrasp choice (PregraspSelector); a start the
     map calls in collision cleared around the arm; the retract configuration behind the
     pregrasp; RRT-Connect (JointSpacePlanner); execution; the last centimetres straight along
     the approach; the arrival check from the joint states.
@@ -14,6 +15,13 @@ use fakes):
              preempted), move_eef_relative(x, y, z, preempted) (both -> .success, .message)
   scene_map  SceneMap: get() -> MapSnapshot, raises MapUnavailable(message)
   frames     callable(frame) -> 4x4 pose of `frame` in base_link; raises LookupError(message)
+  surface_source  callable(point (3,) base_link) -> the support surface under it (an object with
+             height_at / signed_distance / normal, e.g. mapping.support_surface.SupportSurface)
+             or None; may raise LookupError(message). None as the port, a None reply or an error:
+             the prior pregrasp.table_height is used, with a warning saying so. The plane comes
+             through the same believed camera transform as the object point, so it measures the
+             table clearance, the object's centre height and its top (a camera mount error of a
+             few degrees moves both together; a fixed table height would not move)
   aim_head   callable(pan rad) or None: the head is turned to the pan the tag visibility was
              checked with before the arm moves
   sleep      callable(seconds) of the robot's clock
@@ -28,7 +36,8 @@ import numpy as np
 
 from vs_grasping.msg import PlanningStatus
 from vs_grasping.planning.arm_motion import shortest_goal
-from vs_grasping.planning.pregrasp import centre_height_from_map
+from vs_grasping.planning.object_shape import measure_object_shape
+from vs_grasping.planning.pregrasp import HorizontalPlane, centre_height_from_map
 from vs_grasping.robot.names import BASE_FRAME
 
 SETTLE_AFTER_MOVE = 0.2      # s after the trajectory, before the approach and the arrival check
@@ -103,8 +112,9 @@ class PregraspPipeline:
     checker: its ArmCollisionChecker, planner: JointSpacePlanner (all over the believed model)."""
 
     def __init__(self, params, selector, checker, planner, arm, scene_map, sleep,
-                 frames=_no_frames, aim_head=None, logger=None):
+                 frames=_no_frames, aim_head=None, logger=None, surface_source=None):
         self.params, self.selector, self.checker, self.planner = params, selector, checker, planner
+        self.surface_source = surface_source
         self.arm, self.scene_map, self.sleep = arm, scene_map, sleep
         self.frames, self.aim_head = frames, aim_head
         self.log = logger or logging.getLogger(__name__)
@@ -150,6 +160,8 @@ class PregraspPipeline:
             self.params.half_depth_for(req.object_class)
         radius = req.exclusion_radius if req.exclusion_radius > 0 else self.params.exclusion_radius
 
+        surface = self.support_surface(g)
+
         # the map, with the target's neighbourhood left out
         try:
             snapshot = self.scene_map.get()
@@ -158,12 +170,17 @@ class PregraspPipeline:
         resolution = snapshot.resolution
         occ = np.asarray(snapshot.occupied, dtype=float).reshape(-1, 3)
         centre = self.selector.object_centre(g, half_depth)
-        table = self.params.pregrasp.table_height
-        height = centre_height_from_map(occ, centre, half_depth + 0.02, table, resolution)
+        height = centre_height_from_map(occ, centre, half_depth + 0.02, surface, resolution)
         if height is not None and abs(height - g[2]) > 0.005:
             self.log.info("object centre height %.3f m from the map (g at %.3f m)", height, g[2])
             g[2] = height
             centre = self.selector.object_centre(g, half_depth)
+        shape = None
+        if self.params.pregrasp.measure_shape and len(occ):
+            sight = (centre - g)[:2]
+            shape = measure_object_shape(occ, g, surface, sight, half_depth, resolution,
+                                         self.params.pregrasp.object_shape)
+            self.log.info("object shape: %s", shape.message)
         if len(occ):
             occ = occ[np.linalg.norm(occ - centre, axis=1) >= radius]
         self.checker.set_obstacles(occ, resolution)
@@ -174,7 +191,8 @@ class PregraspPipeline:
             return fail(PlanningStatus.INVALID_REQUEST, "exclude_approaches needs (yaw, pitch, "
                         "roll) triplets, got %d values" % len(flat))
         exclude = [flat[i:i + 3] for i in range(0, len(flat), 3)]
-        choice = self.selector.select(g, half_depth=half_depth, exclude=exclude)
+        choice = self.selector.select(g, half_depth=half_depth, exclude=exclude, surface=surface,
+                                      shape=shape)
         if not choice.success:
             return fail(PlanningStatus.NO_PREGRASP, choice.message)
         out.rule, out.pregrasp, out.grasp = choice.rule, choice.pregrasp_pose, choice.grasp_pose
@@ -242,6 +260,26 @@ class PregraspPipeline:
         out.message = "%s; executed %s, arrived within %.4f rad" % (choice.message, plan.message,
                                                                    err)
         return out
+
+    def support_surface(self, g):
+        """The support plane under the object point g (base_link), from the surface port; the
+        horizontal plane at the prior table_height (with a warning) when there is none."""
+        prior = self.params.pregrasp.table_height
+        why = "no support surface port"
+        if self.surface_source is not None:
+            try:
+                surface = self.surface_source(g)
+                if surface is not None:
+                    self.log.info("support surface under the object: %.3f m (tilt %.1f deg)",
+                                  surface.height_at(g),
+                                  np.degrees(np.arccos(np.clip(surface.normal[2], -1, 1))))
+                    return surface
+                why = "no support surface under the object"
+            except LookupError as e:
+                why = "support surface: %s" % e
+        self.log.warning("%s; using the prior table height %.3f m (pregrasp/table_height)",
+                         why, prior)
+        return HorizontalPlane(prior)
 
     def arrival_error(self, q_goal):
         """Largest joint distance (rad) from the arm's joint positions to q_goal, whole turns of
