@@ -210,3 +210,90 @@ def test_centre_height_from_the_map_ignores_the_table_and_other_objects():
     assert abs(h - (table + 0.06)) < res                 # within a voxel of the true middle
     assert centre_height_from_map(table_layer, (0.60, -0.10), 0.06, table, res) is None
     assert centre_height_from_map(np.zeros((0, 3)), (0.60, -0.10), 0.06, table, res) is None
+
+
+# --- the support plane and the measured shape ------------------------------------------------------
+def pitched_world(selector, points, pitch=math.radians(3.0)):
+    """The believed world of a camera mount pitched `pitch` rad: every point seen rotated about
+    the camera's position around base_link y (the object point and the table plane alike)."""
+    cam = selector.head.camera_pose(0.0)[:3, 3]
+    c, s = math.cos(pitch), math.sin(pitch)
+    rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    return rot, cam, (np.asarray(points, float) - cam) @ rot.T + cam
+
+
+class Plane:
+    """n . p = offset (the SupportSurface plane interface)."""
+
+    def __init__(self, normal, point):
+        self.normal = np.asarray(normal, float) / np.linalg.norm(normal)
+        self.offset = float(self.normal @ point)
+
+    def height_at(self, xy):
+        p = np.asarray(xy, float)
+        return (self.offset - p[..., 0] * self.normal[0] - p[..., 1] * self.normal[1]) \
+            / self.normal[2]
+
+    def signed_distance(self, points):
+        return np.asarray(points, float) @ self.normal - self.offset
+
+
+@pytest.mark.parametrize("object_id", ["espresso_cup", "orange"])
+def test_low_objects_clear_a_tilted_support_plane_under_a_pitched_camera(selector, object_id):
+    """A camera pitched 3 deg moves the object point and the fitted table plane together: the
+    clearance measured to that plane finds grasps where a fixed table height finds none."""
+    spec, cfg = OBJECTS[object_id], selector.config
+    prior_failures = 0
+    for gx, gy in [(0.0, 0.0), (0.125, 0.1), (-0.125, 0.2)]:
+        g_true = object_point(selector, object_id, gx, gy)
+        rot, cam, g = pitched_world(selector, g_true)
+        n = rot @ [0.0, 0.0, 1.0]
+        plane = Plane(n, rot @ (np.array([0.6, -0.1, TableSpec().height]) - cam) + cam)
+        assert math.degrees(math.acos(plane.normal[2])) == pytest.approx(3.0, abs=1e-6)
+        choice = selector.select(g, half_depth=spec.width / 2, surface=plane)
+        assert choice.success, "%s at %s: %s" % (object_id, (gx, gy), choice.message)
+        for pose in (choice.grasp_pose, choice.pregrasp_pose):      # measured to the plane
+            assert selector.fingers.clearance(pose, plane) >= cfg.table_clearance - 1e-6
+        # the grasp closes below the object's top over the plane
+        assert choice.grasp_pose[2, 3] <= 2 * g[2] - plane.height_at(g) - cfg.top_margin + 1e-6
+        prior = selector.select(g, half_depth=spec.width / 2)       # table_height: 0.74 m
+        prior_failures += (not prior.success
+                           and "fingers_hit_table" in prior.message) or \
+            (prior.success and selector.fingers.clearance(prior.grasp_pose, plane) < 0.0)
+    print("%s: the fixed table height fails or sinks the fingers at %d of 3 placements"
+          % (object_id, prior_failures))
+
+
+@pytest.mark.parametrize("object_id", ["tall_mug", "short_mug"])
+def test_no_finger_comes_within_1_cm_of_the_handle_for_yaws_all_around(selector, object_id):
+    """12 yaws: the handle measured from a synthetic depth cloud (5 mm points of the object's
+    collision shapes); no chosen grasp has a finger point (closing 0-50 at the grasp, open
+    along the approach) within 1 cm of the true handle's surface."""
+    from scipy.spatial import cKDTree
+    from vs_grasping.bench.grasp_hold_bench import handle_box_points, object_voxels
+    from vs_grasping.planning.object_shape import measure_object_shape
+    from vs_grasping.planning.pregrasp import HorizontalPlane
+    spec, go, table = OBJECTS[object_id], SimConfig().grid_origin, TableSpec().height
+    centre = np.array([go[0] + 0.10, go[1] + 0.0])
+    g = object_point(selector, object_id, 0.0, 0.10)
+    sight = centre - selector.head.pan_axis_xy
+    close = []
+    for yaw in np.arange(12) * 2 * math.pi / 12:
+        cloud = object_voxels(object_id, centre, yaw, table, resolution=0.005)
+        shape = measure_object_shape(cloud, g, HorizontalPlane(table), sight, spec.width / 2,
+                                     0.005)
+        assert shape.handle is not None, (yaw, shape.message)
+        err = (shape.handle.angle - yaw + math.pi) % (2 * math.pi) - math.pi
+        assert abs(err) < 0.3, (yaw, shape.message)
+        choice = selector.select(g, half_depth=spec.width / 2, shape=shape)
+        assert choice.success, (yaw, choice.message)
+        handle = cKDTree(handle_box_points(object_id, centre, yaw, table))
+        pts = [selector.fingers.swept(choice.grasp_pose)]
+        for s in np.linspace(0.0, 1.0, 5):
+            pose = choice.grasp_pose.copy()
+            pose[:3, 3] = (1 - s) * choice.pregrasp_pose[:3, 3] + s * choice.grasp_pose[:3, 3]
+            pts.append(selector.fingers.swept(pose, (0.0,)))
+        d = float(handle.query(np.concatenate(pts))[0].min())
+        if d < 0.01:
+            close.append("yaw %.2f: %.3f m (%s)" % (yaw, d, choice.message))
+    assert not close, "; ".join(close)

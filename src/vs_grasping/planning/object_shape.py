@@ -43,7 +43,7 @@ SHAPE_INVALID = -1       # the input is not usable (object point not finite)
 class ObjectShapeConfig:
     """search_radius: m, xy around the prior centre. min_height / max_height: m above the plane
     of the points considered (min_height is raised to one voxel edge). link_factor: neighbours
-    within this many voxel edges are connected. min_points: points the body needs.
+    within this many voxel edges (at least min_link m) are connected. min_points: points the body needs.
     radius_range: m, plausible body radii. max_centre_shift: m, a fitted centre farther than this
     from the prior centre is not trusted. fit_rounds: trimming rounds of the circle fit, which
     keeps the points within fit_trim (m) of it (voxel centres scatter by up to res/sqrt(2)).
@@ -54,6 +54,7 @@ class ObjectShapeConfig:
     min_height: float = 0.008
     max_height: float = 0.40
     link_factor: float = 1.8
+    min_link: float = 0.012
     min_points: int = 6
     radius_range: Sequence[float] = (0.015, 0.08)
     max_centre_shift: float = 0.02
@@ -229,7 +230,8 @@ def measure_object_shape(points, object_point, surface, sight_xy, prior_radius, 
         return prior(SHAPE_PRIOR, "%d points above the plane near the object: prior shape"
                      % len(pts), len(pts))
     seed = int(np.argmin(np.linalg.norm(pts - g, axis=1)))
-    pts = pts[_cluster_from(pts, seed, cfg.link_factor * max(resolution, 0.005))]
+    # (at least min_link: a handle's grip leaves a gap to the body that fine points show)
+    pts = pts[_cluster_from(pts, seed, max(cfg.link_factor * resolution, cfg.min_link))]
     if len(pts) < cfg.min_points:
         return prior(SHAPE_PRIOR, "%d connected points at the object: prior shape" % len(pts),
                      len(pts))
