@@ -23,10 +23,12 @@ from sensor_msgs.msg import JointState
 
 from vs_grasping.msg import GraspObjectAction, GraspObjectGoal, GraspState
 from vs_grasping.nodes.ros_io import pose_to_matrix
+from vs_grasping.sim.objects import OBJECTS
 from vs_grasping.srv import (GetGroundTruth, GraspObject, GraspObjectResponse as R, ResetSim,
                              SpawnObject)
 
 SUCCESS_LIFT = 0.02      # m, the reference's success criterion
+POSITION_TOL = 0.05      # m, reply's object_position to the true object centre
 ARM = ["j2s6s300_joint_%d" % i for i in range(1, 7)]
 
 
@@ -83,7 +85,9 @@ class GraspCases(unittest.TestCase):
 
     def grasp_and_track_height(self, object_class, also=None):
         """Calls /grasp_object; returns (reply, max rise of object 0 in m, first z)."""
-        z0 = self.truth(names=[]).object_poses[0].position.z
+        start = self.truth(names=[]).object_poses[0].position
+        type(self).object_start = np.array([start.x, start.y, start.z])   # bottom centre, m
+        z0 = start.z
         rise, done = [0.0], threading.Event()
 
         def poll():
@@ -105,6 +109,17 @@ class GraspCases(unittest.TestCase):
                       reply.servo_time, rise[0], reply.recoveries, list(reply.recovery_log))
         return reply, rise[0]
 
+    def assert_object_position(self, reply, object_id):
+        """The reply names the object it grasped: object_position (base_link) within
+        POSITION_TOL of the true centre (the body frame is the bottom face's centre)."""
+        true = self.object_start + [0.0, 0.0, OBJECTS[object_id].height / 2.0]
+        p = reply.object_position
+        error = np.linalg.norm(np.array([p.x, p.y, p.z]) - true)
+        rospy.loginfo("object_position (%.3f, %.3f, %.3f) m, %.3f m from the true centre",
+                      p.x, p.y, p.z, error)
+        self.assertLess(error, POSITION_TOL, "object_position (%.3f, %.3f, %.3f) is %.3f m from "
+                        "the true centre (%.3f, %.3f, %.3f)" % (p.x, p.y, p.z, error, *true))
+
     def assert_grasped(self, object_id, object_class, x, y):
         self.place(object_id, x, y)
         reply, rise = self.grasp_and_track_height(object_class)
@@ -113,6 +128,7 @@ class GraspCases(unittest.TestCase):
         self.assertGreater(rise, SUCCESS_LIFT, "the object rose only %.3f m" % rise)
         self.assertLess(reply.final_error, 0.0055)
         self.assertGreater(reply.servo_time, 0.0)
+        self.assert_object_position(reply, object_id)
         for path in (reply.log, reply.plot):
             self.assertTrue(path and os.path.getsize(path) > 1000, path)
         for state in ("SWEEP_HEAD", "TURN_HEAD_TO_OBJECT", "MOVE_TO_PREGRASP", "VISUAL_SERVO",
@@ -160,6 +176,7 @@ class GraspCases(unittest.TestCase):
         self.assertGreater(rise, SUCCESS_LIFT)
         self.assertLess(reply.final_error, 0.0055)
         self.assertTrue(reply.log and os.path.getsize(reply.plot) > 1000)
+        self.assert_object_position(reply, "water_bottle")
         self.assertEqual(busy["reply"].code, R.BUSY, busy["reply"].message)
         state, result = busy["action"]
         self.assertEqual(state, GoalStatus.REJECTED)
