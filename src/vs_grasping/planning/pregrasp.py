@@ -129,6 +129,8 @@ class PregraspConfig:
     handle_clearance: float = 0.012     # m, finger points this far from a measured handle's box
     handle_deviation: int = 50          # deviation units added to a candidate whose fingers come
                                         # closer (tried after all others; 0: handle ignored)
+    handle_yaws: Sequence[float] = (0.0, 0.3, -0.3)   # rad, extra approach yaws about a
+                                        # measured handle's direction (handle behind the object)
     handle_closures: Sequence[float] = (0.0, 10.0, 20.0, 30.0, 40.0, 50.0)  # finger closures
                                         # (0-100) checked against the handle at the grasp
     finger_max_closure: float = FINGER_MAX_CLOSURE   # rad, proximal finger joint at closure 100
@@ -370,12 +372,15 @@ class PregraspSelector:
             return "horizontal", 0.0
         return "angled", self.config.angled_pitch
 
-    def candidates(self, object_point, surface=None):
-        """All candidates, sorted by deviation from the reference (reference first)."""
+    def candidates(self, object_point, surface=None, extra_yaws=()):
+        """All candidates, sorted by deviation from the reference (reference first).
+        extra_yaws: rad, approach yaws tried besides yaw_offsets (e.g. along a handle)."""
         cfg = self.config
         _, ref_pitch = self.reference(object_point, surface)
         out = []
-        for dy in cfg.yaw_offsets:
+        yaws = list(cfg.yaw_offsets) + [y for y in extra_yaws
+                                        if not any(abs(y - o) < 1e-6 for o in cfg.yaw_offsets)]
+        for dy in yaws:
             for dp in cfg.pitch_offsets:
                 pitch = ref_pitch + dp
                 if not -0.3 <= pitch <= cfg.max_pitch:
@@ -509,7 +514,10 @@ class PregraspSelector:
         cfg = self.config
         placed = []
         n_z = max(float(surface.normal[2]), 1e-3) if hasattr(surface, "normal") else 1.0
-        for cand in self.candidates(g, surface):
+        # a handle behind the object keeps clear of the closing fingers: approaches along it
+        extra = () if handle is None else [
+            (handle.angle + d + math.pi) % (2 * math.pi) - math.pi for d in cfg.handle_yaws]
+        for cand in self.candidates(g, surface, extra):
             if any(np.allclose(cand.approach, e, atol=1e-6) for e in excluded):
                 rejections["excluded"] = rejections.get("excluded", 0) + 1
                 continue
@@ -614,4 +622,6 @@ class PregraspSelector:
                           "%.2f), head pan %+.2f rad, %d candidates tried"
                           % (choice.rule, c.yaw, c.pitch, c.roll, c.deviation, choice.tag,
                              choice.tag_cos, pan, evaluated))
+        if handle is not None and c.deviation >= cfg.handle_deviation > 0:
+            choice.message += "; fingers near the handle (no candidate clears it)"
         return choice
