@@ -558,7 +558,7 @@ class PregraspSelector:
         head_pan_for(g)). exclude: (yaw offset, pitch, roll) triplets (rad) of candidates not to
         choose (tried already). surface: the support plane under the object (height_at,
         signed_distance; None: the prior table_height). shape: the measured ObjectShape or None
-        (its radius replaces half_depth, its top the one from g, its handle is kept clear).
+        (its radius replaces half_depth, its top raises the one from g, its handle is kept clear).
         Returns a PregraspChoice (never raises for unreachable objects)."""
         g = np.asarray(object_point, dtype=float).reshape(3)
         if not np.all(np.isfinite(g)):
@@ -572,7 +572,10 @@ class PregraspSelector:
         family, _ = self.reference(g, surface)
         centre = self.object_centre(g, half_depth)
         # g is at the object's centre height: its top twice as far above the plane, or measured
-        top = float(shape.top) if measured else 2.0 * g[2] - surface.height_at(g)
+        # (the map's top is its top voxel's lower face, up to a voxel low: never below g's)
+        top = 2.0 * g[2] - surface.height_at(g)
+        if measured:
+            top = max(top, float(shape.top))
         handle = shape.handle if measured else None
         rejections = {}
         evaluated = 0
