@@ -36,7 +36,7 @@ catkin_install_python(PROGRAMS ${VS_GRASPING_SCRIPTS}
 
 if(CATKIN_ENABLE_TESTING)
   find_package(rostest REQUIRED)
-  file(GLOB VS_GRASPING_ROSTESTS RELATIVE ${CMAKE_CURRENT_SOURCE_DIR} CONFIGURE_DEPENDS test/*.test)
+  file(GLOB VS_GRASPING_ROSTESTS RELATIVE ${CMAKE_CURRENT_SOURCE_DIR} CONFIGURE_DEPENDS test/ros/*.test)
   foreach(t ${VS_GRASPING_ROSTESTS})
     add_rostest(${t})
   endforeach()

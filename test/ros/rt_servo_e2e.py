@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""rostest node for test/servo_e2e.test: pregrasp -> visual servo -> ground-truth check.
+"""rostest node for test/ros/servo_e2e.test: pregrasp -> visual servo -> ground-truth check.
 
 The stack's side uses only what the real pipeline has: robot_description (possibly with the
 arm mount error), the pregrasp selector on that model, the marker tracker's hand pose. The test

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
-"""rostest node for test/planning_box.test: the pregrasp motion around a box, by ground truth.
+"""rostest node for test/ros/planning_box.test: the pregrasp motion around a box, by ground truth.
 
-Scene (as test/test_planner_sim.py builds it on the Simulator class): the water bottle at grid
+Scene (as test/unit/planning/test_motion_planner_sim.py builds it on the Simulator class): the water bottle at grid
 (0, 0.10) m and a 8 x 10 x 18 cm box standing on the table between the resting arm and it,
 spawned through sim/spawn_box. The head sweep builds the OctoMap; the map must hold the table and
 the box but not the arm; pregrasp_planner/plan (execute) must succeed and arrive, and

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""rostest node for test/object_localizer.test: the object_localizer as the grasp manager uses it.
+"""rostest node for test/ros/object_localizer.test: the object_localizer as the grasp manager uses it.
 
 Spawns a water bottle and an orange through sim/spawn_object, turns the head toward them,
 requests each class on object_localizer/target_class, and checks that tf `target_object`

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""rostest node for test/planning.test: octomap_builder + pregrasp_planner against the simulator."""
+"""rostest node for test/ros/planning.test: octomap_builder + pregrasp_planner against the simulator."""
 import os
 import tempfile
 import unittest

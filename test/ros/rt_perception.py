@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""rostest node for test/perception.test: target_object and hand_visual against ground truth.
+"""rostest node for test/ros/perception.test: target_object and hand_visual against ground truth.
 
 A bottle stands on the middle of the grid; the arm is teleported (sim/reset, tests only) to the
 pregrasp the selector picks on robot_description, the head turned as the pipeline turns it. The

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""rostest node for test/benchmark_smoke.test: `benchmark --scenario smoke` with one worker.
+"""rostest node for test/ros/benchmark_smoke.test: `benchmark --scenario smoke` with one worker.
 
 The runner is started as a subprocess with its own master port (~base_port), so it never talks
 to this rostest's master; the test only reads the files it writes.

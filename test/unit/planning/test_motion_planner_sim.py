@@ -2,7 +2,7 @@
 RRT-Connect -> executed trajectory, with a box obstacle between the resting arm and the object.
 
 The same scenario through ROS (bridge services sim/spawn_box and sim/get_contacts, the
-octomap_builder and pregrasp_planner nodes) is test/planning_box.test; this one checks the cores
+octomap_builder and pregrasp_planner nodes) is test/ros/planning_box.test; this one checks the cores
 directly, with the closest distances along the motion as well.
 """
 import numpy as np

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""rostest node for the grasp pipeline end to end (test/grasp_*.test): sim_grasp.launch's stack,
+"""rostest node for the grasp pipeline end to end (test/ros/grasp_*.test): sim_grasp.launch's stack,
 driven only through /grasp_object and /grasp, scored from simulator ground truth
 (sim/get_ground_truth, like a motion-capture referee; the stack never reads it).
 

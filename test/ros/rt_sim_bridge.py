@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""rostest node for test/sim_bridge.test: the bridge as a ROS user drives it."""
+"""rostest node for test/ros/sim_bridge.test: the bridge as a ROS user drives it."""
 import unittest
 
 import numpy as np

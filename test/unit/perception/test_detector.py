@@ -13,7 +13,7 @@ from vs_grasping import PACKAGE_ROOT
 from vs_grasping.perception.detector import (Detector, ModelError, average_precision, box_iou,
                                              letterbox_params, match_detections, nms, parse_names)
 
-DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data")
+DATA = os.path.join(PACKAGE_ROOT, "test", "data")
 COCO_MODEL = os.path.join(DATA, "fake_yolov8_coco.onnx")
 SHIPPED = os.path.join(PACKAGE_ROOT, "models", "vs_grasping_yolo.onnx")
 

@@ -29,11 +29,11 @@ from vs_grasping.bench.scoring import (ABORTED, ERL_LIFT, RESULT_KEYS, center_he
                                        ground_truth_measurements,
                                        ground_truth_sample, is_lifted, lift_height, make_result,
                                        summarize, wilson_interval)
+from vs_grasping import PACKAGE_ROOT
 from vs_grasping.bench.trial import Trial
 from vs_grasping.sim.objects import BENCHMARK_OBJECTS, EVALUATION_ONLY, OBJECTS
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-SCENARIOS = os.path.join(HERE, "..", "config", "scenarios")
+SCENARIOS = os.path.join(PACKAGE_ROOT, "config", "scenarios")
 ORIGIN = (0.50, -0.10)          # m, base_link xy of the grid origin (SimConfig.grid_origin)
 
 GRID = {"objects": ["water_bottle", "tall_mug", "coffee_cup", "espresso_cup", "orange"],

@@ -1,6 +1,6 @@
 """Unit tests of vs_grasping.planning.kinematics and vs_grasping.robot.model (no ROS master).
 
-Run: cd <repo> && . .venv/bin/activate && PYTHONPATH=src python -m pytest test/test_kinematics.py -q
+Run: cd <repo> && . .venv/bin/activate && PYTHONPATH=src python -m pytest test/unit/planning/test_kinematics.py -q
 The reference forward kinematics here is an independent numpy model written from the joint table
 of the Kinova j2s6s300 (not from the URDF), so a wrong URDF conversion or model shows up.
 """

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""rostest node for test/servo_node.test: servo_node's wiring and safety with FAKE measurements.
+"""rostest node for test/ros/servo_node.test: servo_node's wiring and safety with FAKE measurements.
 
 This node plays the marker tracker and the target source: at 15 Hz of sim time it publishes the
 hand pose (the true hand_tool in the true camera optical frame, from sim/get_ground_truth, stamped

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""rostest node for test/marker_tracker.test: the hand tracker on the running simulated robot.
+"""rostest node for test/ros/marker_tracker.test: the hand tracker on the running simulated robot.
 
 Moves the arm to a pregrasp pose whose wrist roll turns a tag towards the camera, then checks
 that marker_tracker/hand_pose arrives at about the camera rate, agrees with the simulator's
