@@ -1,7 +1,8 @@
 """vs_grasping: eye-to-hand visual-servoing grasping for a Kinova j2s6s300 on an MBot-like robot.
 
-Sub-packages hold ROS-free cores (sim, perception, mapping, planning, executive, bench); only
-`nodes` imports rospy.
+Sub-packages, lowest floor first: `robot` (the robot as data), then the ROS-free cores
+`perception`, `mapping`, `planning`, `executive`, the simulator `sim`, `training` and `bench`;
+only `nodes` imports rospy (README: Layout).
 """
 import os as _os
 
