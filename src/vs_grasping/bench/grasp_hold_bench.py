@@ -28,22 +28,6 @@ ALL_OBJECTS = ("water_bottle", "tall_mug", "coffee_cup", "espresso_cup", "orange
                "small_bottle", "short_mug", "paper_cup")
 
 
-class FlatSurface:
-    """A horizontal support plane at `height` m (the true simulated table top)."""
-
-    def __init__(self, height):
-        self.normal, self.offset = np.array([0.0, 0.0, 1.0]), float(height)
-
-    def height_at(self, xy):
-        p = np.asarray(xy, float)
-        z = np.full(p.shape[:-1], self.offset) if p.ndim > 1 else self.offset
-        return float(z) if np.ndim(z) == 0 else z
-
-    def signed_distance(self, points):
-        d = np.asarray(points, float) @ self.normal - self.offset
-        return float(d) if np.ndim(d) == 0 else d
-
-
 def surface_samples(object_id, step=0.003):
     """(N, 3) points on the collision parts' surfaces of the object, in its bottom-centre frame."""
     out = []
