@@ -77,7 +77,7 @@ pregrasp:
   exclusion_radius: 0.13       # m, map sphere around the target ignored for planning
 
 planner:
-  timeout: 2.0                 # s, RRT-Connect
+  timeout: 2.0                 # s of CPU time, RRT-Connect (load does not shrink the search)
   range: 1.0                   # rad, RRT-Connect step (longest tree edge)
   continuous_slack: 1.5708     # rad, continuous joints bounded to [min(start, goal) - s, max + s]
   simplify_steps: 10           # partial-shortcut candidates per round after vertex reduction (0 = vertex reduction only)

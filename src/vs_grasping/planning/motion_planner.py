@@ -42,7 +42,7 @@ _SEEDED = False
 
 @dataclass
 class PlannerConfig:
-    """timeout: s for RRT-Connect. range: RRT-Connect step, rad (0 = OMPL's default).
+    """timeout: s of CPU time for RRT-Connect. range: RRT-Connect step, rad (0 = OMPL's default).
     continuous_slack: rad (see module doc). simplify_steps: partial-shortcut candidates per
     round (0 = vertex reduction only; see `simplify`). smooth_steps: corner-cutting passes.
     speed_scale: fraction of the
@@ -315,9 +315,12 @@ class JointSpacePlanner:
             remaining = timeout - t_plan
             if remaining <= 0:
                 break
-            t0 = time.perf_counter()
-            status = ss.solve(remaining)
-            t_plan += time.perf_counter() - t0
+            # The budget is this thread's CPU time (RRT-Connect and its Python checks run in
+            # it), not the wall clock: a loaded machine gets the same search, only later.
+            t0 = time.thread_time()
+            status = ss.solve(ob.PlannerTerminationCondition(
+                lambda: time.thread_time() - t0 >= remaining))
+            t_plan += time.thread_time() - t0
             if not ss.haveExactSolutionPath():
                 return fail("RRT-Connect found no path within %.2f s (%s)" % (timeout, status),
                             t_plan)
