@@ -19,6 +19,31 @@ measure_detector() keys (units in the names; per 640x480 frame, median over the 
   frames                              frames timed per setting
 Frames are the benchmark scenes (a bottle, a cup, an orange on the grid) rendered by the
 simulator. Usage: python -m vs_grasping.bench.detector_bench [--frames N] [--model PATH]
+
+measure_accuracy() keys (`--accuracy`; `rosrun vs_grasping bench_detector --accuracy`): detection
+quality, AP at IoU 0.5 (all-point interpolated; detections through the runtime Detector at score
+threshold 0.001, NMS IoU 0.6, on 640x480 frames; deterministic for the seeds):
+  map50_unseen, ap50_unseen_<class>   the unseen-instance set (dataset.unseen_scenes: the
+                                      evaluation-only objects, never in training; `--unseen N`
+                                      scenes, seed `--seed`): mean over its classes (bottle, cup)
+  ap50_unseen_<object>                per evaluation-only object, on the scenes showing it alone
+                                      ('alone' and 'distractors' kinds)
+  map50_unseen_<kind>                 per scene kind (alone, distractors, mixed)
+  recall_unseen_<object>              fraction of that object's labels found at the localizer's
+                                      score threshold (config/object_localizer.yaml), IoU >= 0.5
+  unseen_scenes, unseen_labels, unseen_table_height_min / _max
+  map50_heldout, ap50_heldout_<class> train_detector's held-out set (the benchmark objects
+                                      on the simulator's table; rendered into `--data` if missing)
+  map50_heldout_random                its held-out set of randomised instances
+  benchmark_scene_detection_rate      the 45 benchmark scenes (each benchmark object alone at
+                                      each grid position, yaw 0, settled, head turned toward it):
+                                      fraction where the localizer's detector (its score threshold
+                                      and NMS) gives a box of the object's class with IoU >= 0.5
+                                      to the object's visible box
+  benchmark_scenes_detected, benchmark_scenes, benchmark_scene_min_score (lowest best-box score
+  of the right class over the scenes, 0 when none), benchmark_scene_wrong_class (scenes with a
+  box of another class over the threshold), benchmark_detected_<object> (of 9),
+  score_threshold, nms_iou (the localizer's)
 """
 import argparse
 import json
@@ -30,6 +55,8 @@ import numpy as np
 from vs_grasping import PACKAGE_ROOT
 
 DEFAULT_MODEL = os.path.join(PACKAGE_ROOT, "models", "vs_grasping_yolo.onnx")
+LOCALIZER_CONFIG = os.path.join(PACKAGE_ROOT, "config", "object_localizer.yaml")
+DEFAULT_DATA = "/tmp/vs_grasping_detector_data"
 
 
 def _frames():
@@ -144,12 +171,188 @@ def measure_detector(model=DEFAULT_MODEL, n_frames=60):
     return result
 
 
-def _main():
-    ap = argparse.ArgumentParser(description="detector / localizer speed (JSON)")
+# ------------------------------------------------------------------------------ accuracy
+def _localizer_thresholds():
+    import yaml
+    with open(LOCALIZER_CONFIG) as f:
+        cfg = yaml.safe_load(f)
+    return float(cfg["score_threshold"]), float(cfg["nms_iou"])
+
+
+class _APAccumulator:
+    """Scores and TP flags of one class over images, for average_precision."""
+
+    def __init__(self):
+        self.scores, self.tp, self.n_gt = [], [], 0
+
+    def add(self, dets, gt, ignore, iou_threshold=0.5):
+        from vs_grasping.perception.detector import match_detections
+        gt = np.asarray(gt, float).reshape(-1, 4)
+        scores, tp = match_detections(dets, gt, np.asarray(ignore, float).reshape(-1, 4),
+                                      iou_threshold)
+        self.scores += scores
+        self.tp += tp
+        self.n_gt += len(gt)
+
+    def ap(self):
+        from vs_grasping.perception.detector import average_precision
+        return average_precision(self.scores, self.tp, self.n_gt)
+
+
+def _recall_at(dets, gt, threshold, iou_threshold=0.5):
+    """Labels of `gt` matched (greedy, best first) by detections scoring >= threshold."""
+    from vs_grasping.perception.detector import box_iou
+    dets = sorted((d for d in dets if d.score >= threshold), key=lambda d: -d.score)
+    gt = np.asarray(gt, float).reshape(-1, 4)
+    if not len(dets) or not len(gt):
+        return 0
+    ious = box_iou([d.box for d in dets], gt)
+    used = np.zeros(len(gt), bool)
+    for i in range(len(dets)):
+        cand = np.where(~used, ious[i], -1.0)
+        j = int(cand.argmax())
+        if cand[j] >= iou_threshold:
+            used[j] = True
+    return int(used.sum())
+
+
+def unseen_metrics(detector, scenes, score_threshold):
+    """AP50 keys of the unseen-instance set (see the module docstring) from dataset.unseen_scenes
+    records, through `detector` (a low score threshold: AP needs the whole ranking)."""
+    from vs_grasping.training import dataset as ds
+    names = ds.CLASS_NAMES
+    per_class = {c: _APAccumulator() for c in range(len(names))}
+    per_kind = {k: {c: _APAccumulator() for c in range(len(names))} for k in ds.UNSEEN_KINDS}
+    objects = sorted({o for s in scenes for o in s["objects"]},
+                     key=lambda o: list(ds.EVALUATION_ONLY).index(o)
+                     if o in ds.EVALUATION_ONLY else 99)
+    per_object = {o: _APAccumulator() for o in objects}
+    found = {o: [0, 0] for o in objects}
+    for s in scenes:
+        dets = detector.detect(s["rgb"])
+        present = set(s["objects"])
+        for c in per_class:
+            dc = [d for d in dets if d.class_id == c]
+            gt = [l[1:] for l in s["labels"] if l[0] == c]
+            per_class[c].add(dc, gt, s["ignore"])
+            per_kind[s["kind"]][c].add(dc, gt, s["ignore"])
+        for o in present:
+            c = names.index(ds.OBJECT_CLASS[o])
+            dc = [d for d in dets if d.class_id == c]
+            gt = [l[1:] for l, lo in zip(s["labels"], s["objects"]) if lo == o]
+            found[o][0] += _recall_at(dc, gt, score_threshold)
+            found[o][1] += len(gt)
+            if len(present) == 1 and s["kind"] != "mixed":
+                per_object[o].add(dc, gt, s["ignore"])
+    out = {}
+    aps = []
+    for c, acc in per_class.items():
+        if acc.n_gt:
+            out["ap50_unseen_" + names[c]] = round(acc.ap(), 4)
+            aps.append(acc.ap())
+    out["map50_unseen"] = round(float(np.mean(aps)), 4) if aps else None
+    for o in objects:
+        out["ap50_unseen_" + o] = round(per_object[o].ap(), 4) if per_object[o].n_gt else None
+        out["recall_unseen_" + o] = round(found[o][0] / found[o][1], 4) if found[o][1] else None
+    for k, accs in per_kind.items():
+        aps = [a.ap() for a in accs.values() if a.n_gt]
+        out["map50_unseen_" + k] = round(float(np.mean(aps)), 4) if aps else None
+    out["unseen_scenes"] = len(scenes)
+    out["unseen_labels"] = int(sum(len(s["labels"]) for s in scenes))
+    if scenes:
+        out["unseen_table_height_min"] = min(s["table_height"] for s in scenes)
+        out["unseen_table_height_max"] = max(s["table_height"] for s in scenes)
+    return out
+
+
+def benchmark_scene_metrics(model, score_threshold, nms_iou, threads=1):
+    """Detection of the 45 benchmark scenes at the localizer's settings (module docstring)."""
+    from vs_grasping.perception.detector import Detector, box_iou
+    from vs_grasping.sim.simulator import SimConfig, Simulator
+    from vs_grasping.training import dataset as ds
+    det = Detector(model, threads=threads, score_threshold=score_threshold, nms_iou=nms_iou)
+    detected, wrong, best_scores = {}, 0, []
+    scenes = ds.benchmark_scenes()
+    with Simulator(SimConfig()) as sim:
+        for scene in scenes:
+            name = ds.setup_benchmark_scene(sim, scene)
+            rgb, _, seg = sim.render(segmentation=True)
+            gt = ds.visible_box(seg, sim.bodies[name])
+            dets = det.detect(rgb)
+            mine = [d for d in dets if d.class_name == scene.class_name]
+            wrong += any(d.class_name != scene.class_name for d in dets)
+            hit = bool(gt is not None and mine
+                       and box_iou([mine[0].box], [gt[:4]])[0, 0] >= 0.5)
+            best_scores.append(mine[0].score if mine else 0.0)
+            detected[scene.object_id] = detected.get(scene.object_id, 0) + int(hit)
+    n = sum(detected.values())
+    out = {"benchmark_scene_detection_rate": round(n / len(scenes), 4),
+           "benchmark_scenes_detected": n, "benchmark_scenes": len(scenes),
+           "benchmark_scene_min_score": round(float(min(best_scores)), 4),
+           "benchmark_scene_wrong_class": int(wrong)}
+    for o, k in detected.items():
+        out["benchmark_detected_" + o] = k
+    return out
+
+
+def heldout_metrics(detector, data_dir=DEFAULT_DATA):
+    """map50 of train_detector's held-out sets (default arguments; rendered if missing)."""
+    from vs_grasping.training import train_detector as td
+    args = td.parse_args(["--out", data_dir, "--data", data_dir])
+    td.data_stage(args, which=("heldout", "heldout_random"))
+    out = {}
+    m = td.evaluate(detector, td.load_split(args, td.HELDOUT_SHARDS))
+    out["map50_heldout"] = m["mAP50"]
+    for k, v in m["AP50_per_class"].items():
+        out["ap50_heldout_" + k] = v
+    out["heldout_images"] = m["images"]
+    recs = td.load_split(args, td.HELDOUT_RANDOM_SHARDS)
+    out["map50_heldout_random"] = td.evaluate(detector, recs)["mAP50"] if recs else None
+    out["heldout_random_images"] = len(recs)
+    return out
+
+
+def measure_accuracy(model=DEFAULT_MODEL, n_unseen=300, seed=100, heldout=True,
+                     data_dir=DEFAULT_DATA, threads=1, benchmark=True):
+    """The accuracy keys of the module docstring, one flat dict."""
+    import hashlib
+    from vs_grasping.perception.detector import Detector
+    from vs_grasping.training import dataset as ds
+    score_threshold, nms_iou = _localizer_thresholds()
+    with open(model, "rb") as f:
+        sha = hashlib.sha256(f.read()).hexdigest()
+    result = {"detector_model": os.path.basename(model), "model_sha256": sha[:16],
+              "score_threshold": score_threshold, "nms_iou": nms_iou,
+              "unseen_seed": seed}
+    det = Detector(model, threads=threads, score_threshold=0.001, nms_iou=0.6)
+    if n_unseen > 0:
+        result.update(unseen_metrics(det, ds.unseen_scenes(n_unseen, seed), score_threshold))
+    if heldout:
+        result.update(heldout_metrics(det, data_dir))
+    if benchmark:
+        result.update(benchmark_scene_metrics(model, score_threshold, nms_iou, threads))
+    return result
+
+
+def _main(argv=None):
+    ap = argparse.ArgumentParser(description="detector / localizer speed, or with --accuracy "
+                                             "detection quality (one JSON object)")
     ap.add_argument("--frames", type=int, default=60)
     ap.add_argument("--model", default=DEFAULT_MODEL)
-    a = ap.parse_args()
-    print(json.dumps(measure_detector(a.model, a.frames)))
+    ap.add_argument("--accuracy", action="store_true",
+                    help="AP50 on unseen instances, held-out sets and the 45 benchmark scenes")
+    ap.add_argument("--unseen", type=int, default=300, help="unseen-instance scenes (--accuracy)")
+    ap.add_argument("--seed", type=int, default=100, help="seed of the unseen-instance scenes")
+    ap.add_argument("--data", default=DEFAULT_DATA,
+                    help="train_detector data folder holding (or receiving) the held-out sets")
+    ap.add_argument("--no-heldout", action="store_true", help="skip the held-out sets")
+    ap.add_argument("--no-benchmark", action="store_true", help="skip the 45 benchmark scenes")
+    a = ap.parse_args(argv)
+    if a.accuracy:
+        print(json.dumps(measure_accuracy(a.model, a.unseen, a.seed, not a.no_heldout, a.data,
+                                          benchmark=not a.no_benchmark)))
+    else:
+        print(json.dumps(measure_detector(a.model, a.frames)))
 
 
 if __name__ == "__main__":

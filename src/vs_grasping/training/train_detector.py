@@ -6,12 +6,20 @@ shard, torch deterministic algorithms, fixed thread count):
     rosrun vs_grasping train_detector --out models/ [--data DIR] [--epochs N] ...
     python -m vs_grasping.training.train_detector --out models/ ...
 
-Stages (all by default): `data` renders the training set and a held-out set from unseen seeds
-into --data (kept: a later run with the same data arguments reuses it); `train` trains
+Stages (all by default): `data` renders the training set (randomised instances of the benchmark
+objects' classes on tables of random height: dataset.randomised_spec; never the evaluation-only
+objects) and two held-out sets from unseen seeds -- the benchmark objects themselves on the
+simulator's table (`heldout_*`, as before) and randomised instances (`heldout_random`) -- into
+--data (kept: a later run with the same data arguments reuses it); `train` trains
 `yolo_model.TinyYolo` on the training set; `export` writes <out>/<name>.onnx (output
 [1, 4 + nc, N], ultralytics layout, with 'names' and 'imgsz' in the ONNX metadata) and
 <out>/<name>.yaml (class names, input size, training command, data set size, held-out metrics
-computed by the runtime detector, i.e. ONNX Runtime on 640x480 frames).
+computed by the runtime detector, i.e. ONNX Runtime on 640x480 frames; and, unless
+--no-bench, bench/detector_bench's unseen-instance and benchmark-scene numbers).
+
+--init PATH warm-starts from an exported model of the same architecture (the shipped one:
+yolo_model.load_exported_onnx; BatchNorms stay the identity), recorded in the metadata with its
+sha256; on a shared machine it reaches in minutes what training from scratch needs an hour for.
 
 Needs PyTorch (requirements-train.txt); not part of `make test`. CPU only.
 """
@@ -30,9 +38,12 @@ from vs_grasping.training import dataset as ds
 
 LOG = logging.getLogger("train_detector")
 
-# (shard name, renderer, seed offset, fraction of the set): two renderers for variety
-TRAIN_SHARDS = (("train_egl", "auto", 1, 0.75), ("train_tiny", "tiny", 2, 0.25))
-HELDOUT_SHARDS = (("heldout_egl", "auto", 3, 0.75), ("heldout_tiny", "tiny", 4, 0.25))
+# (shard name, renderer, seed offset, fraction of the set, randomised instances): two renderers
+# for variety
+TRAIN_SHARDS = (("train_egl", "auto", 1, 0.75, True), ("train_tiny", "tiny", 2, 0.25, True))
+HELDOUT_SHARDS = (("heldout_egl", "auto", 3, 0.75, False), ("heldout_tiny", "tiny", 4, 0.25, False))
+HELDOUT_RANDOM_SHARDS = (("heldout_random", "auto", 5, 1.0, True),)
+DATA_VERSION = 2          # bump when the rendering changes: shards of another version re-render
 
 
 def parse_args(argv=None):
@@ -45,6 +56,10 @@ def parse_args(argv=None):
     ap.add_argument("--stages", default="data,train,export", help="comma list of data,train,export")
     ap.add_argument("--train-images", type=int, default=3200)
     ap.add_argument("--heldout-images", type=int, default=320)
+    ap.add_argument("--heldout-random-images", type=int, default=160,
+                    help="held-out images of randomised instances (0: none)")
+    ap.add_argument("--no-bench", action="store_true",
+                    help="export without the unseen-instance / benchmark-scene numbers")
     ap.add_argument("--seed", type=int, default=0, help="base seed of data, init and batches")
     ap.add_argument("--workers", type=int, default=2, help="processes rendering data shards")
     ap.add_argument("--imgsz", type=int, nargs=2, default=(256, 320), metavar=("H", "W"),
@@ -57,6 +72,10 @@ def parse_args(argv=None):
     ap.add_argument("--lr", type=float, default=3e-3, help="AdamW peak learning rate")
     ap.add_argument("--threads", type=int, default=1,
                     help="torch intra-op threads (1: on a shared 2-core machine more is slower)")
+    ap.add_argument("--init", default="",
+                    help="warm start from this exported model (an ONNX of the same architecture, "
+                         "e.g. the shipped one): its weights, BatchNorms frozen as the identity, "
+                         "a 20-iteration warm-up; '' = train from scratch")
     ap.add_argument("--time-limit", type=float, default=0.0,
                     help="minutes of training after which the schedule is cut short (0: none); "
                          "makes the run machine dependent, recorded in the metadata")
@@ -65,32 +84,39 @@ def parse_args(argv=None):
 
 # ------------------------------------------------------------------------------------ data stage
 def _render_shard(job):
-    name, renderer, seed, n, data_dir, full = job
+    name, renderer, seed, n, data_dir, full, randomise = job
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     out = os.path.join(data_dir, name)
     ds.generate(out, n, seed, renderer, store_size=None if full else ds.STORE_SIZE, prefix=name,
-                log_every=200)
+                log_every=200, randomise=randomise)
     return name
 
 
-def shard_jobs(args):
+def shard_jobs(args, which=("train", "heldout", "heldout_random")):
+    """(name, renderer, seed, images, data dir, full size, randomise) of the shards `which`."""
     jobs = []
-    for shards, total, full in ((TRAIN_SHARDS, args.train_images, False),
-                                (HELDOUT_SHARDS, args.heldout_images, True)):
-        for name, renderer, off, frac in shards:
-            jobs.append((name, renderer, args.seed * 10 + off, int(round(total * frac)),
-                         args.data, full))
+    sets = {"train": (TRAIN_SHARDS, args.train_images, False),
+            "heldout": (HELDOUT_SHARDS, args.heldout_images, True),
+            "heldout_random": (HELDOUT_RANDOM_SHARDS, args.heldout_random_images, True)}
+    for key in which:
+        shards, total, full = sets[key]
+        for name, renderer, off, frac, randomise in shards:
+            n = int(round(total * frac))
+            if n > 0:
+                jobs.append((name, renderer, args.seed * 10 + off, n, args.data, full, randomise))
     return jobs
 
 
-def data_stage(args):
-    """Render the shards that are missing or were made with other arguments."""
+def data_stage(args, which=("train", "heldout", "heldout_random")):
+    """Render the shards (of the sets `which`) that are missing or were made with other
+    arguments or another DATA_VERSION."""
     os.makedirs(args.data, exist_ok=True)
     todo = []
-    for job in shard_jobs(args):
-        name, renderer, seed, n, _, full = job
+    for job in shard_jobs(args, which):
+        name, renderer, seed, n, _, full, randomise = job
         stamp = os.path.join(args.data, name, "params.json")
-        want = dict(renderer=renderer, seed=seed, images=n, full=full)
+        want = dict(renderer=renderer, seed=seed, images=n, full=full, randomise=randomise,
+                    version=DATA_VERSION)
         if os.path.isfile(stamp) and os.path.isfile(os.path.join(args.data, name, name + ".json")):
             with open(stamp) as f:
                 if json.load(f) == want:
@@ -121,7 +147,9 @@ def data_stage(args):
 
 def load_split(args, shards):
     recs = []
-    for name, _, _, _ in shards:
+    for name, *_ in shards:
+        if not os.path.isdir(os.path.join(args.data, name)):
+            continue                          # a set of 0 images
         for r in ds.load_records(os.path.join(args.data, name), name):
             r["path"] = os.path.join(args.data, name, r["file"])
             recs.append(r)
@@ -173,8 +201,9 @@ def augment(img, labels, ignore, out_hw, rng, train=True):
 
 
 def _photometric(img, rng):
-    """Hue (small: hue tells the classes apart), saturation, value and contrast jitter through
-    uint8 look-up tables, sometimes a slight blur and sensor noise."""
+    """Hue (small: hue tells an orange), saturation, value and contrast jitter through uint8
+    look-up tables (light intensity: the renderers honour only the light's direction), sometimes
+    a colour tint, a slight blur and sensor noise."""
     import cv2
     hue, sat, val = cv2.split(cv2.cvtColor(img, cv2.COLOR_RGB2HSV))
     x = np.arange(256, dtype=np.float32)
@@ -184,6 +213,9 @@ def _photometric(img, rng):
     lut_v = np.clip((x * v - 128.0) * c + 128.0, 0, 255).astype(np.uint8)
     hsv = cv2.merge((cv2.LUT(hue, lut_h), cv2.LUT(sat, lut_s), cv2.LUT(val, lut_v)))
     img = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
+    if rng.random() < 0.5:        # light colour / white balance (the renderers ignore lightColor)
+        gains = rng.uniform(0.85, 1.15, 3)
+        img = np.clip(img.astype(np.float32) * (gains / gains.mean()), 0, 255).astype(np.uint8)
     if rng.random() < 0.3:
         img = cv2.GaussianBlur(img, (3, 3), rng.uniform(0.3, 1.0))
     if rng.random() < 0.5:
@@ -236,10 +268,11 @@ class ModelEMA:
                     v.copy_(msd[k])
 
 
-def train_stage(args, ckpt_path):
+def train_stage(args, ckpt_path, command=None):
     import cv2
     import torch
-    from vs_grasping.training.yolo_model import DetectionLoss, TinyYolo
+    from vs_grasping.training.yolo_model import (DetectionLoss, TinyYolo, freeze_batchnorm,
+                                                 load_exported_onnx)
 
     torch.manual_seed(args.seed)
     torch.set_num_threads(args.threads)
@@ -249,7 +282,13 @@ def train_stage(args, ckpt_path):
     images = [cv2.imread(r["path"])[:, :, ::-1].copy() for r in recs]
     LOG.info("train: %d images, %d labels", len(recs), sum(len(r["labels"]) for r in recs))
     model = TinyYolo(len(ds.CLASS_NAMES), tuple(args.widths), head_convs=args.head_convs)
+    init = _init_record(args.init)        # before export may overwrite that file
+    if args.init:
+        load_exported_onnx(model, args.init, tuple(args.imgsz))
+        LOG.info("train: warm start from %s", args.init)
     model.train()
+    if args.init:
+        freeze_batchnorm(model)
     ema = ModelEMA(model)
     loss_fn = DetectionLoss(len(ds.CLASS_NAMES))
     decay, no_decay = [], []
@@ -260,7 +299,7 @@ def train_stage(args, ckpt_path):
                             betas=(0.9, 0.999))
     per_epoch = len(recs) // args.batch
     total = per_epoch * args.epochs
-    warmup = min(300, total // 10)
+    warmup = min(20 if args.init else 300, total // 10)
     t0 = time.time()
     it = 0
     stop = False
@@ -307,14 +346,17 @@ def train_stage(args, ckpt_path):
         LOG.info("epoch %d done: %s", epoch, " ".join("%s %.3f" % (k, v / max(1, per_epoch))
                                                      for k, v in sums.items()))
         torch.save({"model": ema.ema.state_dict(), "widths": list(args.widths),
-                    "head_convs": args.head_convs, "epoch": epoch,
+                    "head_convs": args.head_convs, "epoch": epoch, "init": init,
+                    "command": command,
                     "iterations": it, "train_minutes": (time.time() - t0) / 60}, ckpt_path)
         if stop:
             LOG.info("time limit reached after %d iterations", it)
             break
 
 
-def export_stage(args, ckpt_path, command, elapsed_s):
+def export_stage(args, ckpt_path, command, elapsed_s, trained_here=True):
+    """Export the checkpoint; `elapsed_s`: this run's time so far. When this run did not train
+    (--stages export), the training's own minutes and command come from the checkpoint."""
     import hashlib
 
     import torch
@@ -323,6 +365,7 @@ def export_stage(args, ckpt_path, command, elapsed_s):
     from vs_grasping.perception import detector as det
 
     state = torch.load(ckpt_path, map_location="cpu")
+    t_export = time.time()
     model = TinyYolo(len(ds.CLASS_NAMES), tuple(state["widths"]), head_convs=state["head_convs"])
     model.load_state_dict(state["model"])
     model.eval()
@@ -348,10 +391,25 @@ def export_stage(args, ckpt_path, command, elapsed_s):
     detector = det.Detector(onnx_path, threads=args.threads, score_threshold=0.001, nms_iou=0.6)
     metrics = evaluate(detector, recs_held)
     LOG.info("held-out: %s", metrics)
+    recs_held_random = load_split(args, HELDOUT_RANDOM_SHARDS)
+    metrics_random = evaluate(detector, recs_held_random) if recs_held_random else None
+    LOG.info("held-out, randomised instances: %s", metrics_random)
+    bench = None
+    if not args.no_bench:
+        from vs_grasping.bench import detector_bench
+        try:
+            bench = detector_bench.measure_accuracy(onnx_path, heldout=False)
+        except Exception as e:            # the model is trained: keep it, say what failed
+            LOG.exception("bench failed")
+            bench = {"error": repr(e)}
+        LOG.info("bench: %s", bench)
     counts = lambda recs: {n: sum(1 for r in recs for l in r["labels"] if l[0] == i)
                            for i, n in enumerate(ds.CLASS_NAMES)}
     with open(onnx_path, "rb") as f:
         sha = hashlib.sha256(f.read()).hexdigest()
+    train_export_min = (elapsed_s + time.time() - t_export) / 60
+    if not trained_here:
+        train_export_min = float(state["train_minutes"]) + (time.time() - t_export) / 60
     data_minutes = None            # rendering time of the data set (when this data dir made it)
     timing = os.path.join(args.data, "render_minutes.json")
     if os.path.isfile(timing):
@@ -369,14 +427,17 @@ def export_stage(args, ckpt_path, command, elapsed_s):
         "licence": "BSD-3-Clause (trained by the package's own code on its own renders)",
         "sha256": sha,
         "training": {
-            "command": command,
+            "command": state.get("command") or command,
+            **({"export_command": command} if state.get("command") not in (None, command)
+               else {}),
             "seed": args.seed, "epochs_run": int(state["epoch"]) + 1,
             "iterations": int(state["iterations"]), "batch": args.batch, "lr": args.lr,
             "threads": args.threads, "time_limit_min": args.time_limit,
+            "init": state.get("init"),
             "data_minutes": data_minutes,
             "train_minutes": round(float(state["train_minutes"]), 1),
-            "train_and_export_minutes": round(elapsed_s / 60, 1),
-            "wall_minutes": round((data_minutes or 0.0) + elapsed_s / 60, 1),
+            "train_and_export_minutes": round(train_export_min, 1),
+            "wall_minutes": round((data_minutes or 0.0) + train_export_min, 1),
             "torch": str(torch.__version__),
         },
         "dataset": {
@@ -384,16 +445,36 @@ def export_stage(args, ckpt_path, command, elapsed_s):
             "train_labels": counts(recs_train), "heldout_labels": counts(recs_held),
             "renderers": {n: sum(1 for r in recs_train if r["renderer"] == n)
                           for n in ("egl", "tiny")},
-            "seeds": {name: args.seed * 10 + off for name, _, off, _ in
-                      TRAIN_SHARDS + HELDOUT_SHARDS},
-            "excluded": "the 45 benchmark scenes (each object alone at each grid position, yaw 0)",
+            "seeds": {name: args.seed * 10 + off for name, _, off, *_ in
+                      TRAIN_SHARDS + HELDOUT_SHARDS + HELDOUT_RANDOM_SHARDS},
+            "heldout_random_images": len(recs_held_random),
+            "randomised": "training and heldout_random: instances of the benchmark objects' "
+                          "classes with random sizes, colours, bands, handles, tapering "
+                          "(dataset.randomised_spec; 25%% the catalogue objects themselves), "
+                          "table heights %.2f-%.2f m (35%% %.2f m); heldout: the benchmark "
+                          "objects on the simulator's table" % (
+                              ds.TRAIN_TABLE_HEIGHTS + (ds.DEFAULT_TABLE_HEIGHT,)),
+            "data_version": DATA_VERSION,
+            "excluded": "the 45 benchmark scenes (each object alone at each grid position, "
+                        "yaw 0) and the evaluation-only objects (%s)" % ", ".join(ds.EVALUATION_ONLY),
         },
         "heldout_metrics": metrics,
+        "heldout_random_metrics": metrics_random,
+        "bench": bench,
     }
     with open(sidecar, "w") as f:
         f.write("# Detector metadata, written by train_detector (see its docstring).\n")
         yaml.safe_dump(meta, f, sort_keys=False, width=100)
     LOG.info("wrote %s (%.2f MB) and its metadata", onnx_path, os.path.getsize(onnx_path) / 1e6)
+
+
+def _init_record(path):
+    """What the weights started from: null (random init) or {file, sha256}."""
+    if not path:
+        return None
+    import hashlib
+    with open(path, "rb") as f:
+        return {"file": os.path.basename(path), "sha256": hashlib.sha256(f.read()).hexdigest()}
 
 
 def evaluate(detector, records, iou_threshold=0.5):
@@ -430,9 +511,9 @@ def main(argv=None):
         data_stage(args)
     ckpt = os.path.join(args.data, "%s_seed%d.pt" % (args.name, args.seed))
     if "train" in stages:
-        train_stage(args, ckpt)
+        train_stage(args, ckpt, _command_line(argv))
     if "export" in stages:
-        export_stage(args, ckpt, _command_line(argv), time.time() - t0)
+        export_stage(args, ckpt, _command_line(argv), time.time() - t0, "train" in stages)
 
 
 def _command_line(argv):

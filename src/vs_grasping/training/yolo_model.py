@@ -281,3 +281,67 @@ class DetectionLoss:
         tgt_scores = F.one_hot(tgt_labels.clamp(min=0), nc).to(scores.dtype)
         tgt_scores = tgt_scores * (norm_align * fg)[..., None]
         return tgt_boxes, tgt_scores, fg
+
+
+# ------------------------------------------------------------------------------ warm start
+def load_exported_onnx(model, onnx_path, input_hw=(256, 320)):
+    """Warm start: load the weights of an exported TinyYolo (our own ONNX export of the same
+    architecture: every Conv + BatchNorm folded into one Conv with a bias) into `model`.
+
+    Each Conv2d followed by a BatchNorm2d gets the folded weight, its BatchNorm the identity
+    (running mean 0, variance 1 - eps, scale 1) and the folded bias; a plain Conv2d (the heads'
+    last layers) its weight and bias. Convs pair up in execution order (forward hooks against
+    the ONNX graph's node order), checked shape by shape; ValueError on any mismatch. The
+    model then computes what the ONNX model computes (eval mode); train it with its BatchNorms
+    in eval mode (`freeze_batchnorm`) so that they stay the identity."""
+    import numpy as np
+    import onnx
+    from onnx import numpy_helper
+    graph = onnx.load(onnx_path).graph
+    inits = {i.name: np.array(numpy_helper.to_array(i)) for i in graph.initializer}
+    onnx_convs = [(n.name, [inits[x] for x in n.input[1:] if x in inits])
+                  for n in graph.node if n.op_type == "Conv"]
+    order = []
+    hooks = [m.register_forward_hook(lambda mod, i, o: order.append(mod))
+             for m in model.modules() if isinstance(m, nn.Conv2d)]
+    was_training = model.training
+    model.eval()
+    with torch.no_grad():
+        model(torch.zeros(1, 3, *input_hw))
+    for h in hooks:
+        h.remove()
+    if len(order) != len(onnx_convs):
+        raise ValueError("%s has %d convs, the model %d" % (onnx_path, len(onnx_convs), len(order)))
+    bn_after = {}
+    for m in model.modules():
+        if isinstance(m, Conv):
+            bn_after[m.conv] = m.bn
+    with torch.no_grad():
+        for conv, (name, params) in zip(order, onnx_convs):
+            w = params[0]
+            b = params[1] if len(params) > 1 else np.zeros(w.shape[0], np.float32)
+            if tuple(conv.weight.shape) != w.shape:
+                raise ValueError("conv %s: %s in the ONNX, %s in the model"
+                                 % (name, w.shape, tuple(conv.weight.shape)))
+            conv.weight.copy_(torch.from_numpy(w))
+            bn = bn_after.get(conv)
+            if bn is not None:
+                bn.weight.fill_(1.0)
+                bn.bias.copy_(torch.from_numpy(b))
+                bn.running_mean.zero_()
+                bn.running_var.fill_(1.0 - bn.eps)
+            elif conv.bias is not None:
+                conv.bias.copy_(torch.from_numpy(b))
+            else:
+                raise ValueError("conv %s has a bias the model has nowhere to put" % name)
+    model.train(was_training)
+    return model
+
+
+def freeze_batchnorm(model):
+    """Put every BatchNorm2d in eval mode (running statistics fixed; scale and shift still
+    train): call after each model.train() when fine-tuning a warm-started model."""
+    for m in model.modules():
+        if isinstance(m, nn.BatchNorm2d):
+            m.eval()
+    return model
