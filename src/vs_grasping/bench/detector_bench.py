@@ -42,7 +42,16 @@ threshold 0.001, NMS IoU 0.6, on 640x480 frames; deterministic for the seeds):
                                       to the object's visible box
   benchmark_scenes_detected, benchmark_scenes, benchmark_scene_min_score (lowest best-box score
   of the right class over the scenes, 0 when none), benchmark_scene_wrong_class (scenes with a
-  box of another class over the threshold), benchmark_detected_<object> (of 9),
+  box of another class over the threshold), benchmark_scene_extra_boxes (boxes of the object's
+  class over the threshold that are not the object: the localizer takes the box of its class
+  nearest to the robot, so one such box can take its place), benchmark_detected_<object> (of 9)
+  pregrasp_scenes_clean               the perception rostest's scene for each benchmark object
+                                      (alone at grid (0, 0.10), the arm at the pregrasp the
+                                      selector picks, the head turned as the pipeline turns it:
+                                      the hand and its wrist tag next to the object): scenes where
+                                      the object is found and no other box of its class is over
+                                      the threshold; pregrasp_scenes, pregrasp_extra_boxes,
+                                      pregrasp_clean_<object> (0 / 1)
   score_threshold, nms_iou (the localizer's)
 """
 import argparse
@@ -271,7 +280,7 @@ def benchmark_scene_metrics(model, score_threshold, nms_iou, threads=1):
     from vs_grasping.sim.simulator import SimConfig, Simulator
     from vs_grasping.training import dataset as ds
     det = Detector(model, threads=threads, score_threshold=score_threshold, nms_iou=nms_iou)
-    detected, wrong, best_scores = {}, 0, []
+    detected, wrong, best_scores, extra = {}, 0, [], 0
     scenes = ds.benchmark_scenes()
     with Simulator(SimConfig()) as sim:
         for scene in scenes:
@@ -283,15 +292,67 @@ def benchmark_scene_metrics(model, score_threshold, nms_iou, threads=1):
             wrong += any(d.class_name != scene.class_name for d in dets)
             hit = bool(gt is not None and mine
                        and box_iou([mine[0].box], [gt[:4]])[0, 0] >= 0.5)
+            extra += _extra_boxes(mine, gt)
             best_scores.append(mine[0].score if mine else 0.0)
             detected[scene.object_id] = detected.get(scene.object_id, 0) + int(hit)
     n = sum(detected.values())
     out = {"benchmark_scene_detection_rate": round(n / len(scenes), 4),
            "benchmark_scenes_detected": n, "benchmark_scenes": len(scenes),
            "benchmark_scene_min_score": round(float(min(best_scores)), 4),
-           "benchmark_scene_wrong_class": int(wrong)}
+           "benchmark_scene_wrong_class": int(wrong),
+           "benchmark_scene_extra_boxes": int(extra)}
     for o, k in detected.items():
         out["benchmark_detected_" + o] = k
+    return out
+
+
+def _extra_boxes(dets, gt):
+    """Boxes among `dets` (one class) that are not the object's (IoU < 0.5 with its visible box
+    `gt`; all of them when it is unseen)."""
+    from vs_grasping.perception.detector import box_iou
+    if gt is None:
+        return len(dets)
+    return int(sum(box_iou([d.box], [gt[:4]])[0, 0] < 0.5 for d in dets))
+
+
+def pregrasp_scene_metrics(model, score_threshold, nms_iou, threads=1):
+    """Each benchmark object with the hand beside it (module docstring: pregrasp_*)."""
+    from vs_grasping.perception.detector import Detector, box_iou
+    from vs_grasping.planning.pregrasp import PregraspSelector
+    from vs_grasping.robot.camera import CameraIntrinsics
+    from vs_grasping.robot.model import load_robot_urdf
+    from vs_grasping.sim.objects import BENCHMARK_OBJECTS, OBJECTS
+    from vs_grasping.sim.simulator import SimConfig, Simulator
+    from vs_grasping.training import dataset as ds
+    det = Detector(model, threads=threads, score_threshold=score_threshold, nms_iou=nms_iou)
+    selector = PregraspSelector(load_robot_urdf(), CameraIntrinsics())
+    out, clean, extra, n = {}, 0, 0, 0
+    with Simulator(SimConfig()) as sim:
+        for oid in BENCHMARK_OBJECTS:
+            spec = OBJECTS[oid]
+            sim.reset(remove_objects=True)
+            sim.spawn_object(oid, 0.0, 0.10, 0.0, name="obj")
+            sim.run(0.2)
+            centre = sim.body_pose("obj")[:3, 3] + [0.0, 0.0, spec.height / 2]
+            choice = selector.select(centre, half_depth=min(0.04, spec.width / 2))
+            if not choice.success:
+                out["pregrasp_clean_" + oid] = None
+                continue
+            sim.reset(choice.q_pregrasp)
+            ds.aim_head(sim, choice.head_pan)
+            sim.run(0.1)
+            rgb, _, seg = sim.render(segmentation=True)
+            gt = ds.visible_box(seg, sim.bodies["obj"])
+            mine = [d for d in det.detect(rgb) if d.class_name == spec.class_name]
+            found = bool(gt is not None and any(box_iou([d.box], [gt[:4]])[0, 0] >= 0.5
+                                                for d in mine))
+            e = _extra_boxes(mine, gt)
+            ok = found and e == 0
+            out["pregrasp_clean_" + oid] = int(ok)
+            clean += ok
+            extra += e
+            n += 1
+    out.update(pregrasp_scenes=n, pregrasp_scenes_clean=clean, pregrasp_extra_boxes=extra)
     return out
 
 
@@ -331,6 +392,7 @@ def measure_accuracy(model=DEFAULT_MODEL, n_unseen=300, seed=100, heldout=True,
         result.update(heldout_metrics(det, data_dir))
     if benchmark:
         result.update(benchmark_scene_metrics(model, score_threshold, nms_iou, threads))
+        result.update(pregrasp_scene_metrics(model, score_threshold, nms_iou, threads))
     return result
 
 
