@@ -22,6 +22,7 @@ max_depth: 10.0                       # m, depths at or above are invalid
 association_distance: 0.06            # m, horizontal in base_link: a box whose point is this close to the chosen object's is that object (less than the objects' spacing, more than the view-to-view spread of g)
 switch_margin: 0.03                   # m, another box replaces the chosen object only if this much nearer the robot (horizontal distance from base_link's origin) ...
 switch_frames: 3                      # images, ... in this many consecutive images (a flicker never switches; a farther box never does)
+self_filter_fraction: 0.5             # [0, 1], a box whose central region the hand covers by more than this never replaces the chosen object (a false box on the robot's own fingers while the arm approaches); the chosen object is still followed when the hand covers it
 
 # --- approach handling
 target_tracking: false                # false: g locked once the hand is within approach_distance (reference system); true: keep measuring, mask the hand, gate outliers, hold

@@ -25,7 +25,11 @@ its base_link point is followed (a box within `association_distance` of it is th
 another box replaces it only when it is nearer by more than `switch_margin` in
 `switch_frames` consecutive images (the near object coming into view during the sweep); a
 farther box never does, so a far one that flickers, or the chosen one missing from an image
-(NOT_DETECTED, "the chosen object not in view"), never flips the choice. set_target() with
+(NOT_DETECTED, "the chosen object not in view"), never flips the choice. Nor does a box whose
+central region the hand covers by more than `self_filter_fraction` replace the choice: while the
+arm moves to the object a detector may put a box of the class on the robot's own fingers, nearer
+to the robot than the object (the first choice is made with the arm away, in the head sweep; the
+chosen object is still followed when the hand covers it). set_target() with
 another class (or "") forgets the choice; with the same class (the grasp pipeline re-announces it
 after turning the head) only the camera-frame points are forgotten, the base_link choice stays.
 
@@ -85,6 +89,8 @@ class LocalizerConfig:
                                         # object's is that object (objects stand farther apart)
     switch_margin: float = 0.03       # m, another box must be this much nearer the robot ...
     switch_frames: int = 3            # ... in this many consecutive images to replace the choice
+    self_filter_fraction: float = 0.5  # a box whose central region the hand covers by more than
+                                       # this never replaces the choice (the hand's own box)
 
     def validate(self):
         if not 0.0 < self.central_fraction <= 1.0:
@@ -109,6 +115,9 @@ class LocalizerConfig:
             raise ValueError("switch_margin must be in [0, 1] m, got %r" % self.switch_margin)
         if not 1 <= int(self.switch_frames) <= 100:
             raise ValueError("switch_frames must be in [1, 100], got %r" % self.switch_frames)
+        if not 0.0 < self.self_filter_fraction <= 1.0:
+            raise ValueError("self_filter_fraction must be in (0, 1], got %r"
+                             % self.self_filter_fraction)
         return self
 
 
@@ -288,12 +297,22 @@ class Candidate:
     depth_pixels: int
     position: np.ndarray
     distance: float
+    hand_cover: float = 0.0     # [0, 1] of the central region covered by the hand mask
+
+
+def box_cover(mask, box, fraction):
+    """[0, 1]: the part of the box's central region (`fraction`) that the mask covers."""
+    if mask is None or box is None:
+        return 0.0
+    rows, cols = central_region(box, fraction, mask.shape)
+    region = mask[rows, cols]
+    return float(region.mean()) if region.size else 0.0
 
 
 def measure_candidates(detections, depth, geometry, class_name, config, exclude=None,
-                       base_from_camera=None):
+                       base_from_camera=None, hand=None):
     """Every box of the class measured: ([Candidate] with valid depth, [(score, box, valid
-    pixels)] of those without)."""
+    pixels)] of those without). hand: the hand mask (HxW bool) or None, for hand_cover."""
     good, no_depth = [], []
     t = None if base_from_camera is None else np.asarray(base_from_camera, float)
     for det in detections:
@@ -311,7 +330,8 @@ def measure_candidates(detections, depth, geometry, class_name, config, exclude=
             dist = float(np.hypot(p[0], p[1]))
         else:
             p, dist = g.copy(), float(np.linalg.norm(g))
-        good.append(Candidate(box, float(det.score), g, d, n, p, dist))
+        good.append(Candidate(box, float(det.score), g, d, n, p, dist,
+                              box_cover(hand, box, config.central_fraction)))
     return good, no_depth
 
 
@@ -321,11 +341,11 @@ def nearest(cands):
 
 
 def measure(detections, depth, geometry, class_name, config, exclude=None,
-            base_from_camera=None, choose=nearest):
+            base_from_camera=None, choose=nearest, hand=None):
     """Steps 1-3 of the module doc: (Localization, estimate or None). choose([Candidate]) ->
-    (the candidate that is the object or None, a note for the message)."""
+    (the candidate that is the object or None, a note for the message); hand: the hand mask."""
     cands, no_depth = measure_candidates(detections, depth, geometry, class_name, config,
-                                         exclude, base_from_camera)
+                                         exclude, base_from_camera, hand)
     if not cands and not no_depth:
         return Localization(NOT_DETECTED, "no '%s' box above the score threshold" % class_name,
                             class_name), None
@@ -386,7 +406,8 @@ class ObjectChoice:
                 <= cfg.association_distance]
         own = min(same, key=lambda c: self._apart(c.position, self.position)) if same else None
         nearer = [c for c in cands if all(c is not o for o in same)
-                  and c.distance < self.distance - cfg.switch_margin]
+                  and c.distance < self.distance - cfg.switch_margin
+                  and c.hand_cover <= cfg.self_filter_fraction]    # not the hand's own box
         if nearer:
             near = min(nearer, key=lambda c: c.distance)
             if self._challenger is not None and self._apart(near.position, self._challenger) \
@@ -431,6 +452,7 @@ class ObjectLocalizer:
         self.target = ""
         self.choice = ObjectChoice(self.config)
         self._base = None              # base_from_camera of the image being processed
+        self._mask = None              # its hand mask (HxW bool) or None
         self.reset()
 
     def reset(self, keep_choice=False):
@@ -472,7 +494,7 @@ class ObjectLocalizer:
                 self.target, ", ".join(self.class_names)), self.target,
                 target_tracking=cfg.target_tracking)
         mask = hand_mask(geometry, hand, depth.shape) if hand else None
-        self._base = base_from_camera
+        self._base, self._mask = base_from_camera, mask
         if cfg.target_tracking:
             res = self._update_tracking(detections, depth, geometry, stamp, hand, mask)
         else:
@@ -545,7 +567,7 @@ class ObjectLocalizer:
     def _measure(self, detections, depth, geometry, exclude):
         in_base = self._base is not None
         return measure(detections, depth, geometry, self.target, self.config, exclude,
-                       self._base, lambda cands: self.choice.choose(cands, in_base))
+                       self._base, lambda cands: self.choice.choose(cands, in_base), self._mask)
 
     def _accept(self, est):
         self._good = est
@@ -567,11 +589,7 @@ class ObjectLocalizer:
             res.hand_occluding = res.occluded_fraction > 0.0
 
     def _box_fraction(self, mask, box):
-        if mask is None or box is None:
-            return 0.0
-        rows, cols = central_region(box, self.config.central_fraction, mask.shape)
-        region = mask[rows, cols]
-        return float(region.mean()) if region.size else 0.0
+        return box_cover(mask, box, self.config.central_fraction)
 
     @staticmethod
     def _hand_distance(hand, point):

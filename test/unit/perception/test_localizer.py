@@ -242,8 +242,46 @@ def test_clutter_choice_in_tracking_mode_is_not_gated_as_an_outlier():
     assert res.status == loc.HELD and base_x(res) == pytest.approx(0.6, abs=1e-3)
 
 
+def cup_hand(name, cam):
+    """A hand sphere (camera frame) in front of the named cup, covering its whole box centre."""
+    box, d = CUPS[name]
+    u, v = 0.5 * (box[0] + box[2]), 0.5 * (box[1] + box[3])
+    return [loc.HandSphere((d - 0.1) * cam.ray(u - 0.5, v - 0.5), 0.06)]
+
+
+def test_clutter_a_box_on_the_hand_never_replaces_the_choice():
+    cam = geometry()
+    core = loc.ObjectLocalizer(["cup"], loc.LocalizerConfig(switch_frames=1))
+    core.set_target("cup")
+    res = core.update(*cups_frame("mid"), cam, 0.0, base_from_camera=BASE_FROM_CAMERA)
+    assert base_x(res) == pytest.approx(0.9, abs=1e-3)      # chosen with the arm away
+    hand = cup_hand("near", cam)        # the detector's box on the fingers, nearer the robot
+    mask = loc.hand_mask(cam, hand, (480, 640))
+    rows, cols = loc.central_region(np.array(CUPS["near"][0], float), 0.5, mask.shape)
+    assert mask[rows, cols].mean() > 0.9
+    for t in (0.1, 0.2, 0.3):
+        res = core.update(*cups_frame("near", "mid"), cam, t, hand=hand,
+                          base_from_camera=BASE_FROM_CAMERA)
+        assert res.status == loc.DETECTED and base_x(res) == pytest.approx(0.9, abs=1e-3)
+    # the same nearer box with the hand away is a cup that came into view: it replaces the choice
+    res = core.update(*cups_frame("near", "mid"), cam, 0.4, base_from_camera=BASE_FROM_CAMERA)
+    assert base_x(res) == pytest.approx(0.6, abs=1e-3) and "switched" in res.message
+
+
+def test_clutter_the_chosen_object_is_followed_when_the_hand_covers_it():
+    cam = geometry()
+    core = loc.ObjectLocalizer(["cup"], loc.LocalizerConfig(target_tracking=True))
+    core.set_target("cup")
+    core.update(*cups_frame("mid"), cam, 0.0, base_from_camera=BASE_FROM_CAMERA)
+    res = core.update(*cups_frame("mid"), cam, 0.1, hand=cup_hand("mid", cam),
+                      base_from_camera=BASE_FROM_CAMERA)
+    assert res.has_point and base_x(res) == pytest.approx(0.9, abs=1e-3)
+    assert res.status == loc.HELD and res.occluded_fraction > 0.5
+
+
 def test_clutter_config_is_validated():
-    for bad in (dict(association_distance=0.0), dict(switch_margin=-0.1), dict(switch_frames=0)):
+    for bad in (dict(association_distance=0.0), dict(switch_margin=-0.1), dict(switch_frames=0),
+                dict(self_filter_fraction=0.0)):
         with pytest.raises(ValueError, match=list(bad)[0]):
             loc.LocalizerConfig(**bad).validate()
 
