@@ -34,7 +34,7 @@ import threading
 import time
 
 from vs_grasping.bench.result_store import RESULTS_FILE, ResultStore
-from vs_grasping.bench.scenario import load_scenario, resolve_scenario
+from vs_grasping.bench.scenario import load_scenario, resolve_scenario, short_message
 from vs_grasping.bench.scoring import make_result
 
 WORKER_MODULE = "vs_grasping.nodes.benchmark_worker"
@@ -313,8 +313,8 @@ def main(argv=None, worker_argv=None):
         path = resolve_scenario(args.scenario)
         scenario = load_scenario(path)
         subset = parse_indices(args.trials, len(scenario.trials)) if args.trials else None
-    except ValueError as e:
-        print("benchmark: %s" % e, file=sys.stderr)
+    except ValueError as e:            # one short line, never a traceback (rc 2)
+        print("benchmark: %s" % short_message(e), file=sys.stderr)
         return 2
     if args.dry_run:
         for t in scenario.trials:

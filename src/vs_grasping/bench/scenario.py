@@ -70,7 +70,8 @@ import hashlib
 import math
 import os
 import random
-from dataclasses import dataclass, field, replace
+import re
+from dataclasses import dataclass, field
 from typing import List, Tuple
 
 import yaml
@@ -531,15 +532,119 @@ def _place(oid, pos0, tset, table, origin, rng, path):
     return target, tuple(out)
 
 
+MAX_SCENARIO_BYTES = 1 << 20   # a scenario file's size limit; the built-in ones are < 10 kB
+MAX_YAML_NODES = 100000        # YAML nodes after expanding aliases (built-in: < 2000)
+MAX_MESSAGE = 270              # characters of an error message (one line)
+
+
+def short_message(text: str, limit: int = MAX_MESSAGE, word: int = 0) -> str:
+    """`text` as one line of at most `limit` characters (whitespace runs -> one space, the
+    middle cut out; with `word`, each longer word is cut to about that length first, so a huge
+    value does not push out the field name), so an odd file or value never floods the terminal."""
+    text = " ".join(str(text).split())
+    if word:
+        text = re.sub(r"\S{%d,}" % (word + 1),
+                      lambda m: m.group()[:word // 2] + "..." + m.group()[-(word // 2):], text)
+    if len(text) <= limit:
+        return text
+    head = 2 * (limit - 5) // 3              # the start names the file and the field
+    return text[:head] + " ... " + text[-(limit - 5 - head):]
+
+
+class _ScenarioLoader(yaml.SafeLoader):
+    """SafeLoader that refuses a document whose aliases would expand past MAX_YAML_NODES nodes
+    (a "billion laughs" bomb: small as a graph, huge once walked or printed) or that refers to
+    itself. Aliases as such stay allowed: the built-in scenarios share placements with them."""
+
+    def compose_document(self):
+        node = super().compose_document()
+        _check_expansion(node, MAX_YAML_NODES)
+        return node
+
+
+def _yaml_children(node):
+    if isinstance(node, yaml.SequenceNode):
+        return node.value
+    if isinstance(node, yaml.MappingNode):
+        return [n for kv in node.value for n in kv]
+    return []
+
+
+def _check_expansion(root, limit):
+    """ValueError if the node graph below `root`, aliases expanded, has more than `limit` nodes
+    or a cycle. Linear in the graph's size: each shared node's expanded size is counted once."""
+    sizes, on_path = {}, set()
+    stack = [(root, False)]
+    while stack:
+        node, finished = stack.pop()
+        key = id(node)
+        if finished:
+            on_path.discard(key)
+            sizes[key] = 1 + sum(sizes[id(c)] for c in _yaml_children(node))
+            if sizes[key] > limit:
+                raise ValueError("YAML aliases expand to more than %d nodes (an alias bomb?); "
+                                 "refused" % limit)
+            continue
+        if key in sizes:
+            continue
+        on_path.add(key)
+        stack.append((node, True))
+        for c in _yaml_children(node):
+            if id(c) in on_path:
+                raise ValueError("a YAML alias refers to its own anchor; refused")
+            if id(c) not in sizes:
+                stack.append((c, False))
+
+
+def _yaml_problem(e: yaml.YAMLError) -> str:
+    """PyYAML's multi-line message -> its problem and position."""
+    mark = getattr(e, "problem_mark", None)
+    problem = getattr(e, "problem", None) or getattr(e, "context", None)
+    if problem and mark is not None:
+        return "%s (line %d, column %d)" % (problem, mark.line + 1, mark.column + 1)
+    return str(e)
+
+
+def read_scenario_yaml(path: str):
+    """The YAML document of the scenario file `path` (plain data). ValueError with one short
+    line naming the file and the problem: not a file, unreadable, too large, not UTF-8, not
+    valid YAML, an alias bomb or a document nested too deeply."""
+    name = short_message(path, 120)
+    if os.path.isdir(path):
+        raise ValueError("scenario %s: is a directory, not a YAML file" % name)
+    try:
+        with open(path, "rb") as f:
+            raw = f.read(MAX_SCENARIO_BYTES + 1)
+    except OSError as e:
+        raise ValueError("scenario %s: cannot read it: %s" % (name, e.strerror or e))
+    if len(raw) > MAX_SCENARIO_BYTES:
+        raise ValueError("scenario %s: larger than %d bytes; refused" % (name, MAX_SCENARIO_BYTES))
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise ValueError("scenario %s: not UTF-8 text (byte 0x%02x at offset %d)"
+                         % (name, raw[e.start], e.start))
+    try:
+        return yaml.load(text, Loader=_ScenarioLoader)
+    except yaml.YAMLError as e:
+        raise ValueError(short_message("scenario %s: not valid YAML: %s"
+                                       % (name, _yaml_problem(e))))
+    except ValueError as e:
+        raise ValueError("scenario %s: %s" % (name, e))
+    except RecursionError:
+        raise ValueError("scenario %s: YAML nested too deeply; refused" % name)
+
+
 def load_scenario(path: str, origin=None) -> Scenario:
-    """Read and validate a scenario YAML file (see the module docstring). Raises ValueError."""
-    with open(path) as f:
-        try:
-            data = yaml.safe_load(f)
-        except yaml.YAMLError as e:
-            raise ValueError("%s: not valid YAML: %s" % (path, e))
+    """Read and validate a scenario YAML file (see the module docstring). Raises ValueError with
+    one line of at most MAX_MESSAGE characters that names the file."""
+    data = read_scenario_yaml(path)
     stem = os.path.splitext(os.path.basename(path))[0]
-    return parse_scenario(data, stem, origin)
+    try:
+        return parse_scenario(data, stem, origin)
+    except ValueError as e:
+        raise ValueError(short_message("scenario %s: %s" % (short_message(path, 120),
+                                                            short_message(e, word=40))))
 
 
 def resolve_scenario(name: str) -> str:
