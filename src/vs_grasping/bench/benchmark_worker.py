@@ -28,7 +28,6 @@ Usage (normally only through the runner):
 import argparse
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -38,6 +37,7 @@ import traceback
 from dataclasses import dataclass
 from typing import Optional, Tuple
 
+from vs_grasping.atomic_file import copy_file
 from vs_grasping.bench.scoring import (center_height, ground_truth_measurements,
                                        ground_truth_sample, write_ground_truth_csv)
 from vs_grasping.bench.trial import Trial
@@ -351,14 +351,14 @@ class Worker:
             raw[key] = ""
             if src and os.path.isfile(src):
                 dst = os.path.join(trial_dir, os.path.basename(src))
-                shutil.copyfile(src, dst)
+                copy_file(src, dst)
                 raw[key] = os.path.relpath(dst, self.out)
         if resp["log"] and os.path.isfile(resp["log"]):    # sidecars: <log stem>_events.csv, ...
             folder, stem = os.path.split(os.path.splitext(resp["log"])[0])
             for f in sorted(os.listdir(folder)):
                 dst = os.path.join(trial_dir, f)
                 if f.startswith(stem + "_") and not os.path.exists(dst):
-                    shutil.copyfile(os.path.join(folder, f), dst)
+                    copy_file(os.path.join(folder, f), dst)
 
 
 def parse_args(argv=None):

@@ -6,6 +6,7 @@ table), errors and times) and the heat map of success on the table grid, both fr
 import math
 from typing import List
 
+from vs_grasping.atomic_file import atomic_write
 from vs_grasping.bench.scoring import position_key
 from vs_grasping.sim.objects import OBJECTS
 
@@ -160,6 +161,7 @@ def write_heatmap(summary: dict, path: str, title: str = "") -> str:
     ax.set_title(title or "grasp success by position")
     fig.colorbar(im, ax=ax, label="success rate")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    with atomic_write(path, "wb") as f:          # whole or not at all
+        fig.savefig(f, dpi=100, format="png")
     plt.close(fig)
     return path

@@ -1,5 +1,7 @@
 """The output folder of a benchmark run: results.json, trials.jsonl, summary.md, the heat map and
-scenario.yaml; reopening a folder resumes the run (`ResultStore`)."""
+scenario.yaml; reopening a folder resumes the run (`ResultStore`). Every file but the appended
+trials.jsonl is written whole or not at all (vs_grasping.atomic_file); a trials.jsonl line cut
+short by a kill is skipped with a warning and its trial run again."""
 import json
 import math
 import os
@@ -7,6 +9,7 @@ from typing import Dict, List, Optional
 
 import yaml
 
+from vs_grasping.atomic_file import atomic_write, write_json, write_text
 from vs_grasping.bench.report import summary_markdown, write_heatmap
 from vs_grasping.bench.scenario import Scenario
 from vs_grasping.bench.scoring import summarize
@@ -45,30 +48,38 @@ class ResultStore:
         self.run_info: dict = {}
         by_index = {t.index: t for t in scenario.trials}
         path = os.path.join(out_dir, TRIALS_JSONL)
-        stale = 0
+        stale, cut = 0, []
         if os.path.exists(path):
-            with open(path) as f:
-                for line in f:
-                    line = line.strip()
-                    if not line:
-                        continue
-                    try:
-                        r = json.loads(line)
-                    except ValueError:             # a line cut short by a kill: redo that trial
-                        stale += 1
-                        continue
-                    t = by_index.get(r.get("index"))
-                    if t is None or r.get("key") != t.key():
-                        stale += 1
-                    elif retry_aborted and r.get("aborted_by_benchmark"):
-                        continue
-                    else:
-                        self.results[t.index] = r
+            with open(path, "rb") as f:
+                lines = f.read().split(b"\n")
+            for number, raw in enumerate(lines, 1):
+                line = raw.strip()
+                if not line:
+                    continue
+                try:
+                    r = json.loads(line.decode("utf-8"))
+                    if not isinstance(r, dict):
+                        raise ValueError("not an object")
+                except ValueError:        # a line cut short by a kill (or bad UTF-8): redo it
+                    cut.append(number)
+                    continue
+                t = by_index.get(r.get("index"))
+                if t is None or r.get("key") != t.key():
+                    stale += 1
+                elif retry_aborted and r.get("aborted_by_benchmark"):
+                    continue
+                else:
+                    self.results[t.index] = r
+            if cut:
+                self.log("warning: %s: line(s) %s cut short (a run killed while writing?): "
+                         "ignored, their trials are run again"
+                         % (path, ", ".join(str(n) for n in cut[:5]) + (" ..." if len(cut) > 5
+                                                                        else "")))
             if stale:
                 self.log("%s: %d finished trial(s) do not match this scenario; they are "
                          "run again" % (path, stale))
             self._rewrite_jsonl()
-        with open(os.path.join(out_dir, SCENARIO_COPY), "w") as f:
+        with atomic_write(os.path.join(out_dir, SCENARIO_COPY)) as f:
             yaml.safe_dump(scenario.source, f, sort_keys=False)
 
     def previous_runs(self) -> List[dict]:
@@ -85,14 +96,13 @@ class ResultStore:
         return [t for t in self.scenario.trials if t.index not in self.results]
 
     def _rewrite_jsonl(self):
-        path = os.path.join(self.out_dir, TRIALS_JSONL)
-        with open(path + ".tmp", "w") as f:
+        with atomic_write(os.path.join(self.out_dir, TRIALS_JSONL)) as f:
             for i in sorted(self.results):
                 f.write(json.dumps(_json_safe(self.results[i])) + "\n")
-        os.replace(path + ".tmp", path)
 
     def record(self, result: dict, write_outputs: bool = True):
-        """Keep one finished trial (appended to trials.jsonl at once), then rewrite outputs."""
+        """Keep one finished trial (appended to trials.jsonl at once and synced; a line cut by a
+        kill is skipped when the folder is reopened), then rewrite outputs."""
         self.results[result["index"]] = result
         with open(os.path.join(self.out_dir, TRIALS_JSONL), "a") as f:
             f.write(json.dumps(_json_safe(result)) + "\n")
@@ -115,13 +125,10 @@ class ResultStore:
                "seed": self.scenario.seed, "n_planned": len(self.scenario.trials),
                "complete": len(results) == len(self.scenario.trials),
                "trials": results, "summary": summary}
-        path = os.path.join(self.out_dir, RESULTS_FILE)
-        with open(path + ".tmp", "w") as f:
-            json.dump(_json_safe(doc), f, indent=1)
-        os.replace(path + ".tmp", path)
+        write_json(os.path.join(self.out_dir, RESULTS_FILE), _json_safe(doc), indent=1)
         if results:
-            with open(os.path.join(self.out_dir, SUMMARY_MD), "w") as f:
-                f.write(summary_markdown(self.scenario.name, summary, self.run_info))
+            write_text(os.path.join(self.out_dir, SUMMARY_MD),
+                       summary_markdown(self.scenario.name, summary, self.run_info))
             write_heatmap(summary, os.path.join(self.out_dir, HEATMAP_PNG),
                           "%s: success by position (%d trials)" % (self.scenario.name,
                                                                     len(results)))

@@ -19,6 +19,7 @@ import statistics
 from dataclasses import asdict
 from typing import Iterable, Sequence, Tuple
 
+from vs_grasping.atomic_file import atomic_write
 from vs_grasping.bench.trial import Trial
 from vs_grasping.sim.objects import OBJECTS
 from vs_grasping.srv import GraspObjectResponse
@@ -85,8 +86,9 @@ def ground_truth_measurements(samples, sim_start: float) -> dict:
 
 
 def write_ground_truth_csv(path: str, samples: Sequence[Sequence[float]]):
-    """ground_truth.csv of a trial: one row per sample (see ground_truth_sample)."""
-    with open(path, "w", newline="") as f:
+    """ground_truth.csv of a trial: one row per sample (see ground_truth_sample), whole or not
+    at all."""
+    with atomic_write(path, newline="") as f:
         w = csv.writer(f)
         w.writerow(["sim_time_s", "x_m", "y_m", "z_m", "centre_z_m", "hand_to_centre_m"])
         for row in samples:

@@ -20,6 +20,8 @@ import threading
 
 import numpy as np
 
+from vs_grasping.atomic_file import atomic_write
+
 __all__ = ["EpisodeLog", "SAMPLE_COLUMNS", "EVENT_COLUMNS", "EVENT_KINDS"]
 
 _Q = ["q%d" % i for i in range(1, 7)]
@@ -86,19 +88,20 @@ class EpisodeLog:
 
     # ---- files ----------------------------------------------------------------------------
     def write(self, directory, stem):
-        """Write ``<directory>/<stem>.csv`` and ``<stem>_events.csv`` (creating the directory);
-        return (csv_path, events_csv_path)."""
+        """Write ``<directory>/<stem>.csv`` and ``<stem>_events.csv`` (creating the directory;
+        each file whole or not at all: vs_grasping.atomic_file); return (csv_path,
+        events_csv_path)."""
         os.makedirs(directory, exist_ok=True)
         with self._lock:
             rows, events = list(self._rows), list(self._events)
         path = os.path.join(directory, stem + ".csv")
         epath = os.path.join(directory, stem + "_events.csv")
-        with open(path, "w", newline="") as f:
+        with atomic_write(path, newline="") as f:
             w = csv.writer(f)
             w.writerow(SAMPLE_COLUMNS)
             for r in rows:
                 w.writerow([r[0], r[1]] + [repr(v) for v in r[2:]])
-        with open(epath, "w", newline="") as f:
+        with atomic_write(epath, newline="") as f:
             w = csv.writer(f)
             w.writerow(EVENT_COLUMNS)
             w.writerows([repr(e[0])] + e[1:] for e in events)
@@ -126,11 +129,13 @@ class EpisodeLog:
 
     # ---- plot -----------------------------------------------------------------------------
     def plot(self, path, title="", stopping_distance=None, unit="mm"):
-        """Write the figure() below as a PNG (creating the directory) and return ``path``."""
+        """Write the figure() below as a PNG (creating the directory; whole or not at all) and
+        return ``path``."""
         fig = self.figure(title, stopping_distance, unit)
         directory = os.path.dirname(os.path.abspath(path))
         os.makedirs(directory, exist_ok=True)
-        fig.savefig(path, format="png")
+        with atomic_write(path, "wb") as f:
+            fig.savefig(f, format="png")
         return path
 
     def figure(self, title="", stopping_distance=None, unit="mm"):

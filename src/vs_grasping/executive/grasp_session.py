@@ -5,7 +5,9 @@ One request at a time (a second one meanwhile is answered BUSY at once); the obj
 checked against the detector's classes first (UNKNOWN_CLASS at once); the machine runs with a
 fresh blackboard and an EpisodeLog; a pipeline error ends the request ABORTED (the arm stopped)
 instead of leaving the node wedged; every failure stops the arm; the localizer and the servo goal
-are always released; the episode log and plot are written to `log_dir` ("" = none).
+are always released; the episode log and plot are written to `log_dir` ("" = none), each file
+whole or not at all; a log directory that cannot be written (read-only, full disk) is reported
+once as an error and the grasps go on without logs.
 The reply is a dict of vs_grasping/GraspObject's response fields (codes: grasp_states', i.e. the
 generated classes' constants; object_position an (x, y, z) tuple, m, base_link, that the node
 turns into a geometry_msgs/Point).
@@ -18,6 +20,7 @@ the end of a request (the node publishes vs_grasping/GraspState).
 import logging
 import math
 import os
+import tempfile
 import threading
 import time
 
@@ -48,6 +51,7 @@ class GraspSession:
         self.publish_state = publish_state
         self.log_dir = log_dir
         self.log = logger or logging.getLogger(__name__)
+        self._log_dir_failed = False        # reported the unwritable log_dir already
         self.busy = threading.Lock()
         self.machine = None
         self.episode = None
@@ -155,6 +159,29 @@ class GraspSession:
         episode.sample(self.clock(), self.state_name, eef=eef, target=target,
                        servo_error=servo_error, q=q, qd=qd)
 
+    def check_log_dir(self):
+        """Create log_dir and try a file in it; False (reported once as an error) if episode
+        logs cannot be written there. True when it is writable or there is none."""
+        if not self.log_dir:
+            return True
+        try:
+            os.makedirs(self.log_dir, exist_ok=True)
+            with tempfile.TemporaryFile(dir=self.log_dir):
+                pass
+        except OSError as e:
+            self._log_dir_unwritable(e)
+            return False
+        return True
+
+    def _log_dir_unwritable(self, error):
+        if self._log_dir_failed:
+            self.log.debug("episode log not written: %s", error)
+            return
+        self._log_dir_failed = True
+        self.log.error("episode logs cannot be written to %s (%s); grasps go on without logs "
+                       "and plots (reported once; set ~log_dir to a writable folder)",
+                       self.log_dir, getattr(error, "strerror", None) or error)
+
     def _write_episode(self, object_class, reply):
         if not self.log_dir or self.episode is None:
             return "", ""
@@ -167,7 +194,11 @@ class GraspSession:
                                             else "open loop", reply["duration"])
             plot = self.episode.plot(os.path.join(self.log_dir, stem + ".png"), title=title,
                                      stopping_distance=self.config.stopping_distance)
-            return csv_path, plot
-        except (OSError, ValueError, RuntimeError) as e:
-            self.log.warning("episode log not written: %s", e)
+        except OSError as e:       # full disk, read-only or vanished folder: not the grasp's fault
+            self._log_dir_unwritable(e)
             return "", ""
+        except Exception as e:     # a bug in the log or plot must not cost the reply either
+            self.log.error("episode log not written: %r", e)
+            return "", ""
+        self._log_dir_failed = False      # writable again: a later failure is reported anew
+        return csv_path, plot

@@ -35,6 +35,7 @@ from typing import Dict, Sequence
 import numpy as np
 import octomap
 
+from vs_grasping.atomic_file import atomic_path
 from vs_grasping.mapping.support_surface import (NO_POINTS, SupportSurfaceConfig,
                                                  SupportSurfaceEstimator, SurfaceFit)
 from vs_grasping.robot.shapes import collision_shapes, shape_distance
@@ -261,9 +262,11 @@ class OctomapCore:
             return False
 
     def save(self, path):
-        """Write the tree as an OctoMap binary file (.bt, viewable in octovis); returns path."""
-        if not self.tree.writeBinary(str(path).encode()):
-            raise IOError("could not write %s" % path)
+        """Write the tree as an OctoMap binary file (.bt, viewable in octovis), whole or not at
+        all (a temporary file renamed over `path`: vs_grasping.atomic_file); returns path."""
+        with atomic_path(path) as tmp:
+            if not self.tree.writeBinary(tmp.encode()):
+                raise IOError("could not write %s" % path)
         return path
 
     def to_bytes(self):

@@ -5,13 +5,12 @@ episode plot's path, writes ~out_dir/demo_result.json (the reply's fields), and 
 SUCCESS, 1 otherwise (so the launch, and make, fail visibly).
 Parameters (private, read once, validated: DemoParams): ~out_dir, ~object_class, ~timeout.
 """
-import json
 import os
-import shutil
 from dataclasses import dataclass
 
 import rospy
 
+from vs_grasping.atomic_file import copy_file, write_json
 from vs_grasping.nodes.ros_io import read_params
 from vs_grasping.srv import GraspObject
 
@@ -40,10 +39,9 @@ def main():
     result["recovery_log"] = list(result["recovery_log"])
     for key, name in (("log", "demo_episode.csv"), ("plot", "demo_episode.png")):
         if result[key] and os.path.exists(result[key]):
-            shutil.copy(result[key], os.path.join(out_dir, name))
+            copy_file(result[key], os.path.join(out_dir, name))
             result[key] = os.path.join(out_dir, name)
-    with open(os.path.join(out_dir, "demo_result.json"), "w") as f:
-        json.dump(result, f, indent=1)
+    write_json(os.path.join(out_dir, "demo_result.json"), result, indent=1)   # whole or none
     print("== grasp %s: %s (%s), final error %.4f m, %.1f s sim, %d recoveries\n== plot: %s"
           % (object_class, reply.code_name, reply.message, reply.final_error, reply.duration,
              reply.recoveries, result["plot"] or "(none)"), flush=True)

@@ -5,7 +5,6 @@ head, saves the head camera's image and prints a summary. Exits non-zero if any 
 
 Parameters: ~out_dir (str): where `head_camera.png` and `demo_result.json` are written.
 """
-import json
 import os
 import sys
 import time
@@ -14,6 +13,7 @@ import rospy
 from sensor_msgs.msg import Image
 from std_msgs.msg import Float64
 
+from vs_grasping.atomic_file import write_json
 from vs_grasping.nodes.manipulation import KinovaManipulation
 from vs_grasping.nodes.ros_io import rgb_from_image
 from vs_grasping.srv import ResetSim, SpawnObject
@@ -61,8 +61,7 @@ def main():
     summary = {"success": failures == 0, "steps_ok": len(steps) - failures, "steps": len(steps),
                "sim_time_s": rospy.get_time(), "wall_time_s": time.monotonic() - wall0,
                "image": path}
-    with open(os.path.join(out_dir, "demo_result.json"), "w") as f:
-        json.dump(summary, f, indent=1)
+    write_json(os.path.join(out_dir, "demo_result.json"), summary, indent=1)   # whole or none
     print("demo: %d of %d steps ok, %.1f s sim, %.1f s wall; image %s"
           % (summary["steps_ok"], len(steps), summary["sim_time_s"], summary["wall_time_s"], path))
     rospy.signal_shutdown("demo finished")

@@ -63,6 +63,7 @@ class GraspManagerNode:
         self.session = GraspSession(self.robot, self.config, clock=rospy.get_time,
                                     sleep=rospy.sleep, publish_state=self._publish_state,
                                     log_dir=node.log_dir, logger=RosLogger("grasp_manager"))
+        self.session.check_log_dir()       # an unwritable ~log_dir: one clear error at start
         self._publish_state(False, "", "", "", "", "idle", 0)
         rospy.Subscriber("servo_status", ServoStatus, self._on_servo, queue_size=1)
         rospy.Service("grasp_object", GraspObject, self.on_service)
