@@ -28,6 +28,9 @@ include_directories(include ${catkin_INCLUDE_DIRS})
 # ROS-free C++ servo core (KDL + ViSP) and its gtests.
 include(cmake/servo_core.cmake)
 
+# LD_PRELOAD library: roscpp's XML-RPC server on loopback like its TCPROS server (env.sh).
+include(cmake/xmlrpc_loopback.cmake)
+
 # Executables that rosrun/roslaunch start (thin wrappers around vs_grasping.nodes / .bench):
 # every file in scripts/.
 file(GLOB VS_GRASPING_SCRIPTS RELATIVE ${CMAKE_CURRENT_SOURCE_DIR} CONFIGURE_DEPENDS scripts/*)

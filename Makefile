@@ -25,7 +25,7 @@ IN_ENV := source $(ROOT)/env.sh &&
 # A master port of our own, so a demo or test never talks to someone else's roscore.
 DEMO_PORT ?= 11611
 
-.PHONY: all setup deps venv build demo test pytest rostests clean distclean
+.PHONY: all setup deps venv build demo test pytest rostests py38-venv py38-test clean distclean
 
 all: build
 
@@ -68,9 +68,11 @@ demo: build
 	@python3 -c "import json,sys; r=json.load(open('$(OUT)/demo_result.json')); print('== demo', 'succeeded' if r['success'] else 'FAILED', r); sys.exit(0 if r['success'] else 1)"
 
 # Every test: pytest (ROS-free cores), then gtest + rostest through catkin; one summary line.
+# Tests never need a network: ROS on loopback whatever the shell sets (the demo follows env.sh:
+# loopback unless ROS_IP / ROS_HOSTNAME are set).
 test: build
 	@rm -rf $(BUILD)/catkin/test_results $(STAMPS)/pytest.xml
-	@set +e; \
+	@set +e; export ROS_IP=127.0.0.1; unset ROS_HOSTNAME; \
 	  $(IN_ENV) cd $(ROOT) && python3 -m pytest -q test --junitxml=$(STAMPS)/pytest.xml; \
 	  py_rc=$$?; \
 	  $(IN_ENV) cd $(WS) && $(CATKIN_MAKE) run_tests > $(STAMPS)/run_tests.log 2>&1; \
@@ -78,8 +80,59 @@ test: build
 	  sum_rc=$$?; \
 	  [ $$py_rc -eq 0 ] && [ $$sum_rc -eq 0 ]
 
+# Python 3.8 (Ubuntu 20.04 + Noetic's Python): the ROS-free cores and their unit tests under the
+# pyenv 3.8 interpreter, in .venv38 with requirements-noetic.txt and the wheels standing in for
+# Focal's apt packages (test/py38/requirements.txt). Not in `make test`: on this 2-core machine it
+# takes longer than 3 min (README "Ubuntu 20.04 + ROS Noetic" has the timings).
+PY38 ?= $(firstword $(wildcard $(HOME)/.pyenv/versions/3.8*/bin/python3.8))
+VENV38 := $(ROOT)/.venv38
+# Pure-Python ROS modules that Noetic ships for its Python 3.8 too; Debian 12's are Noetic's
+# versions, so .venv38 links them (genpy + the messages vs_grasping's generated code imports).
+PY38_ROS_MODULES := genpy genmsg std_msgs geometry_msgs sensor_msgs actionlib_msgs trajectory_msgs \
+  visualization_msgs std_srvs rosgraph_msgs image_geometry
+# Not run under 3.8, and why (printed by the target; anything else that fails to import fails it):
+# - PyKDL: Debian's python3-pykdl is built for Python 3.11 only (Noetic's python3-pykdl has 3.8)
+PY38_NEEDS_PYKDL := robot/test_robot.py perception/test_hand_tracker.py perception/test_localizer.py \
+  planning/test_collision.py planning/test_grasp_physics.py planning/test_kinematics.py \
+  planning/test_motion_planner.py planning/test_object_shape.py planning/test_pregrasp.py \
+  planning/test_pregrasp_pipeline.py sim/test_driver.py sim/test_simulator.py \
+  training/test_randomisation.py test_result_codes.py
+# - octomap-python: no Python 3.8 wheel, and its sdist does not build with GCC 12
+PY38_NEEDS_OCTOMAP := mapping/test_octomap_core.py mapping/test_support_surface.py \
+  planning/test_motion_planner_sim.py
+# - rospy (nodes/): Debian's rospy is not linked for 3.8; these tests import nodes
+PY38_NEEDS_ROSPY := test_structure.py::test_robot_stack_imports_without_pybullet_or_torch \
+  executive/test_grasp_session.py::test_the_shipped_grasp_yaml_fills_both_readers
+# - the network: make test runs it
+PY38_ELSEWHERE := test_noetic_install.py
+
+py38-venv: $(STAMPS)/venv38.stamp
+$(STAMPS)/venv38.stamp: $(ROOT)/requirements-noetic.txt $(ROOT)/test/py38/requirements.txt
+	@[ -n "$(PY38)" ] && [ -x "$(PY38)" ] || { echo "py38: no Python 3.8 interpreter (looked for ~/.pyenv/versions/3.8*/bin/python3.8; pass PY38=/path/to/python3.8)"; exit 1; }
+	@mkdir -p $(STAMPS)
+	@[ -x $(VENV38)/bin/python3 ] || $(PY38) -m venv $(VENV38)
+	$(VENV38)/bin/python3 -m pip install -q --disable-pip-version-check -r $(ROOT)/test/py38/requirements.txt
+	@mkdir -p $(VENV38)/ros-noetic && for m in $(PY38_ROS_MODULES); do \
+	  [ -d /usr/lib/python3/dist-packages/$$m ] || { echo "py38: /usr/lib/python3/dist-packages/$$m missing (make deps)"; exit 1; }; \
+	  ln -sfn /usr/lib/python3/dist-packages/$$m $(VENV38)/ros-noetic/$$m; done
+	@printf '%s\n' $(VENV38)/ros-noetic $(BUILD)/devel/lib/python3/dist-packages \
+	  > $$($(VENV38)/bin/python3 -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/vs_grasping_noetic.pth
+	@touch $@
+
+# (the generated messages come from the catkin build; no .pyc files of 3.8 beside Debian's modules)
+py38-test: build py38-venv
+	@echo "== py38: $$($(VENV38)/bin/python3 --version); not run under 3.8:"
+	@echo "   needs PyKDL:          $(PY38_NEEDS_PYKDL)"
+	@echo "   needs octomap-python: $(PY38_NEEDS_OCTOMAP)"
+	@echo "   needs rospy:          $(PY38_NEEDS_ROSPY)"
+	@echo "   run by make test:     $(PY38_ELSEWHERE)"
+	@cd $(ROOT) && start=$$(date +%s) && PYTHONDONTWRITEBYTECODE=1 $(VENV38)/bin/python3 -m pytest -q test/unit \
+	  $(foreach f,$(PY38_NEEDS_PYKDL) $(PY38_NEEDS_OCTOMAP) $(PY38_ELSEWHERE),--ignore=test/unit/$(f)) \
+	  $(foreach t,$(PY38_NEEDS_ROSPY),--deselect=test/unit/$(t)); \
+	  rc=$$?; echo "== py38: pytest took $$(( $$(date +%s) - start )) s"; exit $$rc
+
 clean:
 	rm -rf $(BUILD) $(STAMPS)/catkin_make.log
 
 distclean:
-	rm -rf $(WS) $(BUILD) $(VENV) $(STAMPS) $(OUT)
+	rm -rf $(WS) $(BUILD) $(VENV) $(VENV38) $(STAMPS) $(OUT)

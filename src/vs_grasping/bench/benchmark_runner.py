@@ -36,6 +36,7 @@ import time
 from vs_grasping.bench.result_store import RESULTS_FILE, ResultStore
 from vs_grasping.bench.scenario import load_scenario, resolve_scenario, short_message
 from vs_grasping.bench.scoring import make_result
+from vs_grasping.loopback import loopback_env
 
 WORKER_MODULE = "vs_grasping.nodes.benchmark_worker"
 MAX_START_FAILURES = 3         # consecutive stack start failures before the run gives up
@@ -103,9 +104,10 @@ class WorkerProcess:
         self.name, self.port = name, port
         wdir = os.path.join(out, "workers", name)
         os.makedirs(wdir, exist_ok=True)
-        env = dict(os.environ, ROS_MASTER_URI="http://localhost:%d" % port,
-                   ROS_HOME=os.path.join(wdir, "ros_home"), ROS_HOSTNAME="localhost")
-        env.pop("ROS_IP", None)
+        # each worker's master and stack on loopback only (ROS 1 has no authentication), the
+        # user's ROS_IP/ROS_HOSTNAME notwithstanding: nothing outside talks to a worker
+        env = loopback_env(dict(os.environ, ROS_MASTER_URI="http://localhost:%d" % port,
+                                ROS_HOME=os.path.join(wdir, "ros_home")), force=True)
         self.log = open(os.path.join(wdir, "worker.log"), "a")
         self.proc = subprocess.Popen(
             argv + ["--port", str(port), "--out", out, "--name", name, "--work-dir", wdir]
