@@ -37,6 +37,8 @@ def main():
     reply = rospy.ServiceProxy("grasp_object", GraspObject)(object_class=object_class)
     result = {k: getattr(reply, k) for k in reply.__slots__}
     result["recovery_log"] = list(result["recovery_log"])
+    p = reply.object_position                       # geometry_msgs/Point -> [x, y, z], m
+    result["object_position"] = [p.x, p.y, p.z]
     for key, name in (("log", "demo_episode.csv"), ("plot", "demo_episode.png")):
         if result[key] and os.path.exists(result[key]):
             copy_file(result[key], os.path.join(out_dir, name))
