@@ -74,7 +74,8 @@ pregrasp:
     cup: 0.04
     orange: 0.0375
     default: 0.035
-  exclusion_radius: 0.13       # m, map sphere around the target ignored for planning
+  exclusion_radius: 0.13       # m, map sphere around the target ignored for planning when its shape was not measured
+  exclusion_margin: 0.03       # m, with a measured shape only its body (cylinder, plane to top) and handle box grown by this are ignored: a neighbour closer than the sphere stays an obstacle
 
 planner:
   timeout: 2.0                 # s of CPU time, RRT-Connect (load does not shrink the search)

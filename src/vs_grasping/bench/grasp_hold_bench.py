@@ -11,7 +11,7 @@ at the pregrasp, moved straight to the grasp + offset, the fingers closed, the h
 
 Output: one JSON object on stdout: settings, per object {trials, held, rate, failures: [...]},
 and the overall rate. Usage: rosrun vs_grasping bench_grasp_hold [--objects a,b] [--yaws ...]
-[--offset 0.007] [--directions 6] [--placements N] [--out file.json]
+[--offset 0.007] [--directions 6] [--table-height 0.74] [--out file.json]
 """
 import argparse
 import json
@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from vs_grasping.sim.objects import OBJECTS, TableSpec, visible_surface_point
+from vs_grasping.sim.objects import OBJECTS, visible_surface_point
 
 DIRECTIONS = ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1))
 ALL_OBJECTS = ("water_bottle", "tall_mug", "coffee_cup", "espresso_cup", "orange",
@@ -126,11 +126,14 @@ def hold_trial(sim, selector, choice, object_id, gx, gy, yaw, offset, lift):
 
 
 def run(objects=ALL_OBJECTS, yaws=(0.0, 1.0, 2.1, 3.0), offset=0.007, directions=6,
-        grid=(0.0, 0.10), lift=0.03, resolution=0.015, max_seconds=None, log=None):
+        grid=(0.0, 0.10), lift=0.03, resolution=0.015, max_seconds=None, log=None,
+        table_height=None):
     """The benchmark's result dict (see the module docstring). directions < 6: each yaw takes
-    `directions` of the six, rotating through them (a subsample)."""
+    `directions` of the six, rotating through them (a subsample). table_height: m (None: the
+    simulator's default table)."""
     from vs_grasping.planning.object_shape import measure_object_shape
-    from vs_grasping.planning.pregrasp import HorizontalPlane, PregraspConfig, PregraspSelector
+    from vs_grasping.planning.pregrasp import (HorizontalPlane, PregraspConfig, PregraspSelector,
+                                               centre_height_from_map)
     from vs_grasping.robot.camera import CameraIntrinsics
     from vs_grasping.robot.model import load_robot_urdf
     from vs_grasping.robot.poses import load_named_poses
@@ -140,7 +143,9 @@ def run(objects=ALL_OBJECTS, yaws=(0.0, 1.0, 2.1, 3.0), offset=0.007, directions
     # IK restarts bounded by count, not time: the same choice however busy the machine is
     selector = PregraspSelector(urdf, CameraIntrinsics(), PregraspConfig(ik_time_budget=1.0),
                                 seeds=[load_named_poses()["ready"]])
-    table = TableSpec().height
+    if table_height is not None:
+        sim.set_table(height=table_height)
+    table = sim.config.table.height if table_height is None else float(table_height)
     plane = HorizontalPlane(table)
     t0 = time.time()
     per = {}
@@ -161,8 +166,14 @@ def run(objects=ALL_OBJECTS, yaws=(0.0, 1.0, 2.1, 3.0), offset=0.007, directions
                                                                                 0.002))
                 shape = measure_object_shape(vox, g, plane, centre - selector.head.pan_axis_xy,
                                              spec.width / 2, resolution)
+                # as the pregrasp pipeline does: the map's centre height, g's as the top's bound
+                measured_z = float(g[2])
+                height = centre_height_from_map(vox, centre, spec.width / 2 + 0.02, plane,
+                                                resolution)
+                if height is not None:
+                    g = np.r_[g[:2], height]
                 choice = selector.select(g, half_depth=spec.width / 2, surface=plane,
-                                         shape=shape)
+                                         shape=shape, min_top=measured_z)
                 dirs = [DIRECTIONS[(k * directions + i) % 6] for i in range(directions)]
                 offsets = [np.zeros(3)] + [offset * np.asarray(d, float) for d in dirs]
                 if not choice.success:
@@ -192,6 +203,7 @@ def run(objects=ALL_OBJECTS, yaws=(0.0, 1.0, 2.1, 3.0), offset=0.007, directions
     trials = sum(r["trials"] for r in per.values())
     held = sum(r["held"] for r in per.values())
     return {"settings": {"objects": list(objects), "yaws": list(yaws), "offset_m": offset,
+                         "table_height_m": table,
                          "directions": directions, "grid": list(grid), "lift_m": lift,
                          "map_resolution_m": resolution},
             "objects": per, "trials": trials, "held": held,
@@ -206,6 +218,8 @@ def main(argv=None):
     ap.add_argument("--offset", type=float, default=0.007, help="m, hand offset")
     ap.add_argument("--directions", type=int, default=6, help="offset directions per yaw (1-6)")
     ap.add_argument("--lift", type=float, default=0.03, help="m")
+    ap.add_argument("--table-height", type=float, default=None,
+                    help="m, the table top (default: the simulator's, 0.74)")
     ap.add_argument("--max-seconds", type=float, default=None, help="stop after this long")
     ap.add_argument("--out", default="", help="also write the JSON here")
     ap.add_argument("-v", "--verbose", action="store_true", help="one line per trial on stderr")
@@ -214,7 +228,7 @@ def main(argv=None):
         ap.error("--directions must be in 1..6")
     result = run([o for o in a.objects.split(",") if o],
                  [float(y) for y in a.yaws.split(",")], a.offset, a.directions, lift=a.lift,
-                 max_seconds=a.max_seconds,
+                 max_seconds=a.max_seconds, table_height=a.table_height,
                  log=(lambda m: print(m, file=sys.stderr, flush=True)) if a.verbose else None)
     text = json.dumps(result, indent=1)
     print(text)

@@ -133,6 +133,16 @@ class ObjectShape:
     def height(self):
         return self.top - self.bottom
 
+    def contains(self, points, margin):
+        """(N,) bool: the points (base_link, m) inside the measured body (a vertical cylinder
+        from the plane to the top) or its handle's box, both grown by `margin` m."""
+        p = np.asarray(points, float).reshape(-1, 3)
+        inside = ((np.hypot(*(p[:, :2] - self.centre[:2]).T) <= self.radius + margin)
+                  & (p[:, 2] >= self.bottom - margin) & (p[:, 2] <= self.top + margin))
+        if self.handle is not None:
+            inside |= self.handle.distance(p) <= margin
+        return inside
+
 
 def _circle_fit(xy):
     """(centre (2,), radius) of the algebraic least-squares circle through xy (N, 2)."""

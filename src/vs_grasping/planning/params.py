@@ -48,6 +48,8 @@ class PregraspSection(PregraspConfig):
     surface service and object shape measurement."""
     half_depth: Dict[str, float] = field(default_factory=lambda: {"default": 0.035})
     exclusion_radius: float = 0.13      # m, map sphere around the target ignored for planning
+                                        # when its shape was not measured
+    exclusion_margin: float = 0.03      # m, else: the measured body and handle grown by this
     surface_service: str = "octomap_builder/get_support_surface"   # "" = none: the prior
     surface_timeout: float = 2.0        # s, wait for that service
     measure_shape: bool = True          # measure the object's radius, top and handle in the map
@@ -60,6 +62,8 @@ class PregraspSection(PregraspConfig):
             raise ValueError("pregrasp/surface_timeout must be in [0, 30] s")
         if not 0.0 < self.exclusion_radius <= 0.5:
             raise ValueError("pregrasp/exclusion_radius must be in (0, 0.5] m")
+        if not 0.0 <= self.exclusion_margin <= 0.2:
+            raise ValueError("pregrasp/exclusion_margin must be in [0, 0.2] m")
         for k, v in self.half_depth.items():
             if not 0.0 < float(v) <= 0.2:
                 raise ValueError("pregrasp/half_depth/%s must be in (0, 0.2] m" % k)

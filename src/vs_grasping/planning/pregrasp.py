@@ -552,13 +552,16 @@ class PregraspSelector:
 
     # --- choice ----------------------------------------------------------------------------------
     def select(self, object_point, half_depth=0.03, head_pan=None, exclude=(), surface=None,
-               shape=None):
+               shape=None, min_top=None):
         """Choose the pregrasp for the object point g (base_link, m); half_depth (m) moves the
         final grasp beyond g along the approach. head_pan: the pan the pipeline will use (None:
         head_pan_for(g)). exclude: (yaw offset, pitch, roll) triplets (rad) of candidates not to
         choose (tried already). surface: the support plane under the object (height_at,
         signed_distance; None: the prior table_height). shape: the measured ObjectShape or None
         (its radius replaces half_depth, its top raises the one from g, its handle is kept clear).
+        min_top: m (base_link z) the object's top reaches at least, or None: the height of a
+        measured point on it (the detector's g before the map's centre height replaced it; the
+        map's top voxel only bounds the top from below by up to a voxel).
         Returns a PregraspChoice (never raises for unreachable objects)."""
         g = np.asarray(object_point, dtype=float).reshape(3)
         if not np.all(np.isfinite(g)):
@@ -576,6 +579,8 @@ class PregraspSelector:
         top = 2.0 * g[2] - surface.height_at(g)
         if measured:
             top = max(top, float(shape.top))
+        if min_top is not None and np.isfinite(min_top):
+            top = max(top, float(min_top))
         handle = shape.handle if measured else None
         rejections = {}
         evaluated = 0

@@ -2,8 +2,10 @@
 point to the arm standing at the chosen pregrasp.
 
     target frame -> base_link; the support surface under the object point; the scene map with
-    the target's neighbourhood left out (the object's centre height and shape, handle included,
-    measured from it first: planning.object_shape); the pregrasp choice (PregraspSelector); a start the
+    the target left out (the object's centre height and shape, handle included, measured from it
+    first: planning.object_shape; then its measured body and handle grown by exclusion_margin,
+    or without a measured shape a sphere of exclusion_radius, leave the map, and a neighbour
+    closer than that sphere stays an obstacle); the pregrasp choice (PregraspSelector); a start the
     map calls in collision cleared around the arm; the retract configuration behind the
     pregrasp; RRT-Connect (JointSpacePlanner); execution; the last centimetres straight along
     the approach; the arrival check from the joint states.
@@ -170,6 +172,7 @@ class PregraspPipeline:
         resolution = snapshot.resolution
         occ = np.asarray(snapshot.occupied, dtype=float).reshape(-1, 3)
         centre = self.selector.object_centre(g, half_depth)
+        measured_z = float(g[2])       # a point on the object: its top is at least this high
         height = centre_height_from_map(occ, centre, half_depth + 0.02, surface, resolution)
         if height is not None and abs(height - g[2]) > 0.005:
             self.log.info("object centre height %.3f m from the map (g at %.3f m)", height, g[2])
@@ -182,7 +185,11 @@ class PregraspPipeline:
                                          self.params.pregrasp.object_shape)
             self.log.info("object shape: %s", shape.message)
         if len(occ):
-            occ = occ[np.linalg.norm(occ - centre, axis=1) >= radius]
+            # the target's own voxels are no obstacle (the hand goes there); a neighbour is
+            if shape is not None and shape.measured and req.exclusion_radius <= 0:
+                occ = occ[~shape.contains(occ, self.params.pregrasp.exclusion_margin)]
+            else:
+                occ = occ[np.linalg.norm(occ - centre, axis=1) >= radius]
         self.checker.set_obstacles(occ, resolution)
 
         say("choosing", "choosing a pregrasp among the candidates")
@@ -192,7 +199,7 @@ class PregraspPipeline:
                         "roll) triplets, got %d values" % len(flat))
         exclude = [flat[i:i + 3] for i in range(0, len(flat), 3)]
         choice = self.selector.select(g, half_depth=half_depth, exclude=exclude, surface=surface,
-                                      shape=shape)
+                                      shape=shape, min_top=measured_z)
         if not choice.success:
             return fail(PlanningStatus.NO_PREGRASP, choice.message)
         out.rule, out.pregrasp, out.grasp = choice.rule, choice.pregrasp_pose, choice.grasp_pose

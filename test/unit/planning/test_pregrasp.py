@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from vs_grasping.planning.collision import ArmCollisionChecker
-from vs_grasping.planning.pregrasp import (NO_PREGRASP, SUCCESS, HeadModel, PregraspConfig,
+from vs_grasping.planning.pregrasp import (NO_PREGRASP, SUCCESS, HeadModel, HorizontalPlane,
+                                           PregraspConfig,
                                            PregraspSelector, hand_pose)
 from vs_grasping.robot.camera import CameraIntrinsics
 from vs_grasping.sim.objects import BENCHMARK_OBJECTS, OBJECTS, TableSpec, visible_surface_point
@@ -177,6 +178,26 @@ def test_no_pregrasp_when_the_map_blocks_every_approach(urdf):
     assert choice.code == NO_PREGRASP
     assert choice.rejections.get("collision", 0) > 0
     assert "collision" in choice.message
+
+
+def test_a_measured_point_on_the_object_bounds_its_top_from_below(selector):
+    # an espresso cup (5.5 cm): the map's top voxel put its centre height 5 mm low, so the top
+    # (twice that) leaves no grasp above the table clearance and below the rim; g, measured on
+    # the cup 4.9 cm above the table, says the top is at least there
+    table = 0.74
+    centre = np.array([0.62, -0.10, table + 0.0275])
+    sight = centre[:2] - selector.head.pan_axis_xy
+    g = centre - 0.03 * np.r_[sight / np.linalg.norm(sight), 0.0]
+    g[2] = table + 0.0225
+    low = selector.select(g, half_depth=0.03, surface=HorizontalPlane(table))
+    assert not low.success and "fingers_hit_table" in low.message
+    choice = selector.select(g, half_depth=0.03, surface=HorizontalPlane(table),
+                             min_top=table + 0.049)
+    assert choice.success, choice.message
+    # the raised grasp stays top_margin below that bound (so below the real rim)
+    assert choice.grasp_pose[2, 3] <= table + 0.049 - selector.config.top_margin + 1e-9
+    assert selector.fingers.clearance(choice.grasp_pose, HorizontalPlane(table)) >= \
+        selector.config.table_clearance - 1e-9
 
 
 def test_excluded_candidates_are_not_chosen_again(selector):

@@ -73,10 +73,11 @@ class FakeSelector:
     def object_centre(self, g, half_depth):
         return np.asarray(g) + [half_depth, 0.0, 0.0]
 
-    def select(self, g, half_depth, exclude, surface=None, shape=None):
+    def select(self, g, half_depth, exclude, surface=None, shape=None, min_top=None):
         self.asked.append((np.array(g), half_depth, exclude))
         self.surfaces.append(surface)
         self.shapes.append(shape)
+        self.min_tops = getattr(self, "min_tops", []) + [min_top]
         if not self.found:
             return PregraspChoice(NO_PREGRASP, "no pregrasp qualifies among 432 candidates")
         pose = np.eye(4)
@@ -219,6 +220,29 @@ def test_the_map_near_the_target_is_left_out_and_preemption_stops_before_the_mot
     r = pipe.run(request(), preempted=lambda: True)
     assert r.code == PlanningStatus.PREEMPTED and r.message == "preempted before planning"
     assert pipe.checker.obstacles == [1]                 # only the far voxel is kept
+
+
+def test_a_measured_target_leaves_the_map_and_a_close_neighbour_stays_an_obstacle():
+    from vs_grasping.bench.grasp_hold_bench import object_voxels
+    axis = G[:2] + [0.0325, 0.0]                  # FakeSelector's centre: g + half depth along x
+    target = object_voxels("water_bottle", axis, 0.0, 0.74)
+    neighbour = object_voxels("small_bottle", axis + [0.0, 0.10], 0.0, 0.74)   # 10 cm away
+    far = np.array([G + [0.0, 0.5, 0.0]])
+    pipe = pipeline(scene=FakeMap(np.concatenate([target, neighbour, far])))
+    r = pipe.run(request(), preempted=lambda: True)
+    assert r.code == PlanningStatus.PREEMPTED
+    shape = pipe.selector.shapes[-1]
+    assert shape.measured, shape.message
+    assert pipe.selector.min_tops[-1] == pytest.approx(G[2])    # g is on the object: top >= it
+    # the whole bottle (body grown by exclusion_margin) leaves the map; the neighbour, inside the
+    # 13 cm exclusion sphere, and the far voxel stay
+    assert pipe.checker.obstacles == [len(neighbour) + 1]
+    assert not shape.contains(neighbour, pipe.params.pregrasp.exclusion_margin).any()
+    assert shape.contains(target, pipe.params.pregrasp.exclusion_margin).all()
+    # an explicit exclusion radius in the request is a sphere, as asked
+    pipe = pipeline(scene=FakeMap(np.concatenate([target, neighbour, far])))
+    pipe.run(request(exclusion_radius=0.13), preempted=lambda: True)
+    assert pipe.checker.obstacles[-1] < len(neighbour) + 1
 
 
 def test_the_nodes_parameters_refuse_unknown_and_mistyped_keys_by_name():
