@@ -240,21 +240,39 @@ class HeadModel:
         return float(np.clip(math.atan2(d[1], d[0]) + offset, self.lower, self.upper))
 
 
-class HorizontalPlane:
-    """A horizontal support plane z = height (m, base_link): the prior when no support surface
-    was measured. Same interface as mapping.support_surface.SupportSurface's plane."""
+class Plane:
+    """A support plane n . p = offset (m, base_link; n unit, n_z > 0): the interface of
+    mapping.support_surface.SupportSurface that the choice uses (height_at, signed_distance)."""
 
-    def __init__(self, height):
-        self.normal, self.offset = np.array([0.0, 0.0, 1.0]), float(height)
+    def __init__(self, normal, offset):
+        n = np.asarray(normal, float)
+        self.normal, self.offset = n / np.linalg.norm(n), float(offset)
+
+    @classmethod
+    def through(cls, point, normal):
+        """The plane with this normal (need not be unit) through `point` (3,)."""
+        n = np.asarray(normal, float) / np.linalg.norm(normal)
+        return cls(n, float(n @ np.asarray(point, float)))
 
     def height_at(self, xy):
+        """z (m) of the plane under xy: (2,) or (3,) -> float; (N, 2|3) -> (N,)."""
         p = np.asarray(xy, float)
-        z = np.full(p.shape[:-1], self.offset) if p.ndim > 1 else self.offset
+        z = (self.offset - p[..., 0] * self.normal[0] - p[..., 1] * self.normal[1]) \
+            / self.normal[2]
         return float(z) if np.ndim(z) == 0 else z
 
     def signed_distance(self, points):
+        """m along the normal, positive above: (3,) -> float, (N, 3) -> (N,)."""
         d = np.asarray(points, float) @ self.normal - self.offset
         return float(d) if np.ndim(d) == 0 else d
+
+
+class HorizontalPlane(Plane):
+    """A horizontal support plane z = height (m, base_link): the prior when no support surface
+    was measured."""
+
+    def __init__(self, height):
+        super().__init__([0.0, 0.0, 1.0], height)
 
 
 def as_surface(table):
@@ -399,7 +417,7 @@ class PregraspSelector:
     def tag_visibility(self, q, head_pan, object_point=None):
         """(best tag index or -1, its facing cosine) of the wrist tags at joint values q seen
         from the camera at head_pan; -1 when none is facing and inside the image."""
-        cfg, k = self.config, self.k
+        cfg = self.config
         cam = self.head.camera_pose(head_pan)
         cam_inv = np.linalg.inv(cam)
         if object_point is not None and not self._in_image(cam_inv, object_point):

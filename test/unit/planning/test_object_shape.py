@@ -9,7 +9,7 @@ import pytest
 from vs_grasping.bench.grasp_hold_bench import object_voxels
 from vs_grasping.planning.object_shape import (SHAPE_INVALID, SHAPE_OK, SHAPE_PRIOR,
                                                ObjectShapeConfig, measure_object_shape)
-from vs_grasping.planning.pregrasp import HorizontalPlane
+from vs_grasping.planning.pregrasp import HorizontalPlane, Plane
 from vs_grasping.sim.objects import OBJECTS, visible_surface_point
 
 TABLE = HorizontalPlane(0.74)
@@ -59,19 +59,7 @@ def test_no_handle_on_round_objects(object_id):
 
 def test_heights_over_a_tilted_plane_and_the_prior_without_points():
     tilt = math.radians(3.0)
-
-    class Tilted:
-        normal = np.array([math.sin(tilt), 0.0, math.cos(tilt)])
-        offset = float(normal @ [0.62, -0.12, 0.74])
-
-        def height_at(self, xy):
-            p = np.asarray(xy, float)
-            return (self.offset - p[..., 0] * self.normal[0] - p[..., 1] * self.normal[1]) \
-                / self.normal[2]
-
-        def signed_distance(self, pts):
-            return np.asarray(pts, float) @ self.normal - self.offset
-    plane = Tilted()
+    plane = Plane.through([0.62, -0.12, 0.74], [math.sin(tilt), 0.0, math.cos(tilt)])
     c = np.array([0.62, -0.12])
     pts = object_voxels("tall_mug", c, 0.5, 0.74, resolution=0.005)
     g = visible_surface_point("tall_mug", c, VIEW, 0.74)

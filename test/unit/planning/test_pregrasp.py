@@ -7,8 +7,7 @@ import pytest
 
 from vs_grasping.planning.collision import ArmCollisionChecker
 from vs_grasping.planning.pregrasp import (NO_PREGRASP, SUCCESS, HeadModel, HorizontalPlane,
-                                           PregraspConfig,
-                                           PregraspSelector, hand_pose)
+                                           Plane, PregraspConfig, PregraspSelector, hand_pose)
 from vs_grasping.robot.camera import CameraIntrinsics
 from vs_grasping.sim.objects import BENCHMARK_OBJECTS, OBJECTS, TableSpec, visible_surface_point
 from vs_grasping.robot.poses import load_named_poses
@@ -106,7 +105,7 @@ def test_all_45_benchmark_placements_get_a_visible_reachable_pregrasp(selector):
 def raise_above_centre(selector, choice, object_id, gx, gy):
     """How far (m) the chosen grasp was raised above the object's centre height, measured at the
     point the approach would reach without the raise."""
-    spec, go = OBJECTS[object_id], SimConfig().grid_origin
+    spec = OBJECTS[object_id]
     centre_z = TableSpec().height + spec.height / 2
     back = max(0.0, spec.width / 2 - selector.config.max_grasp_depth)
     return choice.grasp_pose[2, 3] - (centre_z - back * choice.grasp_pose[2, 2])
@@ -243,22 +242,6 @@ def pitched_world(selector, points, pitch=math.radians(3.0)):
     return rot, cam, (np.asarray(points, float) - cam) @ rot.T + cam
 
 
-class Plane:
-    """n . p = offset (the SupportSurface plane interface)."""
-
-    def __init__(self, normal, point):
-        self.normal = np.asarray(normal, float) / np.linalg.norm(normal)
-        self.offset = float(self.normal @ point)
-
-    def height_at(self, xy):
-        p = np.asarray(xy, float)
-        return (self.offset - p[..., 0] * self.normal[0] - p[..., 1] * self.normal[1]) \
-            / self.normal[2]
-
-    def signed_distance(self, points):
-        return np.asarray(points, float) @ self.normal - self.offset
-
-
 @pytest.mark.parametrize("object_id", ["espresso_cup", "orange"])
 def test_low_objects_clear_a_tilted_support_plane_under_a_pitched_camera(selector, object_id):
     """A camera pitched 3 deg moves the object point and the fitted table plane together: the
@@ -269,7 +252,7 @@ def test_low_objects_clear_a_tilted_support_plane_under_a_pitched_camera(selecto
         g_true = object_point(selector, object_id, gx, gy)
         rot, cam, g = pitched_world(selector, g_true)
         n = rot @ [0.0, 0.0, 1.0]
-        plane = Plane(n, rot @ (np.array([0.6, -0.1, TableSpec().height]) - cam) + cam)
+        plane = Plane.through(rot @ (np.array([0.6, -0.1, TableSpec().height]) - cam) + cam, n)
         assert math.degrees(math.acos(plane.normal[2])) == pytest.approx(3.0, abs=1e-6)
         choice = selector.select(g, half_depth=spec.width / 2, surface=plane)
         assert choice.success, "%s at %s: %s" % (object_id, (gx, gy), choice.message)

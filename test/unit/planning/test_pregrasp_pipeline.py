@@ -13,7 +13,7 @@ from vs_grasping.msg import PlanningStatus
 from vs_grasping.params import fill_dataclass
 from vs_grasping.planning.motion_planner import PLANNING_FAILED, SUCCESS, PlanResult
 from vs_grasping.planning.params import PregraspPlannerParams
-from vs_grasping.planning.pregrasp import NO_PREGRASP, Candidate, PregraspChoice
+from vs_grasping.planning.pregrasp import NO_PREGRASP, Candidate, Plane, PregraspChoice
 from vs_grasping.planning.pregrasp_pipeline import (MapSnapshot, MapUnavailable, PlannerArm,
                                                     PregraspPipeline, PregraspRequest, SceneMap)
 from vs_grasping.robot.trajectory import JointTrajectory
@@ -258,21 +258,10 @@ def test_the_nodes_parameters_refuse_unknown_and_mistyped_keys_by_name():
         fill_dataclass(PregraspPlannerParams, {"pregrasp": {"exclusion_radius": 2.0}})
 
 
-class TiltedTable:
+def tilted_table(height=G[2] - 0.06, tilt=np.radians(3.0)):
     """A support plane tilted 3 deg about base_link y, 6 cm below G (what the surface port
-    answers: mapping.support_surface.SupportSurface's plane interface)."""
-
-    def __init__(self, height=G[2] - 0.06, tilt=np.radians(3.0)):
-        self.normal = np.array([np.sin(tilt), 0.0, np.cos(tilt)])
-        self.offset = float(self.normal @ [G[0], G[1], height])
-
-    def height_at(self, xy):
-        p = np.asarray(xy, float)
-        return (self.offset - p[..., 0] * self.normal[0] - p[..., 1] * self.normal[1]) \
-            / self.normal[2]
-
-    def signed_distance(self, points):
-        return np.asarray(points, float) @ self.normal - self.offset
+    answers: the plane interface of mapping.support_surface.SupportSurface)."""
+    return Plane.through([G[0], G[1], height], [np.sin(tilt), 0.0, np.cos(tilt)])
 
 
 def mug_voxels(height, res=0.015):
@@ -284,7 +273,7 @@ def mug_voxels(height, res=0.015):
 
 
 def test_the_surface_port_is_asked_under_the_object_point_and_its_plane_used():
-    asked, table, selector = [], TiltedTable(), FakeSelector()
+    asked, table, selector = [], tilted_table(), FakeSelector()
     pipe = pipeline(selector=selector, scene=FakeMap(mug_voxels(G[2] - 0.06)),
                     surface_source=lambda p: asked.append(np.array(p)) or table)
     r = pipe.run(request(execute=False))
