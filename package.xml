@@ -13,6 +13,7 @@
   <buildtool_depend condition="$ROS_PYTHON_VERSION == 3">python3-setuptools</buildtool_depend>
 
   <depend>roscpp</depend>
+  <depend>xmlrpcpp</depend>   <!-- servo_node reads list parameters as XmlRpcValue -->
   <depend>rospy</depend>
   <depend>std_msgs</depend>
   <depend>std_srvs</depend>
@@ -24,19 +25,25 @@
   <depend>actionlib_msgs</depend>
   <depend>tf2</depend>
   <depend>tf2_ros</depend>
-  <depend>tf2_geometry_msgs</depend>
-  <depend>orocos_kdl</depend>
+  <!-- rosdep keys as rosdistro noetic has them (rosdep/base.yaml, python.yaml, noetic packages):
+       KDL is liborocos-kdl-dev (no orocos_kdl key on Noetic); the servo core parses URDF with
+       urdfdom directly. The Python OctoMap (octomap-python) and OMPL bindings have no rosdep key:
+       README "Ubuntu 20.04 + ROS Noetic". -->
+  <depend>liborocos-kdl-dev</depend>
   <depend>kdl_parser</depend>
-  <depend>urdf</depend>
+  <depend>liburdfdom-dev</depend>
   <depend>visp</depend>
   <depend>eigen</depend>
-  <depend>octomap</depend>
 
   <build_depend>message_generation</build_depend>
   <build_export_depend>message_runtime</build_export_depend>
   <exec_depend>message_runtime</exec_depend>
 
   <exec_depend>robot_state_publisher</exec_depend>
+  <exec_depend>message_filters</exec_depend>   <!-- marker_tracker, object_localizer -->
+  <exec_depend>rosgraph</exec_depend>          <!-- benchmark worker: is the master up -->
+  <exec_depend>roslaunch</exec_depend>         <!-- benchmark worker: roscore, roslaunch -->
+  <exec_depend>python3-rospkg</exec_depend>    <!-- bench_servo -->
   <exec_depend>rviz</exec_depend>
   <exec_depend>xacro</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
@@ -48,10 +55,13 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-open3d</exec_depend>
+  <!-- PyPI through rosdep's pip keys (Focal has no python3-open3d); requirements-noetic.txt pins
+       onnxruntime and pybullet to releases with Python 3.8 wheels -->
+  <exec_depend>python3-open3d-pip</exec_depend>
+  <exec_depend>python3-onnxruntime-pip</exec_depend>
+  <exec_depend>python3-pybullet-pip</exec_depend>
 
   <test_depend>rostest</test_depend>
-  <test_depend>rosunit</test_depend>
   <test_depend>gtest</test_depend>
   <test_depend>python3-pytest</test_depend>
 </package>
