@@ -1,9 +1,10 @@
 #!/usr/bin/env python3
 """rostest node for test/ros/perception.test: target_object and hand_visual against ground truth.
 
-A bottle stands on the middle of the grid; the arm is teleported (sim/reset, tests only) to the
-pregrasp the selector picks on robot_description, the head turned as the pipeline turns it. The
-object localizer is asked for 'bottle'. Ground truth (sim/get_ground_truth) only scores.
+A bottle stands on the middle of the grid; the head turned as the pipeline turns it, the object
+localizer is asked for 'bottle' with the arm at rest (where the pipeline's sweep chooses the
+object), then the arm is teleported (sim/reset, tests only) to the pregrasp the selector picks on
+robot_description, beside the bottle. Ground truth (sim/get_ground_truth) only scores.
 """
 import unittest
 
@@ -43,6 +44,19 @@ class TestPerception(unittest.TestCase):
                                         latch=True)
         cls.head_pub = rospy.Publisher("head/pan_command", Float64, queue_size=1, latch=True)
 
+    def wait_for_frame(self, frame, after, timeout):
+        """The frame's translation in the optical frame once stamped after `after`, or None."""
+        deadline = rospy.Time.now() + rospy.Duration(timeout)
+        while rospy.Time.now() < deadline:
+            rospy.sleep(0.2)
+            try:
+                t = self.tf.lookup_transform(OPTICAL, frame, rospy.Time(0))
+            except tf2_ros.TransformException:
+                continue
+            if t.header.stamp > after:
+                return translation(t)
+        return None
+
     def test_target_object_and_hand_visual_agree_with_ground_truth(self):
         reset = rospy.ServiceProxy("sim/reset", ResetSim)
         reset(arm_pose="resting", remove_objects=True)
@@ -55,28 +69,21 @@ class TestPerception(unittest.TestCase):
         choice = PregraspSelector(rospy.get_param("robot_description"),
                                   CameraIntrinsics()).select(centre, half_depth=0.03)
         self.assertTrue(choice.success, choice.message)
+        # as the grasp pipeline does: the localizer chooses the object with the arm at rest
+        # (the head sweep), then the arm stands at the pregrasp beside it
+        self.head_pub.publish(Float64(choice.head_pan))
+        rospy.sleep(2.0)                                   # head turned
+        self.class_pub.publish(String("bottle"))
+        self.assertIsNotNone(self.wait_for_frame("target_object", rospy.Time.now(), 20.0),
+                             "tf target_object never appeared with the arm at rest")
         reply = reset(arm_pose="", arm_positions=choice.q_pregrasp.tolist(), remove_objects=False)
         self.assertEqual(reply.status.code, 0, reply.status.message)
-        self.head_pub.publish(Float64(choice.head_pan))
-        rospy.sleep(2.0)                                   # head turned, arm still
+        rospy.sleep(2.0)                                   # arm still at the pregrasp
         settled = rospy.Time.now()
-        self.class_pub.publish(String("bottle"))
 
-        deadline = rospy.Time.now() + rospy.Duration(20.0)
-        target = hand = None
-        while rospy.Time.now() < deadline and (target is None or hand is None):
-            rospy.sleep(0.2)
-            for frame in ("target_object", "hand_visual"):
-                try:
-                    t = self.tf.lookup_transform(OPTICAL, frame, rospy.Time(0))
-                except tf2_ros.TransformException:
-                    continue
-                if t.header.stamp > settled:
-                    if frame == "target_object":
-                        target = translation(t)
-                    else:
-                        hand = translation(t)
-        self.assertIsNotNone(target, "tf target_object never appeared")
+        target = self.wait_for_frame("target_object", settled, 20.0)
+        hand = self.wait_for_frame("hand_visual", settled, 20.0)
+        self.assertIsNotNone(target, "tf target_object not published with the hand beside it")
         self.assertIsNotNone(hand, "tf hand_visual never appeared")
 
         gt = self.truth(names=["bottle"])
