@@ -41,3 +41,6 @@ hand_max_age: 0.5                     # s, a hand transform older than this (vs 
 # --- output
 publish_debug_image: false            # publish object_localizer/debug_image (rgb8, annotated) when someone subscribes
 max_rate: 0.0                         # Hz, process at most this many image pairs per second (wall time); 0 = every pair
+
+# --- input
+sync_slop: 0.02                       # s, [0, 0.5]: RGB and depth images pair when their stamps differ by at most this (message_filters.ApproximateTimeSynchronizer); 0.02 takes openni2's up-to-half-a-frame offsets at 30 Hz, 0 = identical stamps only (simulator, RealSense aligned depth)

@@ -2,7 +2,9 @@
 
 Frames and units: the map frame is `base_link` (m). A depth image is metric depth along the
 optical axis (m, float32, NaN = invalid, REP-118) of a pinhole camera with intrinsics K (px),
-whose optical frame (z forward, x right, y down) has pose `base_T_camera` (4x4) in base_link.
+whose optical frame (z forward, x right, y down) has pose `base_T_camera` (4x4) in base_link;
+a real camera's distortion coefficients D (camera_info's, OpenCV order) undistort the pixels
+before they become rays.
 
 Per frame (`integrate_depth`):
 1. back-project the valid pixels (every `stride`-th row and column) to points in base_link;
@@ -91,17 +93,41 @@ class InsertStats:
     seconds: float = 0.0
 
 
-def depth_to_points(depth, k, base_t_camera, stride=1):
-    """Points (N,3, base_link, m) of the valid pixels of a depth image (m, NaN invalid)."""
+def depth_to_points(depth, k, base_t_camera, stride=1, dist=None):
+    """Points (N,3, base_link, m) of the valid pixels of a depth image (m, NaN invalid); dist:
+    distortion coefficients of the image (OpenCV order; None or zeros: rectified)."""
     d = np.asarray(depth, dtype=np.float32)[::stride, ::stride]
     v, u = np.nonzero(np.isfinite(d) & (d > 0))
     z = d[v, u].astype(float)
-    u = u * stride
-    v = v * stride
-    x = (u - k[0, 2]) / k[0, 0] * z
-    y = (v - k[1, 2]) / k[1, 1] * z
+    if dist is not None and np.any(np.asarray(dist, float) != 0):
+        xn, yn = _normalised_grid(k, dist, depth.shape, stride)
+        x, y = xn[v, u] * z, yn[v, u] * z
+    else:
+        x = (u * stride - k[0, 2]) / k[0, 0] * z
+        y = (v * stride - k[1, 2]) / k[1, 1] * z
     pts = np.stack([x, y, z], axis=1)
     return pts @ base_t_camera[:3, :3].T + base_t_camera[:3, 3]
+
+
+_grid_cache = {}
+
+
+def _normalised_grid(k, dist, shape, stride):
+    """(x/z, y/z) of every stride-th pixel, undistorted; computed once per camera, since
+    undistorting every pixel of every frame would cost more than the insertion."""
+    k = np.asarray(k, float)
+    dist = np.asarray(dist, float).ravel()
+    key = (k.tobytes(), dist.tobytes(), tuple(shape), stride)
+    if key not in _grid_cache:
+        import cv2    # deferred: only distorted cameras need it
+        vv, uu = np.mgrid[0:shape[0]:stride, 0:shape[1]:stride]
+        pix = np.stack([uu.ravel(), vv.ravel()], axis=1).astype(np.float64)[:, None, :]
+        # more iterations than undistortPoints' 5 (1e-3 px off in the corners): computed once
+        n = cv2.undistortPointsIter(pix, k, dist, None, None, (
+            cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-9))[:, 0, :]
+        _grid_cache.clear()          # one camera at a time
+        _grid_cache[key] = (n[:, 0].reshape(uu.shape), n[:, 1].reshape(uu.shape))
+    return _grid_cache[key]
 
 
 _OFFSET = 1 << 20
@@ -188,17 +214,18 @@ class OctomapCore:
                     mask[near[shape_distance(pts[near], shape, pose) < m]] = True
         return mask
 
-    def integrate_depth(self, depth, k, base_t_camera, link_poses=None):
+    def integrate_depth(self, depth, k, base_t_camera, link_poses=None, dist=None):
         """Insert one registered depth image (see the module docstring); returns InsertStats.
 
         depth: HxW float32, m, NaN invalid. k: 3x3 camera matrix (px). base_t_camera: 4x4 pose
         of the optical frame in base_link (m). link_poses: link -> 4x4 pose in base_link for the
-        self filter (None: no self filter)."""
+        self filter (None: no self filter). dist: the image's distortion coefficients (OpenCV
+        order, camera_info's D; None: rectified)."""
         start = time.perf_counter()
         cfg = self.config
         base_t_camera = np.asarray(base_t_camera, float)
         origin = base_t_camera[:3, 3]
-        pts = depth_to_points(depth, np.asarray(k, float), base_t_camera, cfg.stride)
+        pts = depth_to_points(depth, np.asarray(k, float), base_t_camera, cfg.stride, dist)
         stats = InsertStats(pixels_valid=len(pts))
         keep = (np.all(pts >= cfg.bounds_min, axis=1) & np.all(pts <= cfg.bounds_max, axis=1)
                 & (np.sum((pts - origin) ** 2, axis=1) <= cfg.max_range ** 2))

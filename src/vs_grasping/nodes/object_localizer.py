@@ -8,7 +8,9 @@ by name); a missing or malformed model stops the node with a fatal message.
 
 Subscribes (relative names, remappable):
   camera/rgb/image_raw               sensor_msgs/Image (rgb8, bgr8, rgba8, bgra8)
-  camera/depth_registered/image_raw  sensor_msgs/Image (32FC1 m or 16UC1 mm), registered to RGB
+  camera/depth_registered/image_raw  sensor_msgs/Image (32FC1 m or 16UC1 mm), registered to RGB;
+                                     paired with RGB by stamps within ~sync_slop s (a warning
+                                     once when no pair has come for 2 s, saying what came)
   camera/rgb/camera_info             sensor_msgs/CameraInfo
   object_localizer/target_class      std_msgs/String: class to localize ("" stops); the grasp
                                      manager's "start localizer for class X"
@@ -25,12 +27,14 @@ Publishes:
 Parameters (private): ~model, ~metadata, ~target_class, ~score_threshold, ~nms_iou, ~threads,
   ~central_fraction, ~depth_percentile, ~min_depth_pixels, ~min_depth, ~max_depth,
   ~target_tracking, ~approach_distance, ~gate_distance, ~occlusion_limit, ~reacquire_frames,
-  ~hold_timeout, ~association_distance, ~switch_margin, ~switch_frames, ~hand_frames, ~hand_spheres, ~hand_max_age, ~publish_debug_image, ~max_rate
+  ~hold_timeout, ~association_distance, ~switch_margin, ~switch_frames, ~hand_frames,
+  ~hand_spheres, ~hand_max_age, ~publish_debug_image, ~max_rate, ~sync_slop
   (perception.object_stream.LocalizerParams).
 """
 import threading
 import time
 
+import message_filters
 import rospy
 import tf2_ros
 from geometry_msgs.msg import PointStamped, TransformStamped
@@ -43,10 +47,13 @@ from vs_grasping.nodes.ros_io import (RosLogger, depth_from_image, numpy_to_imag
                                       transform_to_matrix)
 from vs_grasping.perception import localizer as loc
 from vs_grasping.perception.detector import ModelError
-from vs_grasping.perception.object_stream import FramePairs, LocalizerParams, ObjectStream
+from vs_grasping.perception.object_stream import LocalizerParams, ObjectStream, PairWatch
 from vs_grasping.robot.names import BASE_FRAME, TARGET_FRAME
 
 BASE_TF_WAIT = 0.1     # s, wait for base_link <- camera at the image stamp (the head may be turning)
+NO_PAIR_WARN = 2.0     # s without an RGB + depth pair before the node says why (once)
+SYNC_QUEUE = 5         # images of each stream the synchronizer keeps to find a partner
+RGB_TOPIC, DEPTH_TOPIC = "camera/rgb/image_raw", "camera/depth_registered/image_raw"
 
 RGB_ENCODINGS = ("rgb8", "bgr8", "rgba8", "bgra8")
 
@@ -72,7 +79,9 @@ class ObjectLocalizerNode:
         # the grasp pipeline answers UNKNOWN_CLASS from this without waiting for an image
         rospy.set_param("~class_names", list(detector.class_names))
         self.cv = threading.Condition(threading.Lock())
-        self.pairs = FramePairs(keep=4)        # stamp (ns) -> msg, the last few of each
+        self.pair = None                       # the newest (rgb, depth) not processed yet
+        self.watch = PairWatch(NO_PAIR_WARN, params.sync_slop,
+                               (rospy.resolve_name(RGB_TOPIC), rospy.resolve_name(DEPTH_TOPIC)))
         self.info = None
         self.geometry = None
         self._last_processed = 0.0
@@ -86,10 +95,15 @@ class ObjectLocalizerNode:
                           if params.publish_debug_image else None)
         self._set_target(params.target_class)
         rospy.Subscriber("camera/rgb/camera_info", CameraInfo, self._on_info, queue_size=1)
-        rospy.Subscriber("camera/rgb/image_raw", Image, self._on_rgb, queue_size=2,
-                         buff_size=2 ** 24)
-        rospy.Subscriber("camera/depth_registered/image_raw", Image, self._on_depth, queue_size=2,
-                         buff_size=2 ** 24)
+        # real drivers stamp RGB and depth apart by up to a frame (openni2), so exact stamps
+        # would pair nothing
+        rgb = message_filters.Subscriber(RGB_TOPIC, Image, queue_size=2, buff_size=2 ** 24)
+        depth = message_filters.Subscriber(DEPTH_TOPIC, Image, queue_size=2, buff_size=2 ** 24)
+        rgb.registerCallback(lambda m: self._on_image("rgb", m))
+        depth.registerCallback(lambda m: self._on_image("depth", m))
+        self.sync = message_filters.ApproximateTimeSynchronizer([rgb, depth], SYNC_QUEUE,
+                                                                params.sync_slop)
+        self.sync.registerCallback(self._on_pair)
         rospy.Subscriber("object_localizer/target_class", String,
                          lambda m: self._set_target(m.data), queue_size=5)
 
@@ -109,22 +123,25 @@ class ObjectLocalizerNode:
                     return
             self.info = msg
 
-    def _on_rgb(self, msg):
+    def _on_image(self, kind, msg):
         with self.cv:
-            self.pairs.add_rgb(msg.header.stamp.to_nsec(), msg)
-            self.cv.notify()
+            self.watch.image(kind, msg.header.stamp.to_sec())
 
-    def _on_depth(self, msg):
+    def _on_pair(self, rgb_msg, depth_msg):
         with self.cv:
-            self.pairs.add_depth(msg.header.stamp.to_nsec(), msg)
+            self.pair = (rgb_msg, depth_msg)
+            self.watch.pair(time.monotonic())
             self.cv.notify()
 
     # ------------------------------------------------------------------ processing
     def spin(self):
         while not rospy.is_shutdown():
             with self.cv:
-                pair = self.pairs.take()
+                pair, self.pair = self.pair, None
                 if pair is None:
+                    warning = self.watch.check(time.monotonic())
+                    if warning:
+                        rospy.logwarn("object_localizer: %s", warning)
                     self.cv.wait(0.1)
                     continue
                 geometry, info = self.geometry, self.info

@@ -1,8 +1,8 @@
 """octomap_builder: registered depth + tf -> scene OctoMap (thin node over mapping.octomap_core).
 
 Subscribes (relative names, remappable):
-  camera/depth_registered/image_raw    sensor_msgs/Image 32FC1 (m, NaN invalid)
-  camera/depth_registered/camera_info  sensor_msgs/CameraInfo
+  camera/depth_registered/image_raw    sensor_msgs/Image 32FC1 (m, NaN invalid) or 16UC1 (mm, 0)
+  camera/depth_registered/camera_info  sensor_msgs/CameraInfo (K; D undistorts the pixels)
   tf: the optical frame and every robot link with a collision shape, in ~octomap/frame_id, at the
       image stamp (self filter: the robot's own body never enters the map).
 Publishes:
@@ -67,6 +67,7 @@ class OctomapBuilderNode:
         self.enabled = True
         self.frame_count = 0
         self.info = None
+        self.dist = None
         self.dirty = True
         self.support_dirty = True        # new depth points (or a clear) since the last publish
         self.last_stamp = None           # stamp and optical frame of the last integrated frame
@@ -93,6 +94,7 @@ class OctomapBuilderNode:
 
     # --- input ------------------------------------------------------------------------------------
     def on_info(self, msg):
+        self.dist = np.array(msg.D, dtype=float) if len(msg.D) else None
         self.info = np.array(msg.K, dtype=float).reshape(3, 3)
 
     def on_depth(self, msg):
@@ -119,7 +121,7 @@ class OctomapBuilderNode:
             rospy.logerr_throttle(5.0, "octomap_builder: %s" % e)
             return
         with self.lock:
-            stats = self.core.integrate_depth(depth, self.info, cam, links)
+            stats = self.core.integrate_depth(depth, self.info, cam, links, self.dist)
             self.dirty = self.support_dirty = True
             self.last_stamp, self.optical_frame = stamp, msg.header.frame_id
         rospy.logdebug("octomap_builder: %s", stats)

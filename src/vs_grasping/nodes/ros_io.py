@@ -15,7 +15,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from vs_grasping.msg import HandTracking, ObjectDetection, SupportSurface
 from vs_grasping.params import fill_dataclass
-from vs_grasping.robot.camera import CameraIntrinsics
+from vs_grasping.robot.camera import CameraIntrinsics, check_depth_encoding, depth_in_metres
 from vs_grasping.robot.geometry import matrix_to_position_quaternion, position_quaternion_to_matrix
 
 _bridge = CvBridge()
@@ -78,14 +78,8 @@ def mono_from_image(msg):
 def depth_from_image(msg):
     """HxW float32 depth in m of a 32FC1 (m) or 16UC1 / mono16 (mm) Image; 0 and NaN (no
     reading) become NaN."""
-    enc = msg.encoding.upper()
-    if enc not in ("32FC1", "16UC1", "MONO16"):
-        raise ValueError("unsupported depth encoding '%s' (32FC1 in m, 16UC1 in mm)" % msg.encoding)
-    depth = _to_numpy(msg, "passthrough").astype(np.float32, copy=True)
-    if enc != "32FC1":
-        depth *= np.float32(0.001)
-    depth[~(depth > 0)] = np.nan
-    return depth
+    check_depth_encoding(msg.encoding)      # before cv_bridge, which would decode an RGB one
+    return depth_in_metres(_to_numpy(msg, "passthrough"), msg.encoding)
 
 
 def image_to_numpy(msg):

@@ -1,6 +1,7 @@
-"""The object_localizer node's per-image work, without ROS: its parameters, the pairing of RGB and
-depth images by stamp, one image pair -> Localization (detector + localizer, the node's status
-codes for missing camera_info and unusable images) and the annotated debug image. The node
+"""The object_localizer node's per-image work, without ROS: its parameters, the watch on RGB +
+depth pairing (the node pairs them with an approximate stamp synchronizer), one image pair ->
+Localization (detector + localizer, the node's status codes for missing camera_info and unusable
+images) and the annotated debug image. The node
 (nodes/object_localizer.py) converts messages, looks up the hand's pose and publishes.
 
     params = fill_dataclass(LocalizerParams, yaml.safe_load(open("config/object_localizer.yaml")))
@@ -24,6 +25,8 @@ from vs_grasping import PACKAGE_ROOT
 from vs_grasping.perception import localizer as loc
 from vs_grasping.perception.detector import Detector
 from vs_grasping.robot.names import HAND_FRAME
+
+MAX_SYNC_SLOP = 0.5   # s; a larger slop would pair images of different moments at any frame rate
 
 
 @dataclass
@@ -57,6 +60,7 @@ class LocalizerParams:
     hand_max_age: float = 0.5
     publish_debug_image: bool = False
     max_rate: float = 0.0
+    sync_slop: float = 0.02
 
     def model_path(self):
         return self.model if os.path.isabs(self.model) else os.path.join(PACKAGE_ROOT, self.model)
@@ -81,40 +85,57 @@ class LocalizerParams:
             raise ValueError("~hand_spheres must be a list of [x, y, z, radius] (m, radius > 0)")
         if self.hand_max_age <= 0 or self.max_rate < 0:
             raise ValueError("~hand_max_age must be > 0 s and ~max_rate >= 0 Hz")
+        if not 0.0 <= self.sync_slop <= MAX_SYNC_SLOP:
+            raise ValueError("~sync_slop must be in [0, %g] s (RGB and depth stamps of one pair "
+                             "differ by at most this), got %r" % (MAX_SYNC_SLOP, self.sync_slop))
         return self
 
 
-class FramePairs:
-    """The last `keep` RGB and depth images, keyed by stamp (int, e.g. ns); `take()` pairs the
-    newest RGB and depth with the same stamp. Not thread-safe (the node holds a lock)."""
+class PairWatch:
+    """Says when no RGB + depth pair has come for `timeout` s, and why: the approximate stamp
+    synchronizer drops, without a word, images whose stamps differ by more than `slop` s.
 
-    def __init__(self, keep=4):
-        self.keep = keep
-        self.rgb, self.depth = {}, {}
+    Feed it every image (`image("rgb" | "depth", stamp)`, stamp in s) and every pair (`pair(now)`,
+    wall time in s); `check(now)` returns a warning once per silence (None otherwise), naming
+    what did arrive. `names`: how the warning calls the two streams (the node: topic names).
+    Not thread-safe (the node holds a lock)."""
 
-    def add_rgb(self, stamp, image):
-        self._add(self.rgb, stamp, image)
+    def __init__(self, timeout=2.0, slop=0.02, names=("RGB", "depth")):
+        self.timeout, self.slop, self.names = float(timeout), float(slop), names
+        self.since = None             # start of the current silence (wall s)
+        self.warned = False
+        self._reset()
 
-    def add_depth(self, stamp, image):
-        self._add(self.depth, stamp, image)
+    def _reset(self):
+        self.counts = {"rgb": 0, "depth": 0}
+        self.stamps = {"rgb": None, "depth": None}
 
-    def _add(self, table, stamp, image):
-        table[stamp] = image
-        while len(table) > self.keep:
-            del table[min(table)]
+    def image(self, kind, stamp):
+        self.counts[kind] += 1
+        self.stamps[kind] = float(stamp)
 
-    def take(self):
-        """(rgb, depth) of the newest common stamp, dropping it and everything older; None when
-        no stamp has both."""
-        common = sorted(set(self.rgb) & set(self.depth))
-        if not common:
+    def pair(self, now):
+        self.since, self.warned = now, False
+        self._reset()
+
+    def check(self, now):
+        if self.since is None:
+            self.since = now
+        if self.warned or now - self.since < self.timeout:
             return None
-        t = common[-1]
-        pair = self.rgb[t], self.depth[t]
-        for table in (self.rgb, self.depth):
-            for k in [k for k in table if k <= t]:
-                del table[k]
-        return pair
+        self.warned = True
+        (n_rgb, n_depth), (rgb, depth) = self.counts.values(), self.names
+        if not n_rgb and not n_depth:
+            return "no image on %s or %s for %.1f s (camera driver running? remapped?)" % (
+                rgb, depth, self.timeout)
+        if not n_rgb or not n_depth:
+            missing, present, n = (rgb, depth, n_depth) if not n_rgb else (depth, rgb, n_rgb)
+            return "no image on %s for %.1f s, while %d came on %s" % (
+                missing, self.timeout, n, present)
+        gap = abs(self.stamps["rgb"] - self.stamps["depth"])
+        return ("%d images on %s and %d on %s in %.1f s, but no pair: their latest stamps differ "
+                "by %.3f s, more than ~sync_slop %.3f s allows (raise it, or register depth to "
+                "RGB)" % (n_rgb, rgb, n_depth, depth, self.timeout, gap, self.slop))
 
 
 @dataclass

@@ -37,3 +37,29 @@ class CameraIntrinsics:
         p = np.atleast_2d(points_optical)
         return np.stack([self.fx * p[:, 0] / p[:, 2] + self.cx,
                          self.fy * p[:, 1] / p[:, 2] + self.cy], axis=1)
+
+
+DEPTH_ENCODINGS = ("32FC1", "16UC1", "MONO16")   # REP-118 metres; OpenNI / RealSense millimetres
+
+
+def check_depth_encoding(encoding):
+    """ValueError naming the encoding unless it is one of DEPTH_ENCODINGS."""
+    if encoding.upper() not in DEPTH_ENCODINGS:
+        raise ValueError("unsupported depth encoding '%s' (32FC1 in m, 16UC1 in mm)" % encoding)
+
+
+def depth_in_metres(raw, encoding):
+    """HxW float32 depth in m of a decoded depth image: 32FC1 is in m, 16UC1 (and mono16) in mm
+    (REP-118's integer form, what openni2 and RealSense drivers publish); 0 and NaN (no reading)
+    become NaN. ValueError naming the encoding for anything else."""
+    check_depth_encoding(encoding)
+    metres = encoding.upper() == "32FC1"
+    raw = np.asarray(raw)
+    if raw.ndim != 2 or raw.dtype.kind != ("f" if metres else "u"):
+        raise ValueError("a %s depth image must be HxW %s, got shape %s of %s" % (
+            encoding, "float32" if metres else "uint16", raw.shape, raw.dtype))
+    depth = raw.astype(np.float32, copy=True)
+    if not metres:
+        depth *= np.float32(0.001)
+    depth[~(depth > 0)] = np.nan
+    return depth

@@ -42,6 +42,25 @@ def test_back_projection_puts_pixels_on_the_wall():
     assert len(depth_to_points(depth, k, cam)) == 48 * 64 - 1
 
 
+def test_back_projection_undistorts_a_real_cameras_pixels():
+    """With camera_info's D, each valid pixel's point projects back (through the distortion) onto
+    that pixel; zero D is the plain pinhole."""
+    import cv2
+    depth, k, _ = synthetic_wall(1.5)
+    dist = np.array([-0.25, 0.08, 0.001, -0.002, 0.0])     # a wide-angle RGB-D lens (plumb_bob)
+    pts = depth_to_points(depth, k, np.eye(4), dist=dist)   # optical frame
+    np.testing.assert_allclose(pts[:, 2], 1.5)
+    pix, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), k, dist)
+    vv, uu = np.mgrid[0:48, 0:64]
+    np.testing.assert_allclose(pix[:, 0, :], np.stack([uu.ravel(), vv.ravel()], 1), atol=1e-3)
+    pinhole = depth_to_points(depth, k, np.eye(4))
+    np.testing.assert_allclose(depth_to_points(depth, k, np.eye(4), dist=np.zeros(5)), pinhole)
+    corner = np.abs(pts[0, :2] - pinhole[0, :2]).max()
+    assert corner > 0.05                                     # barrel distortion: 5+ cm at 1.5 m
+    strided = depth_to_points(depth, k, np.eye(4), stride=4, dist=dist)
+    np.testing.assert_allclose(strided, pts.reshape(48, 64, 3)[::4, ::4].reshape(-1, 3))
+
+
 def test_ray_casting_marks_end_occupied_and_clears_the_way():
     core = OctomapCore(OctomapConfig(resolution=0.02))
     depth, k, cam = synthetic_wall(1.0)

@@ -19,7 +19,7 @@ from vs_grasping import PACKAGE_ROOT
 from vs_grasping.perception import localizer as loc
 from vs_grasping.params import fill_dataclass
 from vs_grasping.perception.detector import Detection, Detector
-from vs_grasping.perception.object_stream import FramePairs, LocalizerParams, ObjectStream
+from vs_grasping.perception.object_stream import LocalizerParams, ObjectStream
 from vs_grasping.robot.camera import CameraIntrinsics
 from vs_grasping.sim.simulator import SimConfig, Simulator
 from vs_grasping.training import dataset as ds
@@ -523,21 +523,6 @@ def test_tracking_off_locks_the_point_when_the_hand_approaches(cup_scene):
 
 
 # ------------------------------------------------------------------------ the node's core
-def test_frame_pairs_match_rgb_and_depth_by_stamp():
-    pairs = FramePairs(keep=4)
-    assert pairs.take() is None
-    for t in (1, 2, 3):
-        pairs.add_rgb(t, "rgb%d" % t)
-    pairs.add_depth(2, "depth2")
-    pairs.add_depth(4, "depth4")
-    assert pairs.take() == ("rgb2", "depth2")            # newest common stamp
-    assert sorted(pairs.rgb) == [3] and sorted(pairs.depth) == [4]    # it and older dropped
-    assert pairs.take() is None
-    for t in range(10, 20):
-        pairs.add_rgb(t, t)
-    assert sorted(pairs.rgb) == [16, 17, 18, 19]          # the last `keep`
-
-
 def test_object_stream_localizes_and_reports_missing_camera_and_bad_input(detector, cup_scene):
     rgb, depth, _, ref = cup_scene
     stream = ObjectStream(LocalizerParams(), detector=detector)
