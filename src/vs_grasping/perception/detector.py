@@ -14,6 +14,12 @@ writes ('names' = "{0: 'person', ...}", 'imgsz' = "[640, 640]"), else the input'
 
 Boxes are in continuous pixel coordinates of the original image: x from its left edge, y from its
 top edge (a ROS pixel coordinate is x - 0.5).
+
+Each prediction has one class, its best-scoring one, also when only some classes are asked for:
+a bottle predicted with bottle 0.9 and cup 0.3 is a bottle, never a 0.3 cup (asking for cups
+alone used to make it one, and the localizer then took an unseen small bottle for the nearest
+cup). After the per-class NMS, a box that overlaps a better-scored box of another class by
+`cross_class_iou` or more is dropped too: one object, two class guesses, the better one kept.
 """
 import ast
 import os
@@ -132,12 +138,14 @@ class Detector:
     model_path: .onnx file. metadata_path: sidecar YAML (default: <model stem>.yaml if present).
     threads: ONNX Runtime intra-op threads (>= 1). score_threshold: minimum class score in
     [0, 1]. nms_iou: IoU above which a lower-scored box of the same class is suppressed.
+    cross_class_iou: IoU above which a lower-scored box of another class is suppressed (high:
+    two different objects rarely overlap that much; 1.0 keeps them all).
     max_detections: boxes kept per image (best first).
     Raises ModelError for a missing or malformed model or metadata; ValueError for bad settings.
     """
 
     def __init__(self, model_path, metadata_path=None, threads=1, score_threshold=0.25,
-                 nms_iou=0.45, max_detections=100):
+                 nms_iou=0.45, max_detections=100, cross_class_iou=0.7):
         import onnxruntime as ort
 
         if not 1 <= int(threads) <= 64:
@@ -145,7 +153,10 @@ class Detector:
         if not 0.0 <= score_threshold <= 1.0 or not 0.0 < nms_iou <= 1.0:
             raise ValueError("score_threshold must be in [0, 1] and nms_iou in (0, 1]")
         self.model_path = model_path
+        if not 0.0 < cross_class_iou <= 1.0:
+            raise ValueError("cross_class_iou must be in (0, 1]")
         self.score_threshold, self.nms_iou = float(score_threshold), float(nms_iou)
+        self.cross_class_iou = float(cross_class_iou)
         self.max_detections = int(max_detections)
         self.threads = int(threads)
         if not os.path.isfile(model_path):
@@ -261,22 +272,31 @@ class Detector:
     def postprocess(self, raw, lb, image_size, classes: Optional[Sequence[int]] = None):
         """Detections in original-image coordinates, best first. classes: only these ids."""
         scores = raw[4:]
-        ids = np.arange(scores.shape[0]) if classes is None else np.asarray(list(classes), int)
-        if ids.size == 0:
+        wanted = None if classes is None else set(int(c) for c in classes)
+        if wanted is not None and not wanted:
             return []
-        sub = scores[ids]
-        best = sub.argmax(0)
-        conf = sub[best, np.arange(sub.shape[1])]
+        best = scores.argmax(0)                    # each prediction's one class
+        conf = scores[best, np.arange(scores.shape[1])]
         keep = conf >= self.score_threshold
         if not keep.any():
             return []
-        cls = ids[best[keep]]
+        cls = best[keep]
         conf = conf[keep]
         cx, cy, w, h = raw[:4, keep]
         boxes = np.stack([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2], 1).astype(np.float64)
         # class-aware NMS: offset boxes by class so that classes never suppress each other
         off = cls[:, None] * 4096.0
-        kept = nms(boxes + off, conf, self.nms_iou)[:self.max_detections]
+        kept = nms(boxes + off, conf, self.nms_iou)
+        if self.cross_class_iou < 1.0 and len(kept) > 1:
+            kb = boxes[kept]
+            iou = box_iou(kb, kb)
+            better = conf[kept][None, :] > conf[kept][:, None]        # [i, j]: j beats i
+            other = cls[kept][None, :] != cls[kept][:, None]
+            beaten = np.any((iou >= self.cross_class_iou) & better & other, axis=1)
+            kept = [k for k, b in zip(kept, beaten) if not b]
+        if wanted is not None:
+            kept = [k for k in kept if int(cls[k]) in wanted]
+        kept = kept[:self.max_detections]
         out = []
         width, height = image_size
         for i in kept:

@@ -42,6 +42,25 @@ def test_decode_letterbox_nms_and_class_filter():
     assert t.pre_ms >= 0 and t.inference_ms > 0 and t.post_ms >= 0
 
 
+def test_each_prediction_has_its_best_class_and_one_object_one_box():
+    det = Detector(COCO_MODEL, score_threshold=0.25, nms_iou=0.45)
+    bottle, cup = det.class_ids["bottle"], det.class_ids["cup"]
+    raw = np.zeros((4 + len(det.class_names), 3), np.float32)
+    raw[:4, 0] = [20, 20, 10, 20]                  # cx, cy, w, h: a bottle, cup 0.3 as well
+    raw[4 + bottle, 0], raw[4 + cup, 0] = 0.9, 0.3
+    raw[:4, 1] = [50, 20, 10, 10]                  # a cup elsewhere
+    raw[4 + cup, 1] = 0.8
+    raw[:4, 2] = [20, 21, 10, 19]                  # the bottle again, guessed a cup (IoU 0.95)
+    raw[4 + cup, 2], raw[4 + bottle, 2] = 0.5, 0.1
+    lb = letterbox_params(64, 64, 64, 64)
+    boxes = lambda ds: [(d.class_name, round(d.score, 2)) for d in ds]
+    assert boxes(det.postprocess(raw, lb, (64, 64))) == [("bottle", 0.9), ("cup", 0.8)]
+    assert boxes(det.postprocess(raw, lb, (64, 64), [cup])) == [("cup", 0.8)]
+    assert boxes(det.postprocess(raw, lb, (64, 64), [bottle])) == [("bottle", 0.9)]
+    keep_all = Detector(COCO_MODEL, score_threshold=0.25, nms_iou=0.45, cross_class_iou=1.0)
+    assert boxes(keep_all.postprocess(raw, lb, (64, 64), [cup])) == [("cup", 0.8), ("cup", 0.5)]
+
+
 def test_nms_off_keeps_overlapping_boxes():
     det = Detector(COCO_MODEL, score_threshold=0.25, nms_iou=1.0)
     scores = [round(d.score, 2) for d in det.detect(np.zeros((64, 64, 3), np.uint8), ["cup"])]
