@@ -16,7 +16,10 @@
   <arg name="stopping_distance" default="" doc="default stopping distance, m; empty = the config file's (0.01)"/>
   <arg name="output" default="screen" doc="screen | log"/>
 
-  <node name="servo_node" pkg="vs_grasping" type="servo_node" output="$(arg output)">
+  <!-- respawned: a crashed servo stops the arm (velocity watchdog), the grasp answers ABORTED,
+       and the next grasp finds the servo back without a relaunch -->
+  <node name="servo_node" pkg="vs_grasping" type="servo_node" output="$(arg output)"
+        respawn="true" respawn_delay="2">
     <rosparam command="load" file="$(arg config)"/>
     <param if="$(eval servo_gain != '')" name="gain" type="double" value="$(arg servo_gain)"/>
     <param if="$(eval stopping_distance != '')" name="stopping_distance" type="double" value="$(arg stopping_distance)"/>

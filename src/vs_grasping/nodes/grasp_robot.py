@@ -13,10 +13,12 @@ in executive.grasp_robot_core.GraspRobotCore. Relative names:
 tf (believed model, robot_state_publisher): base_link <-> camera_rgb_optical_frame, hand_tool.
 """
 import math
+import time
 
 import numpy as np
 import rospy
 import actionlib
+from actionlib_msgs.msg import GoalStatus
 import tf2_ros
 from geometry_msgs.msg import PointStamped
 from sensor_msgs.msg import JointState
@@ -27,7 +29,7 @@ from vs_grasping.executive.grasp_robot_core import POLL, GraspRobotCore
 from vs_grasping.executive.grasp_states import PregraspOutcome, ServoOutcome
 from vs_grasping.executive.state_machine import Preempted
 from vs_grasping.msg import (HandTracking, ObjectDetection, PlanAndExecutePregraspAction,
-                             PlanAndExecutePregraspGoal, PlanningStatus, ServoStatus,
+                             PlanAndExecutePregraspGoal, PlanningStatus,
                              VisualServoAction, VisualServoGoal)
 from vs_grasping.nodes.manipulation import KinovaManipulation
 from vs_grasping.nodes.ros_io import RosLogger, matrix_to_pose, pose_to_matrix, transform_to_matrix
@@ -37,6 +39,11 @@ from vs_grasping.robot.names import (ARM_JOINTS, BASE_FRAME, CAMERA_OPTICAL_FRAM
 from vs_grasping.srv import OctomapClear
 
 TARGET_SETTLE = 0.2    # s, a changed servo goal reaches servo_node (3 target periods at 15 Hz)
+SERVER_SILENCE = 2.0   # s of sim time and SERVER_SILENCE_WALL of wall time: an action server
+SERVER_SILENCE_WALL = 5.0  # whose status (5 Hz) stopped for both is gone (either alone can be
+                           # load: a simulator faster than real time, a starved listener)
+SERVO_MARGIN = 10.0    # s, a servo goal answers within its timeout plus this, or is abandoned
+SERVER_LOST = -100     # ServoOutcome code (not a ServoStatus one): the servo server went away
 
 
 class RosGraspRobot(GraspRobotCore):
@@ -52,6 +59,7 @@ class RosGraspRobot(GraspRobotCore):
         self.servo_target_pub = rospy.Publisher("~servo_target", PointStamped, queue_size=5)
         self.velocity_pub = rospy.Publisher("arm/joint_velocity_command", JointState,
                                             queue_size=1)
+        self.action_timeout = float(action_timeout)
         self.planner = actionlib.SimpleActionClient("pregrasp_planner/plan_and_execute",
                                                     PlanAndExecutePregraspAction)
         self.servo = actionlib.SimpleActionClient("visual_servo", VisualServoAction)
@@ -149,10 +157,12 @@ class RosGraspRobot(GraspRobotCore):
         goal.target.header.stamp = rospy.Time.now()
         goal.target.point.x, goal.target.point.y, goal.target.point.z = map(float, target)
         self.planner.send_goal(goal, feedback_cb=lambda f: feedback(f.state, f.message))
-        self._wait(self.planner, ctx)
-        r = self.planner.get_result()
+        why = self._wait(self.planner, ctx, self.action_timeout)
+        r = None if why else self.planner.get_result()
         if r is None:
-            return PregraspOutcome(PlanningStatus.EXECUTION_FAILED, "no result from the planner")
+            self.stop_arm()
+            return PregraspOutcome(PlanningStatus.EXECUTION_FAILED, "pregrasp_planner: %s; arm "
+                                   "stopped" % (why or self._no_result(self.planner)))
         grasp = pose_to_matrix(r.grasp.pose) if r.status.code == PlanningStatus.SUCCESS or \
             len(r.approach) else None
         return PregraspOutcome(r.status.code, r.status.message, tuple(r.approach), grasp,
@@ -173,12 +183,15 @@ class RosGraspRobot(GraspRobotCore):
             m[:3, :3] = r_cam_base @ np.asarray(desired_orientation)
             goal.use_rotation = True
             goal.desired_orientation = matrix_to_pose(m).orientation     # camera frame
+        t0 = rospy.get_time()
         self.servo.send_goal(goal, feedback_cb=lambda f: feedback(f.error_norm))
-        self._wait(self.servo, ctx)
-        r = self.servo.get_result()
-        if r is None:
-            return ServoOutcome(ServoStatus.PREEMPTED, "PREEMPTED", "no servo result", math.nan,
-                                0.0)
+        why = self._wait(self.servo, ctx, timeout + SERVO_MARGIN)
+        r = None if why else self.servo.get_result()
+        if r is None:        # the server died or restarted: the arm must not wait for it
+            self.stop_arm()
+            return ServoOutcome(SERVER_LOST, "SERVER_LOST", "visual_servo: %s; arm stopped"
+                                % (why or self._no_result(self.servo)), math.nan,
+                                rospy.get_time() - t0)
         return ServoOutcome(r.code, r.code_name, r.message, r.final_error, r.duration)
 
     def stop_arm(self):
@@ -189,10 +202,44 @@ class RosGraspRobot(GraspRobotCore):
         zero.header.stamp = rospy.Time.now()
         self.velocity_pub.publish(zero)
 
-    def _wait(self, client, ctx):
-        """Wait for an action's result; on preemption cancel the goal and raise Preempted."""
+    def _wait(self, client, ctx, limit):
+        """Wait for an action's result: "" when it came, else why it will not (no status of the
+        goal from its server for SERVER_SILENCE s, or no result within `limit` s; the goal is
+        then cancelled and dropped). On preemption cancel the goal and raise Preempted."""
+        goal_id = client.gh.comm_state_machine.action_goal.goal_id.id
+        t0 = heard = rospy.get_time()
+        heard_wall, last = time.monotonic(), None
         while not client.wait_for_result(rospy.Duration(POLL)):
             if ctx.preempt_requested() or rospy.is_shutdown():
                 client.cancel_goal()
                 client.wait_for_result(rospy.Duration(2.0))
                 raise Preempted()
+            now = rospy.get_time()
+            # heard: the last status that lists this goal (a dead server sends none; a
+            # restarted one lists no goal it was not sent)
+            status = client.action_client.last_status_msg
+            if status is not None and status is not last:
+                last = status
+                if any(s.goal_id.id == goal_id for s in status.status_list):
+                    heard, heard_wall = now, time.monotonic()
+            why = ""
+            if now - heard > SERVER_SILENCE and \
+                    time.monotonic() - heard_wall > SERVER_SILENCE_WALL:
+                why = "the action server stopped answering (no status of the goal for %.1f s)" \
+                    % (now - heard)
+            elif now - t0 > limit:
+                why = "no result within %.0f s" % limit
+            if why:
+                client.cancel_goal()
+                client.stop_tracking_goal()
+                return why
+        return ""
+
+    @staticmethod
+    def _no_result(client):
+        """Why a finished wait brought no result (a restarted server forgets the goal: LOST)."""
+        state = client.get_state()
+        if state == GoalStatus.LOST:
+            return "the action server lost the goal (it restarted)"
+        names = {v: k for k, v in vars(GoalStatus).items() if k.isupper() and isinstance(v, int)}
+        return "no result (goal state %s)" % names.get(state, state)
