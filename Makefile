@@ -101,7 +101,7 @@ PY38_NEEDS_PYKDL := robot/test_robot.py perception/test_hand_tracker.py percepti
   planning/test_motion_planner.py planning/test_object_shape.py planning/test_pregrasp.py \
   planning/test_pregrasp_pipeline.py sim/test_driver.py sim/test_simulator.py \
   training/test_randomisation.py test_result_codes.py
-# - octomap-python: no Python 3.8 wheel, and its sdist does not build with GCC 12
+# - octomap-python: no Python 3.8 wheel (its sdist needs a C++14 build and bundled libraries: README)
 PY38_NEEDS_OCTOMAP := mapping/test_octomap_core.py mapping/test_support_surface.py \
   planning/test_motion_planner_sim.py
 # - rospy (nodes/): Debian's rospy is not linked for 3.8; these tests import nodes
@@ -130,7 +130,7 @@ py38-test: build py38-venv
 	@echo "   needs octomap-python: $(PY38_NEEDS_OCTOMAP)"
 	@echo "   needs rospy:          $(PY38_NEEDS_ROSPY)"
 	@echo "   run by make test:     $(PY38_ELSEWHERE)"
-	@cd $(ROOT) && start=$$(date +%s) && PYTHONDONTWRITEBYTECODE=1 $(VENV38)/bin/python3 -m pytest -q test/unit \
+	@cd $(ROOT) && start=$$(date +%s) && PYTHONDONTWRITEBYTECODE=1 $(VENV38)/bin/python3 -m pytest -q -rs test/unit \
 	  $(foreach f,$(PY38_NEEDS_PYKDL) $(PY38_NEEDS_OCTOMAP) $(PY38_ELSEWHERE),--ignore=test/unit/$(f)) \
 	  $(foreach t,$(PY38_NEEDS_ROSPY),--deselect=test/unit/$(t)); \
 	  rc=$$?; echo "== py38: pytest took $$(( $$(date +%s) - start )) s"; exit $$rc
