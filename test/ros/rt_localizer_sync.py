@@ -19,20 +19,24 @@ RATE = 10.0                 # Hz of the played camera
 
 
 class Camera:
-    """rgb8 + 16UC1 (mm) images and a plumb_bob camera_info at RATE, depth `offset` s after RGB."""
+    """rgb8 + 16UC1 (mm) images and a plumb_bob camera_info at RATE, depth `offset` s after RGB.
+    Stamps are exact multiples of the period (a loaded machine's timer jitter would otherwise
+    bring a depth image near the next RGB one); offsets: RGB stamp -> depth offset."""
 
     def __init__(self):
         self.offset = 0.010
+        self.offsets = {}
+        self.start, self.n = rospy.Time.now(), 0
         self.rgb = rospy.Publisher("camera/rgb/image_raw", Image, queue_size=2)
         self.depth = rospy.Publisher("camera/depth_registered/image_raw", Image, queue_size=2)
         self.info = rospy.Publisher("camera/rgb/camera_info", CameraInfo, queue_size=2)
-        self.rgb_stamps = []
         self.timer = rospy.Timer(rospy.Duration(1.0 / RATE), self.publish)
 
     def publish(self, _event):
         if rospy.is_shutdown():
             return
-        t = rospy.Time.now()
+        t = self.start + rospy.Duration(self.n / RATE)
+        self.n += 1
         info = CameraInfo(width=W, height=H, distortion_model="plumb_bob",
                           D=[-0.2, 0.05, 0.0, 0.0, 0.0],
                           K=[280.0, 0, 159.5, 0, 280.0, 119.5, 0, 0, 1],
@@ -47,7 +51,7 @@ class Camera:
                       data=np.full((H, W), 1200, np.uint16).tobytes())
         depth.header.stamp = t + rospy.Duration(self.offset)
         depth.header.frame_id = info.header.frame_id
-        self.rgb_stamps.append(t)
+        self.offsets[t] = self.offset
         self.rgb.publish(rgb)
         self.depth.publish(depth)
 
@@ -77,18 +81,19 @@ class TestLocalizerSync(unittest.TestCase):
         self.assertGreaterEqual(len(got), 3, "no detections from pairs 10 ms apart")
         for d in got:
             self.assertNotEqual(d.status, ObjectDetection.BAD_INPUT, d.message)
-            self.assertIn(d.header.stamp, cam.rgb_stamps)    # the RGB image's stamp
+            self.assertEqual(cam.offsets.get(d.header.stamp), 0.010)   # the RGB image's stamp
         self.assertFalse(warnings, warnings)
 
         cam.offset = 0.060                                     # past ~sync_slop: no pairs
-        rospy.sleep(1.0)                                       # pairs already queued drain
+        rospy.sleep(5.5)                                       # > 2 s of silence, twice over
         with lock:
-            n0 = len(detections)
-        rospy.sleep(4.5)                                       # > 2 s of silence, twice over
-        with lock:
-            self.assertEqual(len(detections), n0, "images 60 ms apart were paired")
+            # (a pair from before the switch may still have been in the detector)
+            late = [d.header.stamp.to_sec() for d in detections
+                    if cam.offsets.get(d.header.stamp) != 0.010]
+            self.assertFalse(late, "images 60 ms apart were paired")
             self.assertEqual(len(warnings), 1, warnings)         # once
-            self.assertIn("differ by 0.060 s", warnings[0])
+            # depth 60 ms after its RGB is 40 ms before the next RGB: the nearest stamps
+            self.assertIn("differ by 0.040 s", warnings[0])
         cam.timer.shutdown()
 
 

@@ -15,6 +15,7 @@ uint8 RGB, depth HxW float32 m registered to it (NaN or 0 invalid).
 """
 import os
 import threading
+from collections import deque
 from dataclasses import dataclass, field, fields
 from typing import List, Optional
 
@@ -108,11 +109,12 @@ class PairWatch:
 
     def _reset(self):
         self.counts = {"rgb": 0, "depth": 0}
-        self.stamps = {"rgb": None, "depth": None}
+        # the last few stamps of each: the nearest two say what slop would have paired them
+        self.stamps = {"rgb": deque(maxlen=10), "depth": deque(maxlen=10)}
 
     def image(self, kind, stamp):
         self.counts[kind] += 1
-        self.stamps[kind] = float(stamp)
+        self.stamps[kind].append(float(stamp))
 
     def pair(self, now):
         self.since, self.warned = now, False
@@ -132,10 +134,10 @@ class PairWatch:
             missing, present, n = (rgb, depth, n_depth) if not n_rgb else (depth, rgb, n_rgb)
             return "no image on %s for %.1f s, while %d came on %s" % (
                 missing, self.timeout, n, present)
-        gap = abs(self.stamps["rgb"] - self.stamps["depth"])
-        return ("%d images on %s and %d on %s in %.1f s, but no pair: their latest stamps differ "
-                "by %.3f s, more than ~sync_slop %.3f s allows (raise it, or register depth to "
-                "RGB)" % (n_rgb, rgb, n_depth, depth, self.timeout, gap, self.slop))
+        gap = min(abs(a - b) for a in self.stamps["rgb"] for b in self.stamps["depth"])
+        return ("%d images on %s and %d on %s in %.1f s, but no pair: their nearest stamps "
+                "differ by %.3f s, more than ~sync_slop %.3f s allows (raise it, or check the "
+                "driver's clocks)" % (n_rgb, rgb, n_depth, depth, self.timeout, gap, self.slop))
 
 
 @dataclass
