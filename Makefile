@@ -7,9 +7,10 @@ SHELL := /bin/bash
 ROOT := $(abspath $(dir $(lastword $(MAKEFILE_LIST))))
 VENV := $(ROOT)/.venv
 # Catkin workspace: a hidden source space whose package folder .ws/src/vs_grasping holds one link
-# per entry of this folder (not a link to this folder: then the package would contain its own
-# workspace, and rosrun's `find -L` would print "File system loop detected" on every call), and
-# build + devel spaces under build/ (not linked, so rosrun finds each executable once).
+# per visible entry of this folder (not a link to this folder: then the package would contain its
+# own workspace, and rosrun's `find -L` would print "File system loop detected" on every call),
+# and build + devel spaces under build/ (rosrun ignores executables below <package>/build/, so it
+# finds each one once).
 WS := $(ROOT)/.ws
 BUILD := $(ROOT)/build
 # catkin_make resets the devel space to <ws>/devel unless told otherwise: always pass both.
@@ -56,8 +57,8 @@ build: setup
 	@mkdir -p $(WS)/src
 	@[ ! -L $(WS)/src/vs_grasping ] || rm $(WS)/src/vs_grasping   # the older layout's single link
 	@mkdir -p $(WS)/src/vs_grasping && cd $(WS)/src/vs_grasping && \
-	  for f in *; do [ -e "$(ROOT)/$$f" ] && [ "$$f" != build ] && [ "$$f" != out ] || rm -f -- "$$f"; done; \
-	  for f in $(ROOT)/*; do n=$${f##*/}; [ "$$n" = build ] || [ "$$n" = out ] || ln -sfn "$$f" "$$n"; done
+	  for f in *; do [ -e "$(ROOT)/$$f" ] || rm -f -- "$$f"; done; \
+	  for f in $(ROOT)/*; do ln -sfn "$$f" "$${f##*/}"; done
 	@rm -rf $(WS)/devel $(WS)/build   # strays from a bare catkin_make would shadow build/devel
 	@export PATH=$(VENV)/bin:$$PATH && cd $(WS) && $(CATKIN_MAKE) -DCMAKE_BUILD_TYPE=Release -DCATKIN_ENABLE_TESTING=ON -DPYTHON_EXECUTABLE=$(PY) \
 	  > $(STAMPS)/catkin_make.log 2>&1 || { tail -n 60 $(STAMPS)/catkin_make.log; echo "catkin_make failed (full log: $(STAMPS)/catkin_make.log)"; exit 1; }
