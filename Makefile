@@ -54,7 +54,7 @@ $(STAMPS)/venv.stamp: $(ROOT)/requirements.txt $(STAMPS)/apt.stamp
 
 # Catkin workspace in an ignored folder, linking this package; Release build.
 build: setup
-	@mkdir -p $(WS)/src
+	@mkdir -p $(WS)/src $(BUILD)   # build/ first: the source space links it too
 	@[ ! -L $(WS)/src/vs_grasping ] || rm $(WS)/src/vs_grasping   # the older layout's single link
 	@mkdir -p $(WS)/src/vs_grasping && cd $(WS)/src/vs_grasping && \
 	  for f in *; do [ -e "$(ROOT)/$$f" ] || rm -f -- "$$f"; done; \

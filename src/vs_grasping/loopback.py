@@ -31,7 +31,11 @@ def preload_library(env: Optional[Dict[str, str]] = None) -> Optional[str]:
     """Path of the built libvs_grasping_xmlrpc_loopback.so, or None: the package's build/devel,
     then the library folders of the sourced workspaces (LD_LIBRARY_PATH, CMAKE_PREFIX_PATH)."""
     env = os.environ if env is None else env
-    dirs = [os.path.join(PACKAGE_ROOT, "build", "devel", "lib")]
+    # the checkout's build/ (the catkin source space links each entry of the checkout: follow
+    # package.xml's link, as build/ may not have existed when the links were made)
+    checkout = os.path.dirname(os.path.realpath(os.path.join(PACKAGE_ROOT, "package.xml")))
+    dirs = [os.path.join(checkout, "build", "devel", "lib"),
+            os.path.join(PACKAGE_ROOT, "build", "devel", "lib")]
     dirs += [d for d in env.get("LD_LIBRARY_PATH", "").split(":") if d]
     dirs += [os.path.join(p, "lib") for p in env.get("CMAKE_PREFIX_PATH", "").split(":") if p]
     for d in dirs:

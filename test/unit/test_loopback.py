@@ -68,9 +68,9 @@ def test_loopback_env_defaults_only_where_the_user_chose_nothing():
 
 
 def built_library():
+    """The preload library make build made (make test always builds first: missing fails)."""
     lib = preload_library({})
-    if lib is None:
-        pytest.skip("libvs_grasping_xmlrpc_loopback.so not built (make build)")
+    assert lib is not None, "libvs_grasping_xmlrpc_loopback.so not found (run make build)"
     return lib
 
 
