@@ -82,6 +82,7 @@ from vs_grasping.bench.field_checks import (check_bool, check_fields, check_numb
 from vs_grasping.bench.trial import Placement, StackConfig, Trial
 from vs_grasping.sim.objects import (OBJECTS, TABLE_DEPTH_RANGE, TABLE_HEIGHT_RANGE,
                                      TABLE_WIDTH_RANGE, TableSpec)
+from vs_grasping.sim.objects import footprint_radius as objects_footprint_radius
 
 SCENARIO_DIR = os.path.join(PACKAGE_ROOT, "config", "scenarios")   # the built-in scenarios
 
@@ -143,17 +144,8 @@ def table_limits(object_id: str, origin=None, table: TableSpec = TableSpec()):
 
 
 def footprint_radius(object_id: str) -> float:
-    """Radius (m) of the smallest vertical cylinder about the object's axis that holds all its
-    parts (a mug's handle included)."""
-    r = 0.0
-    for part in OBJECTS[object_id].parts:
-        px, py = part.position[0], part.position[1]
-        if part.shape == "box":
-            ext = math.hypot(abs(px) + part.size[0] / 2, abs(py) + part.size[1] / 2)
-        else:
-            ext = math.hypot(px, py) + part.size[0]
-        r = max(r, ext)
-    return r
+    """Radius (m) of the object's footprint seen from above (sim.objects.footprint_radius)."""
+    return objects_footprint_radius(OBJECTS[object_id])
 
 
 def robot_distance(position, origin) -> float:

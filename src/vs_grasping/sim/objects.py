@@ -4,6 +4,7 @@ Every object's body frame sits at the centre of its bottom face (z up), so placi
 table means putting that frame on the table top. Sizes in metres, masses in kilograms. Each object
 has its own colours so a detector can tell them apart; class names follow COCO.
 """
+import math
 from dataclasses import dataclass, field
 from typing import List, Tuple
 
@@ -102,6 +103,20 @@ BENCHMARK_OBJECTS = ("water_bottle", "tall_mug", "coffee_cup", "espresso_cup", "
 EVALUATION_ONLY = ("small_bottle", "short_mug", "paper_cup")
 """New instances of the classes that no training data may show: they measure how the detector
 and the grasp choice generalise."""
+
+
+def footprint_radius(spec):
+    """Radius (m) of the smallest vertical cylinder about the object's axis that holds all its
+    parts (a mug's handle included): its footprint seen from above. spec: an ObjectSpec."""
+    r = 0.0
+    for part in spec.parts:
+        px, py = part.position[0], part.position[1]
+        if part.shape == "box":
+            ext = math.hypot(abs(px) + part.size[0] / 2, abs(py) + part.size[1] / 2)
+        else:
+            ext = math.hypot(px, py) + part.size[0]
+        r = max(r, ext)
+    return r
 
 
 def visible_surface_point(object_id, centre_xy, viewer_xy, table_height):

@@ -52,7 +52,7 @@ import pybullet
 from vs_grasping.robot.fingers import closure_to_angles
 from vs_grasping.sim.camera import opengl_projection, opengl_view
 from vs_grasping.sim.objects import (BENCHMARK_OBJECTS, EVALUATION_ONLY, OBJECTS, ObjectSpec,
-                                     Part, TableSpec)
+                                     Part, TableSpec, footprint_radius)
 
 CLASS_NAMES = ("bottle", "cup", "orange")
 """Class names of the shipped model, in output order (COCO names)."""
@@ -450,19 +450,6 @@ def randomised_spec(spec, rng):
     if spec.class_name not in _RANDOMISERS:
         raise ValueError("no randomiser for class '%s'" % spec.class_name)
     return _RANDOMISERS[spec.class_name](spec, rng)
-
-
-def footprint_radius(spec):
-    """Radius (m) of the object's footprint seen from above, handles included."""
-    r = 0.0
-    for p in spec.parts:
-        x, y = p.position[:2]
-        if p.shape == "box":
-            ext = math.hypot(abs(x) + p.size[0] / 2, abs(y) + p.size[1] / 2)
-        else:
-            ext = math.hypot(x, y) + p.size[0]
-        r = max(r, ext)
-    return r
 
 
 def spawn_spec(sim, spec, x, y, yaw, rgba_scale=None):
