@@ -23,6 +23,7 @@ association_distance: 0.06            # m, horizontal in base_link: a box whose 
 switch_margin: 0.03                   # m, another box replaces the chosen object only if this much nearer the robot (horizontal distance from base_link's origin) ...
 switch_frames: 3                      # images, ... in this many consecutive images (a flicker never switches; a farther box never does)
 self_filter_fraction: 0.5             # [0, 1], a box whose central region the hand covers by more than this never replaces the chosen object (a false box on the robot's own fingers while the arm approaches); the chosen object is still followed when the hand covers it
+class_vote_fraction: 0.5              # [0, 1), a box of the requested class is a candidate only while its object (base_link, within association_distance) was called that class in more than this part of the images that saw it; an object chosen before that loses the vote is dropped (an unseen bottle called a cup from one view); 0 = off
 
 # --- approach handling
 target_tracking: false                # false: g locked once the hand is within approach_distance (reference system); true: keep measuring, mask the hand, gate outliers, hold

@@ -17,9 +17,11 @@ Recoveries (each logged in userdata 'recoveries' and counted in the result):
     mapping sweep (the map cleared and rebuilt), so the object is found anywhere on the table
     (`max_resweeps` per request); only when that sweep finds nothing the request ends
     GRASP_FAILED, saying that the table was re-swept.
-Clutter: the sweep's detections (base_link) are grouped into objects (`object_separation`) and the
-one nearest to the robot (horizontal distance from base_link's origin, as the localizer chooses)
-becomes g; later re-measurements keep only detections of that object.
+Clutter: the localizer publishes only the object it chose (the class's nearest to the robot, by
+class vote over the views); the sweep's detections (base_link) are grouped into objects
+(`object_separation`) and the one of the localizer's last detection (its final choice; the
+nearest steady one when that was seen fewer than `min_object_detections` times) becomes g; later
+re-measurements keep only detections of that object.
 When a recovery runs out of candidates the result carries the code of the failure that started
 it (e.g. MARKER_LOST), not NO_PREGRASP.
 
@@ -220,6 +222,18 @@ def nearest_object(objects, min_count):
     return min(steady, key=lambda o: o.distance) if steady else None
 
 
+def chosen_object(objects, last_point, min_count):
+    """The localizer's final choice: the object of its last detection (`last_point`, base_link
+    m), when seen at least min_count times; else nearest_object. The localizer publishes only
+    its chosen object and may drop an earlier choice during the sweep (a nearer one came into
+    view, or its class vote was lost), so its last word counts, not the nearest group."""
+    if last_point is not None and objects:
+        last = min(objects, key=lambda o: float(np.hypot(*(o.point - last_point)[:2])))
+        if last.count >= min_count:
+            return last
+    return nearest_object(objects, min_count)
+
+
 @dataclass
 class PregraspOutcome:
     """Reply of GraspRobot.move_to_pregrasp. code: PlanningStatus value."""
@@ -337,7 +351,7 @@ class StartLocalizer(GraspState):
 
 class SweepHead(GraspState):
     """Pan the head over sweep_pans while the map integrates depth; collect detections; g is
-    the object nearest to the robot (see the module doc's Clutter)."""
+    the localizer's choice (see the module doc's Clutter)."""
     name, outcomes = "SWEEP_HEAD", ("detected", "not_detected")
 
     def execute(self, ud, ctx):
@@ -361,12 +375,13 @@ class SweepHead(GraspState):
         if not seen:
             return self.not_found(ud)
         objects = group_objects([o.point for o in seen], self.cfg.object_separation)
-        chosen = nearest_object(objects, self.cfg.min_object_detections)
+        chosen = chosen_object(objects, np.asarray(seen[-1].point, float),
+                               self.cfg.min_object_detections)
         ud["detections"], ud["objects_seen"] = chosen.count, len(objects)
         ud["target"] = chosen.point                   # a median: robust to a stray box
         ud["grasp_pose"], ud["look_again"] = None, False
-        ctx.log.info("sweep: %d detections of %d '%s' object(s) (%s); the nearest to the robot "
-                     "(%.2f m): g = (%.3f, %.3f, %.3f) m", len(seen), len(objects),
+        ctx.log.info("sweep: %d detections of %d '%s' object(s) (%s); the localizer's choice "
+                     "(%.2f m from the robot): g = (%.3f, %.3f, %.3f) m", len(seen), len(objects),
                      ud["object_class"], "; ".join("%d at (%.2f, %.2f)" % (o.count, *o.point[:2])
                                                    for o in objects),
                      chosen.distance, *chosen.point)

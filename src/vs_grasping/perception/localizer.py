@@ -29,8 +29,14 @@ farther box never does, so a far one that flickers, or the chosen one missing fr
 central region the hand covers by more than `self_filter_fraction` replace the choice: while the
 arm moves to the object a detector may put a box of the class on the robot's own fingers, nearer
 to the robot than the object (the first choice is made with the arm away, in the head sweep; the
-chosen object is still followed when the hand covers it). set_target() with
-another class (or "") forgets the choice; with the same class (the grasp pipeline re-announces it
+chosen object is still followed when the hand covers it).
+Class votes (ClassVotes): a detector may call an object of another class by the requested one from
+one view (an unseen small bottle a "cup" from one head pan): every box of every class is measured
+and counted, in base_link, for the object it stands on; a box of the requested class is a
+candidate only while its object was called that class in more than `class_vote_fraction` of the
+images that saw it, and a chosen object that loses the vote is dropped (the choice is made afresh
+among the others). set_target() with
+another class (or "") forgets the choice and the votes; with the same class (the grasp pipeline re-announces it
 after turning the head) only the camera-frame points are forgotten, the base_link choice stays.
 
 Approach handling (`target_tracking`):
@@ -91,6 +97,9 @@ class LocalizerConfig:
     switch_frames: int = 3            # ... in this many consecutive images to replace the choice
     self_filter_fraction: float = 0.5  # a box whose central region the hand covers by more than
                                        # this never replaces the choice (the hand's own box)
+    class_vote_fraction: float = 0.5  # a box of the class is a candidate only if its object was
+                                      # called the class in more than this part of the images
+                                      # that saw it (0 = every box is a candidate)
 
     def validate(self):
         if not 0.0 < self.central_fraction <= 1.0:
@@ -118,6 +127,9 @@ class LocalizerConfig:
         if not 0.0 < self.self_filter_fraction <= 1.0:
             raise ValueError("self_filter_fraction must be in (0, 1], got %r"
                              % self.self_filter_fraction)
+        if not 0.0 <= self.class_vote_fraction < 1.0:
+            raise ValueError("class_vote_fraction must be in [0, 1), got %r"
+                             % self.class_vote_fraction)
         return self
 
 
@@ -367,6 +379,8 @@ def measure(detections, depth, geometry, class_name, config, exclude=None,
     if others:
         msg += ", the nearest of %d '%s' boxes (%.2f m from the robot)%s" % (
             others + 1, class_name, best.distance, note)
+    else:
+        msg += note
     return Localization(DETECTED, msg, class_name, best.score, best.box, best.point, best.depth,
                         best.depth_pixels), est
 
@@ -434,6 +448,49 @@ class ObjectChoice:
         self._challenger, self._streak = None, 0
 
 
+class ClassVotes:
+    """Per object on the table (base_link, horizontal), how many images called it each class
+    (the module doc's Class votes). An image's box joins the object nearest to its point within
+    `radius`, else starts one; the object's position follows its latest box."""
+
+    def __init__(self, radius):
+        self.radius = radius
+        self.objects = []             # [[xy (m), {class name: images}]]
+
+    def reset(self):
+        self.objects = []
+
+    def _object(self, position):
+        xy = np.asarray(position, float)[:2]
+        near = [(float(np.hypot(*(o[0] - xy))), i) for i, o in enumerate(self.objects)]
+        near = [n for n in near if n[0] <= self.radius]
+        return self.objects[min(near)[1]] if near else None
+
+    def add(self, labelled):
+        """One image's boxes: [(class name, base_link point)]; one vote per box."""
+        for class_name, position in labelled:
+            obj = self._object(position)
+            if obj is None:
+                self.objects.append([np.asarray(position, float)[:2].copy(), {class_name: 1}])
+            else:
+                obj[0] = np.asarray(position, float)[:2].copy()
+                obj[1][class_name] = obj[1].get(class_name, 0) + 1
+
+    def share(self, position, class_name):
+        """[0, 1]: the part of the images that saw the object at `position` which called it
+        `class_name` (1 for a position no box has been counted at)."""
+        obj = self._object(position)
+        if obj is None:
+            return 1.0
+        return obj[1].get(class_name, 0) / float(sum(obj[1].values()))
+
+    def names(self, position):
+        """'bottle 5, cup 1': the object's votes, most first (for messages)."""
+        obj = self._object(position)
+        votes = sorted(obj[1].items(), key=lambda kv: -kv[1]) if obj else []
+        return ", ".join("%s %d" % kv for kv in votes)
+
+
 class ObjectLocalizer:
     """Stateful localizer of one requested class (see the module doc).
 
@@ -451,6 +508,7 @@ class ObjectLocalizer:
         self.log = logger or logging.getLogger(__name__)
         self.target = ""
         self.choice = ObjectChoice(self.config)
+        self.votes = ClassVotes(self.config.association_distance)
         self._base = None              # base_from_camera of the image being processed
         self._mask = None              # its hand mask (HxW bool) or None
         self.reset()
@@ -463,6 +521,7 @@ class ObjectLocalizer:
         self._outliers: List[_Estimate] = []
         if not (keep_choice and self.choice.in_base):
             self.choice.reset()
+            self.votes.reset()
 
     def set_target(self, class_name) -> Tuple[bool, str]:
         """Start localizing `class_name` ("" stops); forgets the previous estimate, and the
@@ -566,8 +625,46 @@ class ObjectLocalizer:
     # ------------------------------------------------------------------ helpers
     def _measure(self, detections, depth, geometry, exclude):
         in_base = self._base is not None
+        voting = in_base and self.config.class_vote_fraction > 0.0
+        if voting:     # every image's boxes count, also one without a box of the class
+            self.votes.add(self._other_classes(detections, depth, geometry, exclude))
+
+        def choose(cands):
+            if not voting:
+                return self.choice.choose(cands, in_base)
+            return self._choose_by_vote(cands)
         return measure(detections, depth, geometry, self.target, self.config, exclude,
-                       self._base, lambda cands: self.choice.choose(cands, in_base), self._mask)
+                       self._base, choose, self._mask)
+
+    def _other_classes(self, detections, depth, geometry, exclude):
+        """[(class, base_link point)] of this image's boxes of the other classes (those the hand
+        covers left out: the fingers are no object on the table)."""
+        labelled = []
+        for name in sorted({d.class_name for d in detections} - {self.target}):
+            cands, _ = measure_candidates(detections, depth, geometry, name, self.config,
+                                          exclude, self._base, self._mask)
+            labelled += [(name, c.position) for c in cands
+                         if c.hand_cover <= self.config.self_filter_fraction]
+        return labelled
+
+    def _choose_by_vote(self, cands):
+        cfg = self.config
+        self.votes.add([(self.target, c.position) for c in cands
+                        if c.hand_cover <= cfg.self_filter_fraction])
+        note = ""
+        chosen = self.choice.position
+        if chosen is not None and self.choice.in_base and \
+                self.votes.share(chosen, self.target) <= cfg.class_vote_fraction:
+            note = " (dropped the object chosen before: seen as %s)" % self.votes.names(chosen)
+            self.choice.reset()
+        voted = [c for c in cands if self.votes.share(c.position, self.target)
+                 > cfg.class_vote_fraction]
+        if not voted:
+            return None, "%s (%d '%s' box(es) on objects mostly seen as another class: %s)" % (
+                note, len(cands), self.target,
+                "; ".join(self.votes.names(c.position) for c in cands))
+        best, more = self.choice.choose(voted, True)
+        return best, note + more
 
     def _accept(self, est):
         self._good = est

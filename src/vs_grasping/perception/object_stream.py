@@ -55,6 +55,7 @@ class LocalizerParams:
     switch_margin: float = 0.03
     switch_frames: int = 3
     self_filter_fraction: float = 0.5
+    class_vote_fraction: float = 0.5
     hand_frames: List[str] = field(default_factory=lambda: ["hand_visual", HAND_FRAME])
     hand_spheres: List[List[float]] = field(default_factory=lambda: [
         [0.0, 0.0, 0.0, 0.08], [0.0, 0.0, -0.10, 0.07], [0.0, 0.0, -0.20, 0.06]])

@@ -84,11 +84,13 @@ class FakeRobot(GraspRobot):
     def turn_head(self, pan, ctx):
         self.pan = pan
         self.calls.append(("turn_head", round(pan, 3)))
-        if self._visible(pan):
-            self.detections.append((self.clock.now(), self.obj + 0.001))
-        for point, pans in self.others:
-            if any(abs(pan - p) < 0.45 for p in pans):
-                self.detections.append((self.clock.now(), np.asarray(point, float)))
+        # the localizer's stream: at each pan, its choice last (it switches to a nearer object
+        # of the class that comes into view)
+        seen = [self.obj + 0.001] if self._visible(pan) else []
+        seen += [np.asarray(point, float) for point, pans in self.others
+                 if any(abs(pan - p) < 0.45 for p in pans)]
+        for point in sorted(seen, key=lambda p: -np.hypot(p[0], p[1])):
+            self.detections.append((self.clock.now(), point))
 
     def head_pan_towards(self, point, offset):
         return float(np.arctan2(point[1], point[0]) + offset)
@@ -362,6 +364,28 @@ def test_clutter_the_object_nearest_to_the_robot_is_grasped(clock):
     assert code == gs.SUCCESS, message
     np.testing.assert_allclose(ud["target"], near, atol=1e-9)
     np.testing.assert_allclose(gs.object_position(ud), near + [0.03, 0.0, 0.0])   # grasp point
+
+
+def test_clutter_the_localizers_final_choice_is_grasped_not_an_earlier_nearer_one(clock):
+    # the localizer chose a nearer object at the first pan (seen 3 times: steady), then dropped
+    # it (most views called it another class) and published only G: G is grasped
+    robot = FakeRobot(clock)
+    dropped = (0.40, -0.30, 0.82)
+    robot.others = [(dropped, (-0.6,))] * 3
+    code, message, ud, _ = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    assert ud["objects_seen"] == 2
+    np.testing.assert_allclose(ud["target"], G, atol=0.002)
+
+
+def test_chosen_object_is_the_last_detections_when_steady():
+    pts = [[0.40, -0.30, 0.8], [0.40, -0.30, 0.8], G, G]
+    objects = gs.group_objects(pts, 0.06)
+    assert gs.chosen_object(objects, np.array(G), 2).point[0] == pytest.approx(G[0])
+    assert gs.chosen_object(objects, None, 2).point[0] == pytest.approx(0.40)   # nearest
+    # a last detection seen once is no choice to follow: the nearest steady one
+    objects = gs.group_objects(pts[:2] + [G], 0.06)
+    assert gs.chosen_object(objects, np.array(G), 2).point[0] == pytest.approx(0.40)
 
 
 def test_group_objects_and_nearest():

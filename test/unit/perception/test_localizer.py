@@ -279,9 +279,76 @@ def test_clutter_the_chosen_object_is_followed_when_the_hand_covers_it():
     assert res.status == loc.HELD and res.occluded_fraction > 0.5
 
 
+def labelled_frame(**classes):
+    """cups_frame with each named object's box labelled with the given class, e.g.
+    labelled_frame(near="cup", mid="bottle")."""
+    dets, depth = cups_frame(*classes)
+    for d, name in zip(dets, classes.values()):
+        d.class_name = name
+    return dets, depth
+
+
+def test_class_votes_drop_an_object_seen_as_another_class_from_other_views():
+    """The near object (an unseen bottle) is called a cup from the first view only; the mid
+    one is a cup from every view. Once most views call the near one a bottle, the choice drops
+    it and takes the mid cup, although that one is farther from the robot."""
+    cam = geometry()
+    core = loc.ObjectLocalizer(["bottle", "cup"], loc.LocalizerConfig(switch_frames=3))
+    core.set_target("cup")
+    res = core.update(*labelled_frame(near="cup", mid="cup"), cam, 0.0,
+                      base_from_camera=BASE_FROM_CAMERA)
+    assert base_x(res) == pytest.approx(0.6, abs=1e-3)      # one view: the nearest cup
+    res = core.update(*labelled_frame(near="bottle", mid="cup"), cam, 0.1,
+                      base_from_camera=BASE_FROM_CAMERA)   # cup 1, bottle 1: no majority
+    assert res.status == loc.DETECTED and base_x(res) == pytest.approx(0.9, abs=1e-3)
+    assert "dropped the object chosen before: seen as" in res.message, res.message
+    res = core.update(*labelled_frame(near="bottle", mid="cup"), cam, 0.2,
+                      base_from_camera=BASE_FROM_CAMERA)
+    assert base_x(res) == pytest.approx(0.9, abs=1e-3)
+    # the near one called a cup again in one view does not win it back (cup 2 of 4 views)
+    res = core.update(*labelled_frame(near="cup", mid="cup"), cam, 0.3,
+                      base_from_camera=BASE_FROM_CAMERA)
+    assert base_x(res) == pytest.approx(0.9, abs=1e-3)
+    # off (class_vote_fraction 0): the nearest box of the class, whatever other views said
+    core = loc.ObjectLocalizer(["bottle", "cup"], loc.LocalizerConfig(class_vote_fraction=0.0))
+    core.set_target("cup")
+    for t in (0.0, 0.1, 0.2):
+        core.update(*labelled_frame(near="bottle", mid="cup"), cam, t,
+                    base_from_camera=BASE_FROM_CAMERA)
+    res = core.update(*labelled_frame(near="cup", mid="cup"), cam, 0.3,
+                      base_from_camera=BASE_FROM_CAMERA)
+    assert res.status == loc.DETECTED
+
+
+def test_class_votes_an_object_only_ever_seen_as_another_class_is_never_a_candidate():
+    cam = geometry()
+    core = loc.ObjectLocalizer(["bottle", "cup"])
+    core.set_target("cup")
+    for t in (0.0, 0.1, 0.2):
+        core.update(*labelled_frame(near="bottle"), cam, t, base_from_camera=BASE_FROM_CAMERA)
+    res = core.update(*labelled_frame(near="cup"), cam, 0.3, base_from_camera=BASE_FROM_CAMERA)
+    assert res.status == loc.NOT_DETECTED and "bottle 3, cup 1" in res.message, res.message
+    # a new request forgets the votes
+    core.set_target("")
+    core.set_target("cup")
+    res = core.update(*labelled_frame(near="cup"), cam, 1.0, base_from_camera=BASE_FROM_CAMERA)
+    assert res.status == loc.DETECTED and base_x(res) == pytest.approx(0.6, abs=1e-3)
+
+
+def test_class_votes_count_per_object_in_base_link():
+    votes = loc.ClassVotes(0.06)
+    votes.add([("cup", np.array([0.6, 0.0, 0.8])), ("bottle", np.array([0.9, 0.0, 0.8]))])
+    votes.add([("bottle", np.array([0.62, 0.01, 0.85])), ("bottle", np.array([0.9, 0.0, 0.8]))])
+    assert votes.share([0.6, 0.0, 0.8], "cup") == pytest.approx(0.5)
+    assert votes.share([0.9, 0.0, 0.8], "cup") == 0.0
+    assert votes.share([0.3, 0.0, 0.8], "cup") == 1.0       # nothing counted there
+    assert votes.names([0.61, 0.0, 0.8]) in ("cup 1, bottle 1", "bottle 1, cup 1")
+
+
 def test_clutter_config_is_validated():
     for bad in (dict(association_distance=0.0), dict(switch_margin=-0.1), dict(switch_frames=0),
-                dict(self_filter_fraction=0.0)):
+                dict(self_filter_fraction=0.0), dict(class_vote_fraction=1.0),
+                dict(class_vote_fraction=-0.1)):
         with pytest.raises(ValueError, match=list(bad)[0]):
             loc.LocalizerConfig(**bad).validate()
 
