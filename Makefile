@@ -59,6 +59,7 @@ build: setup
 	@mkdir -p $(WS)/src/vs_grasping && cd $(WS)/src/vs_grasping && \
 	  for f in *; do [ -e "$(ROOT)/$$f" ] || rm -f -- "$$f"; done; \
 	  for f in $(ROOT)/*; do ln -sfn "$$f" "$${f##*/}"; done
+	@ln -sfn $(ROOT)/test/kinova_msgs $(WS)/src/kinova_msgs   # test-only kinova_msgs (a robot builds kinova-ros's)
 	@rm -rf $(WS)/devel $(WS)/build   # strays from a bare catkin_make would shadow build/devel
 	@export PATH=$(VENV)/bin:$$PATH && cd $(WS) && $(CATKIN_MAKE) -DCMAKE_BUILD_TYPE=Release -DCATKIN_ENABLE_TESTING=ON -DPYTHON_EXECUTABLE=$(PY) \
 	  > $(STAMPS)/catkin_make.log 2>&1 || { tail -n 60 $(STAMPS)/catkin_make.log; echo "catkin_make failed (full log: $(STAMPS)/catkin_make.log)"; exit 1; }

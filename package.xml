@@ -60,6 +60,9 @@
   <exec_depend>python3-open3d-pip</exec_depend>
   <exec_depend>python3-onnxruntime-pip</exec_depend>
   <exec_depend>python3-pybullet-pip</exec_depend>
+  <!-- kinova_adapter, fake_kinova_driver: kinova-ros's messages (built from its noetic-devel
+       source beside its driver on a robot; the test workspace builds test/kinova_msgs instead) -->
+  <exec_depend>kinova_msgs</exec_depend>
 
   <test_depend>rostest</test_depend>
   <test_depend>gtest</test_depend>
