@@ -15,6 +15,7 @@ sample()/event() are thread-safe (a 20 Hz ROS timer may sample while the executi
 Times passed to sample()/event() are on the same clock as ``t0`` (s); they are stored relative.
 """
 import csv
+import gc
 import os
 import threading
 
@@ -132,10 +133,19 @@ class EpisodeLog:
         """Write the figure() below as a PNG (creating the directory; whole or not at all) and
         return ``path``."""
         fig = self.figure(title, stopping_distance, unit)
-        directory = os.path.dirname(os.path.abspath(path))
-        os.makedirs(directory, exist_ok=True)
-        with atomic_write(path, "wb") as f:
-            fig.savefig(f, format="png")
+        try:
+            directory = os.path.dirname(os.path.abspath(path))
+            os.makedirs(directory, exist_ok=True)
+            with atomic_write(path, "wb") as f:
+                fig.savefig(f, format="png")
+        finally:
+            # A Figure is a web of reference cycles (axes <-> figure <-> canvas, artists,
+            # callbacks): only the cyclic collector frees it, and in a long-running node its
+            # oldest generation runs seldom, so every episode's figure (about 1 MB) stayed
+            # until then: grasp_manager's RSS rose with every grasp. Collect it now.
+            fig.clear()
+            del fig
+            gc.collect()
         return path
 
     def figure(self, title="", stopping_distance=None, unit="mm"):
