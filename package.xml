@@ -25,6 +25,8 @@
   <depend>actionlib_msgs</depend>
   <depend>tf2</depend>
   <depend>tf2_ros</depend>
+  <depend>diagnostic_updater</depend>   <!-- every node's /diagnostics (C++ and Python) -->
+  <depend>diagnostic_msgs</depend>
   <!-- rosdep keys as rosdistro noetic has them (rosdep/base.yaml, python.yaml, noetic packages):
        KDL is liborocos-kdl-dev (no orocos_kdl key on Noetic); the servo core parses URDF with
        urdfdom directly. The Python OctoMap (octomap-python) and OMPL bindings have no rosdep key:

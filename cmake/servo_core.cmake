@@ -123,6 +123,7 @@ endif()
 # not among the catkin COMPONENTS of CMakeLists.txt, so it is found here on its own.
 # ------------------------------------------------------------------------------------------------
 find_package(tf2_ros REQUIRED)
+find_package(diagnostic_updater REQUIRED)   # servo_node's /diagnostics (libdiagnostic-updater-dev)
 
 add_executable(servo_node
   ${VS_GRASPING_SERVO_ROOT}/src/servo/servo_node.cpp
@@ -130,8 +131,9 @@ add_executable(servo_node
   ${VS_GRASPING_SERVO_ROOT}/src/servo/node/servo_node_conversions.cpp)
 set_target_properties(servo_node PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
 target_include_directories(servo_node SYSTEM PRIVATE
-  ${CATKIN_DEVEL_PREFIX}/include ${catkin_INCLUDE_DIRS} ${tf2_ros_INCLUDE_DIRS})
-target_link_libraries(servo_node vs_grasping_servo_core ${catkin_LIBRARIES} ${tf2_ros_LIBRARIES})
+  ${CATKIN_DEVEL_PREFIX}/include ${catkin_INCLUDE_DIRS} ${tf2_ros_INCLUDE_DIRS} ${diagnostic_updater_INCLUDE_DIRS})
+target_link_libraries(servo_node vs_grasping_servo_core ${catkin_LIBRARIES} ${tf2_ros_LIBRARIES}
+  ${diagnostic_updater_LIBRARIES})
 add_dependencies(servo_node ${PROJECT_NAME}_generate_messages_cpp)
 
 # Control-step timing and closed-loop convergence on a kinematic plant, ROS-free; prints JSON.

@@ -8,6 +8,11 @@
 // Out: arm/joint_velocity_command  sensor_msgs/JointState  rad/s, at ~control_rate while a goal runs
 //      servo_status                vs_grasping/ServoStatus  at ~control_rate
 //      action visual_servo         vs_grasping/VisualServoAction
+//      /diagnostics                "servo_node: servo" (run state and last code: a run that ended
+//                                  MARKER_LOST, NO_TARGET, NO_JOINT_STATE, SERVO_TIMEOUT,
+//                                  KINEMATIC_LIMIT or INVALID_GOAL is WARN), "servo_node: inputs"
+//                                  (hand pose, target and /joint_states ages; the measurements'
+//                                  judged only during a run), every ~diagnostics/period s of wall time
 //
 // Timing (all on the ROS clock, i.e. sim time under use_sim_time): every new hand or target
 // message recomputes the command at once (update: Jacobian + SVD + law + limits); a ros::Timer at
@@ -29,6 +34,7 @@
 #include <string>
 
 #include <actionlib/server/simple_action_server.h>
+#include <diagnostic_updater/diagnostic_updater.h>
 #include <ros/ros.h>
 #include <tf2_ros/transform_listener.h>
 
@@ -45,6 +51,15 @@ namespace node
 namespace
 {
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+using diagnostic_msgs::DiagnosticStatus;
+
+/// The rule of vs_grasping.diagnostics.Limits: age >= error (or none) ERROR, >= warn WARN, else OK.
+unsigned char ageLevel(double age, double warn, double error)
+{
+  if (!std::isfinite(age) || age >= error)
+    return DiagnosticStatus::ERROR;
+  return age >= warn ? DiagnosticStatus::WARN : DiagnosticStatus::OK;
+}
 
 std::atomic<bool> g_sigint{false};
 void onSigint(int) { g_sigint = true; }
@@ -61,6 +76,7 @@ public:
     , header_rules_{np.camera_frame, np.max_measurement_latency, params.measurement_timeout}
     , tf_listener_(tf_buffer_)
     , server_(nh, "visual_servo", false)
+    , diagnostics_(nh, ros::NodeHandle("~"))
   {
     ctl_.setLogger(rosconsoleLogger());
     cmd_pub_ = nh.advertise<sensor_msgs::JointState>("arm/joint_velocity_command", 1);
@@ -78,6 +94,12 @@ public:
     hand_deadline_ = nh.createTimer(stale_after, &ServoNode::onDeadline, this, true, false);
     target_deadline_ = nh.createTimer(stale_after, &ServoNode::onDeadline, this, true, false);
     sigint_timer_ = nh.createWallTimer(ros::WallDuration(0.02), &ServoNode::onSigintCheck, this);
+    diagnostics_.setHardwareID("vs_grasping");
+    diagnostics_.add("servo", this, &ServoNode::diagnoseServo);
+    diagnostics_.add("inputs", this, &ServoNode::diagnoseInputs);
+    // wall clock: a stopped /clock must not silence the report
+    diagnostics_timer_ = nh.createWallTimer(ros::WallDuration(np_.diagnostics_period),
+                                            [this](const ros::WallTimerEvent&) { diagnostics_.force_update(); });
     server_.start();
 
     std::string limits;
@@ -260,6 +282,48 @@ private:
     status_pub_.publish(toStatus(t, np_.camera_frame, running_, code, msg, c, joints_.names(), in_));
   }
 
+  // --- diagnostics (same spinner thread as everything else) --------------------------------------
+
+  void diagnoseServo(diagnostic_updater::DiagnosticStatusWrapper& stat)
+  {
+    const StatusCode code = running_ ? ctl_.command().code : last_code_;
+    const bool failed = !running_ && (code == StatusCode::MARKER_LOST || code == StatusCode::NO_TARGET ||
+                                      code == StatusCode::NO_JOINT_STATE || code == StatusCode::SERVO_TIMEOUT ||
+                                      code == StatusCode::KINEMATIC_LIMIT || code == StatusCode::INVALID_GOAL);
+    stat.summary(failed ? DiagnosticStatus::WARN : DiagnosticStatus::OK,
+                 std::string(running_ ? "running: " : "idle, last: ") + toString(code) +
+                     (last_message_.empty() || running_ ? "" : " (" + last_message_ + ")"));
+    stat.add("active", running_ ? "true" : "false");
+    stat.add("code", toString(code));
+    stat.add("error_norm (m)", formatNumber(last_error_norm_));
+    stat.add("manipulability", formatNumber(ctl_.command().manipulability));
+  }
+
+  void diagnoseInputs(diagnostic_updater::DiagnosticStatusWrapper& stat)
+  {
+    const double t = now();
+    const double hand = t - in_.hand.arrival, target = t - in_.target.arrival, joints = t - in_.joint_arrival;
+    const unsigned char lj = ageLevel(joints, np_.joint_state_age_warn, np_.joint_state_age_error);
+    unsigned char level = lj;
+    std::string msg = lj ? "joint_states: none for " + formatNumber(joints) + " s" : "";
+    if (running_)  // idle, the hand may rightly be out of view
+    {
+      for (const auto& in : {std::make_pair("hand_pose", hand), std::make_pair("target_point", target)})
+      {
+        const unsigned char l = ageLevel(in.second, np_.hand_pose_age_warn, np_.hand_pose_age_error);
+        if (l)
+          msg += std::string(msg.empty() ? "" : "; ") + in.first + ": none for " + formatNumber(in.second) + " s";
+        level = std::max(level, l);
+      }
+    }
+    stat.summary(level, msg.empty() ? std::string(running_ ? "inputs fresh" : "joint_states fresh (idle)") : msg);
+    stat.add("hand_pose age (s)", formatNumber(hand));
+    stat.add("target_point age (s)", formatNumber(target));
+    stat.add("joint_states age (s)", formatNumber(joints));
+    stat.add("hand latency (s)", formatNumber(in_.hand.latency));
+    stat.add("target latency (s)", formatNumber(in_.target.latency));
+  }
+
   /// SIGINT (roslaunch shutdown, Ctrl-C): zero the arm, end the goal, then shut down. Wall clock,
   /// so it works even when /clock has stopped.
   void onSigintCheck(const ros::WallTimerEvent&)
@@ -290,7 +354,8 @@ private:
   ros::Publisher cmd_pub_, status_pub_;
   ros::Subscriber hand_sub_, target_sub_, joint_sub_;
   ros::Timer timer_, hand_deadline_, target_deadline_;
-  ros::WallTimer sigint_timer_;
+  ros::WallTimer sigint_timer_, diagnostics_timer_;
+  diagnostic_updater::Updater diagnostics_;
 
   NodeInputs in_;
   Eigen::Quaterniond desired_orientation_ = Eigen::Quaterniond::Identity();

@@ -67,9 +67,9 @@ public:
     {
       if (n.compare(0, prefix.size(), prefix) != 0)
         continue;
-      std::string key = n.substr(prefix.size());
-      key = key.substr(0, key.find('/'));
-      if (!known_.count(key))
+      const std::string rel = n.substr(prefix.size());  // "gain", or "diagnostics/period"
+      const std::string key = rel.substr(0, rel.find('/'));
+      if (!known_.count(rel) && !known_.count(key))
       {
         std::string list;
         for (const std::string& k : known_)
@@ -100,6 +100,14 @@ std::string NodeParams::validate() const
     return bad("max_measurement_latency", max_measurement_latency, "> 0", "s");
   if (!(max_tf_age > 0.0) || !std::isfinite(max_tf_age))
     return bad("max_tf_age", max_tf_age, "> 0", "s");
+  if (!(diagnostics_period >= 0.05 && diagnostics_period <= 10.0))
+    return bad("diagnostics/period", diagnostics_period, "in [0.05, 10]", "s");
+  if (!(hand_pose_age_warn > 0.0 && hand_pose_age_warn <= hand_pose_age_error) || !std::isfinite(hand_pose_age_error))
+    return bad("diagnostics/hand_pose_age_warn", hand_pose_age_warn, "> 0 and <= diagnostics/hand_pose_age_error", "s");
+  if (!(joint_state_age_warn > 0.0 && joint_state_age_warn <= joint_state_age_error) ||
+      !std::isfinite(joint_state_age_error))
+    return bad("diagnostics/joint_state_age_warn", joint_state_age_warn,
+               "> 0 and <= diagnostics/joint_state_age_error", "s");
   return std::string();
 }
 
@@ -133,6 +141,11 @@ void readParams(const ros::NodeHandle& pnh, ServoParams& p, NodeParams& n)
   r.get("control_rate", n.control_rate, "a number (Hz)");
   r.get("max_measurement_latency", n.max_measurement_latency, "a number (s)");
   r.get("max_tf_age", n.max_tf_age, "a number (s)");
+  r.get("diagnostics/period", n.diagnostics_period, "a number (s)");
+  r.get("diagnostics/hand_pose_age_warn", n.hand_pose_age_warn, "a number (s)");
+  r.get("diagnostics/hand_pose_age_error", n.hand_pose_age_error, "a number (s)");
+  r.get("diagnostics/joint_state_age_warn", n.joint_state_age_warn, "a number (s)");
+  r.get("diagnostics/joint_state_age_error", n.joint_state_age_error, "a number (s)");
   r.rejectUnknown();
   // The run's mode comes from each goal (use_rotation); ServoParams::mode is not a node parameter.
   std::string e = p.validate();

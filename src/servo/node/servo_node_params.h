@@ -21,6 +21,12 @@ struct NodeParams
   double control_rate = 100.0;             ///< Hz, command and status rate (Kinova driver: 100)
   double max_measurement_latency = 0.25;   ///< s, arrival - header stamp above this: message rejected
   double max_tf_age = 0.5;                 ///< s, T_c^0 from tf older than this: camera pose invalid
+  // /diagnostics (~diagnostics/*, the names and defaults of vs_grasping.diagnostics.DiagnosticsParams)
+  double diagnostics_period = 0.5;         ///< s of wall time between /diagnostics messages
+  double hand_pose_age_warn = 0.5;         ///< s since hand_pose / target_point arrived, during a run: WARN
+  double hand_pose_age_error = 2.0;        ///< s: ERROR
+  double joint_state_age_warn = 0.1;       ///< s since /joint_states arrived: WARN
+  double joint_state_age_error = 0.5;      ///< s: ERROR
 
   /// Empty when every field is in range, else a message naming the first bad one.
   std::string validate() const;

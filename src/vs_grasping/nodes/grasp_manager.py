@@ -10,9 +10,13 @@ Interfaces (relative names, remappable):
                          servo error, message; cancel stops the arm at once (PREEMPTED)
   topic   ~state         vs_grasping/GraspState (latched) every state change
   topic   ~servo_target  geometry_msgs/PointStamped      the servo's goal (camera frame)
+  topic   /diagnostics   "grasp_manager: grasp" (state, last outcome; a failed request WARN),
+                         "grasp_manager: inputs" (/joint_states and servo_status ages and rates,
+                         ~diagnostics/joint_state_age_*), "grasp_manager: clock"
 Parameters (private, read once, validated): the pipeline keys of config/grasp.yaml (see
 GraspConfig) plus ~log_dir (episode logs and plots; "" = none), ~log_rate (Hz),
-~arm_speed_fraction, ~action_timeout (s) (GraspManagerParams).
+~arm_speed_fraction, ~action_timeout (s) (GraspManagerParams); ~diagnostics/* (s,
+vs_grasping.diagnostics.DiagnosticsParams).
 """
 import math
 import os
@@ -23,11 +27,15 @@ import rospy
 import actionlib
 import tf2_ros
 from geometry_msgs.msg import Point
+from sensor_msgs.msg import JointState
+
+from vs_grasping import diagnostics as diag
 
 from vs_grasping.executive.grasp_session import GraspSession
 from vs_grasping.executive.grasp_states import PREEMPTED, GraspConfig
 from vs_grasping.msg import (GraspObjectAction, GraspObjectFeedback, GraspObjectResult,
                              GraspState, ServoStatus)
+from vs_grasping.nodes.diagnostics_ros import NodeDiagnostics, read_diagnostics_params
 from vs_grasping.nodes.grasp_robot import RosGraspRobot
 from vs_grasping.nodes.ros_io import RosLogger, read_params
 from vs_grasping.srv import GraspObject, GraspObjectResponse
@@ -48,13 +56,15 @@ class GraspManagerParams:
         return self
 
 
-NODE_KEYS = tuple(f.name for f in fields(GraspManagerParams))
+NODE_KEYS = tuple(f.name for f in fields(GraspManagerParams)) + ("diagnostics",)
 
 
 class GraspManagerNode:
     def __init__(self):
         self.config = read_params(GraspConfig, exclude=NODE_KEYS)
-        node = read_params(GraspManagerParams, exclude=[f.name for f in fields(GraspConfig)])
+        node = read_params(GraspManagerParams, exclude=[f.name for f in fields(GraspConfig)]
+                           + ["diagnostics"])
+        self._diagnostics(read_diagnostics_params())
         self.log_rate = node.log_rate
         self.robot = RosGraspRobot(arm_speed_fraction=node.arm_speed_fraction,
                                    action_timeout=node.action_timeout)
@@ -75,8 +85,32 @@ class GraspManagerNode:
                       self.config.visual_feedback, self.config.use_rotation,
                       node.log_dir or "nowhere")
 
+    def _diagnostics(self, params):
+        self.last_state = None                # GraspState of the last change
+        self.diag = NodeDiagnostics(params)
+        self.joint_monitor = diag.InputMonitor("joint_states", params.limits("joint_state_age"))
+        # servo_status comes at 100 Hz from servo_node, also when idle
+        self.servo_monitor = diag.InputMonitor("servo_status", params.limits("joint_state_age"))
+        rospy.Subscriber("/joint_states", JointState,
+                         lambda _m: self.joint_monitor.tick(rospy.get_time()), queue_size=1)
+        self.diag.add("inputs", lambda: diag.merge([m.report(rospy.get_time()) for m in
+                                                    (self.joint_monitor, self.servo_monitor)]))
+
+        def grasp():
+            s = self.last_state
+            if s is None:
+                return diag.Report(diag.OK, "starting")
+            # at the end of a request: state "", previous_state = the machine's outcome
+            failed = not s.active and s.previous_state not in ("", "succeeded")
+            text = ("%s %s" % (s.object_class, s.state)) if s.active else "idle"
+            return diag.Report(diag.WARN if failed else diag.OK, "%s (%s)" % (text, s.message),
+                               {"active": str(s.active), "state": s.state,
+                                "message": s.message, "recoveries": str(s.recoveries)})
+        self.diag.add("grasp", grasp)
+
     # ------------------------------------------------------------------ inputs
     def _on_servo(self, msg):
+        self.servo_monitor.tick(rospy.get_time())
         self.servo_error = msg.error_norm if msg.active else math.nan
 
     def _hand_position(self):
@@ -130,6 +164,7 @@ class GraspManagerNode:
                          previous_state=previous, previous_outcome=outcome, message=message,
                          recoveries=recoveries)
         msg.header.stamp = rospy.Time.now()
+        self.last_state = msg
         self.state_pub.publish(msg)
 
 

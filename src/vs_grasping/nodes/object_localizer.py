@@ -18,7 +18,15 @@ Subscribes (relative names, remappable):
                                      base_link <- camera at the image stamp (the choice among
                                      several boxes of the class: nearest to the robot, kept)
 Publishes:
-  object_localizer/detection         vs_grasping/ObjectDetection, one per processed image
+  object_localizer/detection         vs_grasping/ObjectDetection, one per processed image; while
+                                     no camera image has come for ~diagnostics/image_age_error
+                                     s, BAD_INPUT "no camera image for N s" every
+                                     ~diagnostics/period s (stamp: now)
+  /diagnostics                       "object_localizer: camera" (RGB, depth, camera_info ages
+                                     and rates: ERROR after ~diagnostics/image_age_error s),
+                                     "object_localizer: detector" (last status: NO_VALID_DEPTH
+                                     WARN; UNKNOWN_CLASS, NO_CAMERA_INFO, BAD_INPUT ERROR;
+                                     detector time against ~diagnostics/latency_*), "clock"
   object_localizer/target_point      geometry_msgs/PointStamped, g in the camera optical frame
                                      (the image's frame and stamp), whenever a point exists
   tf  <camera optical frame> -> target_object  (same point, identity rotation)
@@ -29,7 +37,8 @@ Parameters (private): ~model, ~metadata, ~target_class, ~score_threshold, ~nms_i
   ~target_tracking, ~approach_distance, ~gate_distance, ~occlusion_limit, ~reacquire_frames,
   ~hold_timeout, ~association_distance, ~switch_margin, ~switch_frames, ~hand_frames,
   ~hand_spheres, ~hand_max_age, ~publish_debug_image, ~max_rate, ~sync_slop
-  (perception.object_stream.LocalizerParams).
+  (perception.object_stream.LocalizerParams); ~diagnostics/* (vs_grasping.diagnostics.
+  DiagnosticsParams, s).
 """
 import threading
 import time
@@ -41,7 +50,9 @@ from geometry_msgs.msg import PointStamped, TransformStamped
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header, String
 
+from vs_grasping import diagnostics as diag
 from vs_grasping.msg import ObjectDetection
+from vs_grasping.nodes.diagnostics_ros import NodeDiagnostics, read_diagnostics_params
 from vs_grasping.nodes.ros_io import (RosLogger, depth_from_image, numpy_to_image,
                                       object_detection_to_msg, read_params, rgb_from_image,
                                       transform_to_matrix)
@@ -68,9 +79,12 @@ def decode(rgb_msg, depth_msg):
 
 
 class ObjectLocalizerNode:
-    def __init__(self, params: LocalizerParams):
+    def __init__(self, params: LocalizerParams, diagnostics: diag.DiagnosticsParams):
         self.p = params
         self.stream = ObjectStream(params, logger=RosLogger())
+        self.last_status = None             # (code, message, detector time s) of the last image
+        self.frame_id = ""
+        self._diagnostics(diagnostics)
         detector = self.stream.detector
         rospy.loginfo("object_localizer: model %s (%s, input %dx%d), %d thread(s), "
                       "target_tracking %s", params.model_path(), ", ".join(detector.class_names),
@@ -107,12 +121,48 @@ class ObjectLocalizerNode:
         rospy.Subscriber("object_localizer/target_class", String,
                          lambda m: self._set_target(m.data), queue_size=5)
 
+    def _diagnostics(self, params):
+        self.diag = NodeDiagnostics(params)
+        limits = params.limits("image_age")
+        self.image_age_error = limits.error
+        self.monitors = {k: diag.InputMonitor(k, limits) for k in ("rgb", "depth", "camera_info")}
+        self.diag.add("camera", lambda: diag.merge([m.report(rospy.get_time())
+                                                    for m in self.monitors.values()]))
+        latency = params.limits("latency")
+        names = {v: k for k, v in vars(ObjectDetection).items() if k.isupper()
+                 and isinstance(v, int)}
+
+        def detector():
+            code, message, seconds = self.last_status or (None, "", None)
+            return diag.merge([
+                diag.code_report("localizer", code, names.get(code, str(code)), message,
+                                 warn_codes=(ObjectDetection.NO_VALID_DEPTH,),
+                                 error_codes=(ObjectDetection.UNKNOWN_CLASS,
+                                              ObjectDetection.NO_CAMERA_INFO,
+                                              ObjectDetection.BAD_INPUT)),
+                diag.latency_report("detector time", seconds, latency)])
+        self.diag.add("detector", detector)
+        self.diag.before_update.append(self._report_no_images)
+
+    def _report_no_images(self):
+        """No RGB image for image_age_error s (after some came): say so on the detection topic."""
+        age = self.monitors["rgb"].age(rospy.get_time())
+        if age is None or age < self.image_age_error:
+            return
+        out = ObjectDetection(status=ObjectDetection.BAD_INPUT,
+                              message="no camera image for %.1f s (%s)" % (age, rospy.resolve_name(
+                                  RGB_TOPIC)), class_name=self.stream.target or "")
+        out.header.stamp, out.header.frame_id = rospy.Time.now(), self.frame_id
+        self.last_status = (out.status, out.message, None)
+        self.det_pub.publish(out)
+
     # ------------------------------------------------------------------ callbacks
     def _set_target(self, name):
         ok, message = self.stream.set_target(name)
         (rospy.loginfo if ok else rospy.logwarn)("object_localizer: %s", message)
 
     def _on_info(self, msg):
+        self.monitors["camera_info"].tick(rospy.get_time())
         with self.cv:
             if (self.info is None or list(msg.K) != list(self.info.K)
                     or list(msg.D) != list(self.info.D)):
@@ -124,6 +174,8 @@ class ObjectLocalizerNode:
             self.info = msg
 
     def _on_image(self, kind, msg):
+        self.monitors[kind].tick(rospy.get_time())
+        self.frame_id = msg.header.frame_id or self.frame_id
         with self.cv:
             self.watch.image(kind, msg.header.stamp.to_sec())
 
@@ -193,6 +245,8 @@ class ObjectLocalizerNode:
                 out.point.x, out.point.y, out.point.z
             t.transform.rotation.w = 1.0
             self.tf_pub.sendTransform(t)
+        self.last_status = (out.status, out.message, frame.detector_ms / 1000.0
+                            if frame.detector_ms else None)
         self.det_pub.publish(out)
         if (frame.rgb is not None and self.debug_pub is not None
                 and self.debug_pub.get_num_connections() > 0):
@@ -204,8 +258,8 @@ def main():
     rospy.init_node("object_localizer")
     try:
         # ~class_names is this node's own output (left by an earlier run in this namespace)
-        params = read_params(LocalizerParams, exclude=("class_names",))
-        node = ObjectLocalizerNode(params)
+        params = read_params(LocalizerParams, exclude=("class_names", "diagnostics"))
+        node = ObjectLocalizerNode(params, read_diagnostics_params())
     except (ModelError, ValueError, TypeError) as e:
         rospy.logfatal("object_localizer: %s" % e)
         raise SystemExit(1)

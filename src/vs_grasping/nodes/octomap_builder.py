@@ -12,6 +12,9 @@ Publishes:
                     when there is none), at most at ~octomap/marker_rate after new frames
                     (after every frame when that is 0), and after each clear
   ~support_surface_marker  visualization_msgs/Marker, latched (TRIANGLE_LIST over its extent)
+  /diagnostics      "octomap_builder: depth" (depth image and camera_info ages and rates, whether
+                    the map integrates or not), "octomap_builder: map" (integrating or paused,
+                    frames, integration time against ~diagnostics/latency_*), "clock"
 Services (all reply with vs_grasping/PlanningStatus):
   ~clear   vs_grasping/OctomapClear      empty the tree (rebuilt per grasp by the caller)
   ~get     vs_grasping/OctomapGet        binary tree (.bt format) + occupied voxel centres
@@ -25,9 +28,11 @@ Parameters: the `octomap` section of config/planning.yaml (each key documented t
 unit) in the private namespace, read once into planning.params.OctomapSection (the map's
 mapping.octomap_core.OctomapConfig with its `support_surface` subsection, plus the node's
 frame_id, integrate_every, marker_rate, tf_timeout, save_path); unknown or mistyped keys are
-refused by name. robot_description gives the link shapes of the self filter.
+refused by name; ~diagnostics/* (vs_grasping.diagnostics.DiagnosticsParams, s).
+robot_description gives the link shapes of the self filter.
 """
 import threading
+import time
 
 import numpy as np
 import rospy
@@ -38,9 +43,11 @@ from std_msgs.msg import Header
 from std_srvs.srv import SetBool, SetBoolResponse
 from visualization_msgs.msg import Marker, MarkerArray
 
+from vs_grasping import diagnostics as diag
 from vs_grasping.mapping import support_surface
 from vs_grasping.mapping.octomap_core import OctomapCore
 from vs_grasping.msg import PlanningStatus, SupportSurface
+from vs_grasping.nodes.diagnostics_ros import NodeDiagnostics, read_diagnostics_params
 from vs_grasping.nodes.ros_io import (RosLogger, depth_from_image, point_in_frame, read_params,
                                       support_surface_marker, support_surface_to_msg,
                                       transform_to_matrix, voxel_markers)
@@ -72,6 +79,8 @@ class OctomapBuilderNode:
         self.support_dirty = True        # new depth points (or a clear) since the last publish
         self.last_stamp = None           # stamp and optical frame of the last integrated frame
         self.optical_frame = ""
+        self.integration_time = None     # s (wall clock) the last frame took to integrate
+        self._diagnostics(read_diagnostics_params())
         self.tf_buffer = tf2_ros.Buffer(rospy.Duration(30.0))
         self.tf_listener = tf2_ros.TransformListener(self.tf_buffer)
         self.marker_pub = rospy.Publisher("~occupied_cells", MarkerArray, queue_size=1, latch=True)
@@ -92,12 +101,33 @@ class OctomapBuilderNode:
         if self.params.marker_rate > 0:
             rospy.Timer(rospy.Duration(1.0 / self.params.marker_rate), self.publish_markers)
 
+    def _diagnostics(self, params):
+        self.diag = NodeDiagnostics(params)
+        limits = params.limits("image_age")
+        self.depth_monitor = diag.InputMonitor("depth", limits)
+        self.info_monitor = diag.InputMonitor("camera_info", limits)
+        self.diag.add("depth", lambda: diag.merge([m.report(rospy.get_time()) for m in
+                                                   (self.depth_monitor, self.info_monitor)]))
+        latency = params.limits("latency")
+
+        def map_status():
+            with self.lock:
+                frames = self.core.frames_inserted
+            r = diag.latency_report("integration time", self.integration_time, latency)
+            r.message = "%s, %d frames; %s" % ("integrating" if self.enabled else "paused",
+                                               frames, r.message)
+            r.values.update({"integrating": str(self.enabled), "frames": str(frames)})
+            return r
+        self.diag.add("map", map_status)
+
     # --- input ------------------------------------------------------------------------------------
     def on_info(self, msg):
+        self.info_monitor.tick(rospy.get_time())
         self.dist = np.array(msg.D, dtype=float) if len(msg.D) else None
         self.info = np.array(msg.K, dtype=float).reshape(3, 3)
 
     def on_depth(self, msg):
+        self.depth_monitor.tick(rospy.get_time())
         if not self.enabled or self.info is None:
             return
         self.frame_count += 1
@@ -121,7 +151,9 @@ class OctomapBuilderNode:
             rospy.logerr_throttle(5.0, "octomap_builder: %s" % e)
             return
         with self.lock:
+            t0 = time.monotonic()
             stats = self.core.integrate_depth(depth, self.info, cam, links, self.dist)
+            self.integration_time = time.monotonic() - t0
             self.dirty = self.support_dirty = True
             self.last_stamp, self.optical_frame = stamp, msg.header.frame_id
         rospy.logdebug("octomap_builder: %s", stats)

@@ -16,9 +16,15 @@ Interfaces (relative names, remappable):
           tag visibility was checked with before the arm moves
           camera/rgb/camera_info (once, at start: the intrinsics of the tag visibility check)
   tf      target frame -> base_link
+  /diagnostics  "pregrasp_planner: requests" (active or idle, the last reply's code: a failure
+          WARN, planning time against ~diagnostics/latency_* x 100), "pregrasp_planner: inputs"
+          (/joint_states age and rate), "clock"
+A plan_and_execute goal whose client node is gone (killed, or restarted) is preempted: its
+trajectory is cancelled and the arm stopped (nodes.client_watch).
 Parameters: the collision, pregrasp, planner and execution sections of config/planning.yaml in
 the private namespace plus ~octomap_service and ~aim_head, read once and validated
-(planning.params.PregraspPlannerParams); robot_description (believed model).
+(planning.params.PregraspPlannerParams); ~diagnostics/* (vs_grasping.diagnostics.
+DiagnosticsParams, s); robot_description (believed model).
 """
 import numpy as np
 import rospy
@@ -26,10 +32,15 @@ import actionlib
 import tf2_ros
 from geometry_msgs.msg import PointStamped, PoseStamped
 from sensor_msgs.msg import CameraInfo
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
+
+from vs_grasping import diagnostics as diag
 
 from vs_grasping.msg import (PlanAndExecutePregraspAction, PlanAndExecutePregraspFeedback,
                              PlanAndExecutePregraspResult, PlanningStatus)
+from vs_grasping.nodes.client_watch import ClientWatch, watched_preempt
+from vs_grasping.nodes.diagnostics_ros import NodeDiagnostics, read_diagnostics_params
 from vs_grasping.nodes.manipulation import KinovaManipulation
 from vs_grasping.nodes.ros_io import (RosLogger, intrinsics_from_camera_info, matrix_to_pose,
                                       read_params, support_surface_from_msg,
@@ -90,7 +101,8 @@ class SupportSurfaceService:
 
 class PregraspPlannerNode:
     def __init__(self):
-        self.params = read_params(PregraspPlannerParams, exclude=("octomap",))
+        self.params = read_params(PregraspPlannerParams, exclude=("octomap", "diagnostics"))
+        self._diagnostics(read_diagnostics_params())
         log = RosLogger(NAME)
         urdf = rospy.get_param("robot_description")
         kin = ArmKinematics(urdf, root=BASE_FRAME, tip=HAND_FRAME)
@@ -117,8 +129,36 @@ class PregraspPlannerNode:
         self.action = actionlib.SimpleActionServer("~plan_and_execute",
                                                    PlanAndExecutePregraspAction,
                                                    execute_cb=self.on_action, auto_start=False)
+        self.preempted = watched_preempt(self.action, ClientWatch(), NAME)
         self.action.start()
         rospy.loginfo("pregrasp_planner ready")
+
+    def _diagnostics(self, params):
+        self.active, self.last_reply = False, None       # (code, message, planning time s)
+        self.diag = NodeDiagnostics(params)
+        joints = diag.InputMonitor("joint_states", params.limits("joint_state_age"))
+        rospy.Subscriber("/joint_states", JointState, lambda _m: joints.tick(rospy.get_time()),
+                         queue_size=1)
+        self.diag.add("inputs", lambda: joints.report(rospy.get_time()))
+        latency = params.limits("latency")
+        slow = diag.Limits(latency.warn * 100, latency.error * 100)     # planning takes seconds
+        names = {v: k for k, v in vars(PlanningStatus).items() if k.isupper()
+                 and isinstance(v, int)}
+
+        def requests():
+            code, message, seconds = self.last_reply or (None, "", None)
+            fails = [c for c in names if c not in (PlanningStatus.SUCCESS,
+                                                   PlanningStatus.PREEMPTED)]
+            r = diag.merge([diag.code_report("last reply", code, names.get(code, str(code)),
+                                             message, warn_codes=fails),
+                            diag.latency_report("planning time", seconds, slow)])
+            r.values["active"] = str(self.active)
+            return r
+        self.diag.add("requests", requests)
+
+    def _served(self, r):
+        self.last_reply = (r.code, r.message, r.planning_time)
+        return r
 
     @staticmethod
     def _camera_intrinsics():
@@ -167,14 +207,23 @@ class PregraspPlannerNode:
                     trajectory_duration=r.trajectory_duration, final_error=r.final_error)
 
     def on_plan(self, req):
-        return PlanPregraspResponse(**self._fields(self.pipeline.serve(self._request(req))))
+        self.active = True
+        try:
+            r = self._served(self.pipeline.serve(self._request(req)))
+        finally:
+            self.active = False
+        return PlanPregraspResponse(**self._fields(r))
 
     def on_action(self, goal):
         def feedback(state, message):
             self.action.publish_feedback(PlanAndExecutePregraspFeedback(state=state,
                                                                          message=message))
-        r = self.pipeline.serve(self._request(goal), feedback=feedback,
-                                preempted=self.action.is_preempt_requested)
+        self.active = True
+        try:
+            r = self._served(self.pipeline.serve(self._request(goal), feedback=feedback,
+                                                 preempted=self.preempted))
+        finally:
+            self.active = False
         result = PlanAndExecutePregraspResult(**self._fields(r))
         if r.code == PlanningStatus.PREEMPTED:
             self.action.set_preempted(result, r.message)

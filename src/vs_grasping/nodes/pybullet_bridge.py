@@ -6,23 +6,36 @@ time), /joint_states, head camera RGB (rgb8) and registered depth (32FC1, m, REP
 camera_info; takes arm joint velocity commands, joint trajectories (action), finger goals (action)
 and head pan commands; offers /sim/* services for tests and scoring (never for the grasp stack):
 reset (also rebuilds the table: height, width, depth), spawn_object, get_ground_truth,
-spawn_box (static box obstacle by name) and get_contacts
-(which robot links touched which named bodies since the last clear, ground truth).
+spawn_box (static box obstacle by name), get_contacts
+(which robot links touched which named bodies since the last clear, ground truth) and
+pause_camera (std_srvs/SetBool: true stops the camera topics, false resumes them; fault tests).
+
+A trajectory or finger goal whose client node is gone (killed, or restarted: the new process did
+not send it) is stopped like a cancelled one (nodes.client_watch). /diagnostics (every
+~diagnostics/period s of wall time): "simulation" (clock, real-time factor, paused camera),
+"joint_states" and "camera" (ages and rates of what the bridge publishes), "actions".
 
 Parameters (private, read once, validated; sim.driver.BridgeParams documents each): ~gui,
 ~renderer, ~real_time_factor, ~camera_rate, ~joint_state_rate, ~camera_width, ~camera_height,
-~velocity_timeout, ~depth_noise, ~initial_pose, ~table_height, ~table_width, ~table_depth.
+~velocity_timeout, ~depth_noise, ~initial_pose, ~table_height, ~table_width, ~table_depth;
+~diagnostics/* (vs_grasping.diagnostics.DiagnosticsParams, s).
 """
+import time
+
 import numpy as np
 import rospy
 import actionlib
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Float64
+from std_srvs.srv import SetBool, SetBoolResponse
 
+from vs_grasping import diagnostics as diag
 from vs_grasping.msg import (FollowJointTrajectoryAction, FollowJointTrajectoryFeedback,
                              FollowJointTrajectoryResult, SetFingerPositionsAction,
                              SetFingerPositionsFeedback, SetFingerPositionsResult, SimStatus)
+from vs_grasping.nodes.client_watch import ClientWatch, watched_preempt
+from vs_grasping.nodes.diagnostics_ros import NodeDiagnostics, read_diagnostics_params
 from vs_grasping.nodes.ros_io import camera_info_from_intrinsics, matrix_to_pose, read_params
 from vs_grasping.robot.names import ARM_JOINTS, CAMERA_OPTICAL_FRAME
 from vs_grasping.robot.poses import load_named_poses
@@ -36,9 +49,24 @@ def status(code, message):
     return SimStatus(code=code, message=message)
 
 
+class InputMonitorPaused(diag.InputMonitor):
+    """The bridge's own camera output: ERROR while sim/pause_camera holds it."""
+
+    def __init__(self, bridge, limits):
+        super().__init__("camera images", limits)
+        self.bridge = bridge
+
+    def report(self, now):
+        r = super().report(now)
+        if self.bridge.camera_paused:
+            r.level, r.message = diag.ERROR, "camera paused (sim/pause_camera)"
+        return r
+
+
 class PyBulletBridge:
-    def __init__(self, params: BridgeParams):
+    def __init__(self, params: BridgeParams, diagnostics: diag.DiagnosticsParams):
         self.p = params
+        self.camera_paused = False
         self.poses = load_named_poses()
         self.sim, self.intrinsics = start_simulator(params, self.poses)
         rospy.loginfo("pybullet_bridge: renderer %s, camera %dx%d at %.0f Hz",
@@ -67,8 +95,43 @@ class PyBulletBridge:
         rospy.Service("sim/get_ground_truth", GetGroundTruth, self._on_ground_truth)
         rospy.Service("sim/spawn_box", SpawnBox, self._on_spawn_box)
         rospy.Service("sim/get_contacts", GetContacts, self._on_get_contacts)
+        rospy.Service("sim/pause_camera", SetBool, self._on_pause_camera)
+        self.traj_preempted = watched_preempt(self.traj_server, ClientWatch(),
+                                              "pybullet_bridge: trajectory")
+        self.finger_preempted = watched_preempt(self.finger_server, ClientWatch(),
+                                                "pybullet_bridge: finger goal")
+        self._diagnostics(diagnostics)
         self.traj_server.start()
         self.finger_server.start()
+
+    def _diagnostics(self, params):
+        self.diag = NodeDiagnostics(params)
+        self.js_monitor = self.diag.monitor("joint_states", "joint_states", "joint_state_age")
+        self.camera_monitor = InputMonitorPaused(self, params.limits("image_age"))
+        self.diag.add("camera", lambda: self.camera_monitor.report(rospy.get_time()))
+        wall0, sim0 = [time.monotonic()], [rospy.get_time()]
+
+        def simulation():
+            wall, now = time.monotonic(), rospy.get_time()
+            rtf = (now - sim0[0]) / max(wall - wall0[0], 1e-6)
+            wall0[0], sim0[0] = wall, now
+            return diag.Report(diag.OK, "real-time factor %.2f" % rtf,
+                               {"real-time factor": "%.2f" % rtf, "sim time (s)": "%.2f" % now})
+        self.diag.add("simulation", simulation)
+
+        def actions():
+            active = [n for n, s in (("trajectory", self.traj_server),
+                                     ("fingers", self.finger_server)) if s.is_active()]
+            return diag.Report(diag.OK, "active: %s" % (", ".join(active) or "none"),
+                               {"trajectory active": str("trajectory" in active),
+                                "finger goal active": str("fingers" in active)})
+        self.diag.add("actions", actions)
+
+    def _on_pause_camera(self, req):
+        self.camera_paused = bool(req.data)
+        rospy.logwarn("pybullet_bridge: camera %s (sim/pause_camera)",
+                      "paused" if self.camera_paused else "resumed")
+        return SetBoolResponse(True, "camera %s" % ("paused" if self.camera_paused else "on"))
 
     # ------------------------------------------------------------------ subscribers
     def _on_velocity(self, msg):
@@ -96,7 +159,7 @@ class PyBulletBridge:
                 (pt.time_from_start.to_sec(), pt.positions, pt.velocities)
                 for pt in goal.trajectory.points])
             r = self.driver.follow_trajectory(traj, goal.goal_tolerance, goal.goal_time_tolerance,
-                                              self.traj_server.is_preempt_requested, publish)
+                                              self.traj_preempted, publish)
         except ValueError as e:
             rospy.logwarn("pybullet_bridge: trajectory refused: %s" % e)
             result.status = status(SimStatus.INVALID_REQUEST, str(e))
@@ -115,8 +178,7 @@ class PyBulletBridge:
             feedback.positions = f.tolist()
             self.finger_server.publish_feedback(feedback)
         try:
-            r = self.driver.move_fingers(goal.positions, self.finger_server.is_preempt_requested,
-                                         publish)
+            r = self.driver.move_fingers(goal.positions, self.finger_preempted, publish)
         except ValueError as e:
             result.status = status(SimStatus.INVALID_REQUEST, str(e))
             self.finger_server.set_aborted(result, str(e))
@@ -168,8 +230,11 @@ class PyBulletBridge:
                          velocity=js.velocity.tolist(), effort=js.effort.tolist())
         msg.header.stamp = rospy.Time.from_sec(now)
         self.js_pub.publish(msg)
+        self.js_monitor.tick(now)
 
     def _publish_camera(self, now):
+        if self.camera_paused:
+            return
         with self.driver.lock:
             rgb, depth, _ = self.sim.render()
         k, stamp = self.intrinsics, rospy.Time.from_sec(now)
@@ -182,6 +247,7 @@ class PyBulletBridge:
             self.camera_info.header.stamp = stamp
             pub.publish(img)
             info_pub.publish(self.camera_info)
+        self.camera_monitor.tick(now)
 
     def spin(self):
         self.driver.spin(self.p.real_time_factor, self._publish_clock,
@@ -192,7 +258,8 @@ class PyBulletBridge:
 def main():
     rospy.init_node("pybullet_bridge")
     try:
-        bridge = PyBulletBridge(read_params(BridgeParams))
+        bridge = PyBulletBridge(read_params(BridgeParams, exclude=("diagnostics",)),
+                                read_diagnostics_params())
     except (ValueError, RuntimeError) as e:
         rospy.logfatal("pybullet_bridge: %s" % e)
         raise SystemExit(1)
