@@ -31,7 +31,10 @@
     <arg name="output" value="$(arg output)"/>
   </include>
 
-  <node name="grasp_manager" pkg="vs_grasping" type="grasp_manager" output="screen" required="true">
+  <!-- respawned: the trajectory and finger goals of a grasp_manager that died are cancelled by
+       their servers (the client is gone), and the restarted one serves the next request -->
+  <node name="grasp_manager" pkg="vs_grasping" type="grasp_manager" output="screen"
+        respawn="true" respawn_delay="2">
     <rosparam command="load" file="$(arg grasp_config)"/>
     <param name="visual_feedback" value="$(arg visual_feedback)"/>
     <param name="use_rotation" value="$(arg use_rotation)"/>

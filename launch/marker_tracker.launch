@@ -10,7 +10,10 @@
   <arg name="debug_image" default="false" doc="publish marker_tracker/debug_image"/>
   <arg name="camera_ns" default="camera" doc="namespace of the RGB-D camera's topics"/>
 
-  <node name="marker_tracker" pkg="vs_grasping" type="marker_tracker" output="screen" required="true">
+  <!-- respawned (stateless): while it is gone the servo's hand pose goes stale (zero command,
+       MARKER_LOST) and the grasp's tag recovery waits for it -->
+  <node name="marker_tracker" pkg="vs_grasping" type="marker_tracker" output="screen"
+        respawn="true" respawn_delay="1">
     <rosparam command="load" file="$(arg config)"/>
     <param name="use_depth" value="$(arg use_depth)"/>
     <param name="debug_image" value="$(arg debug_image)"/>

@@ -12,7 +12,9 @@
   <arg name="target_tracking" default="false" doc="keep measuring g while the hand approaches (hand region masked, outliers gated)"/>
   <arg name="debug_image" default="false" doc="publish object_localizer/debug_image"/>
 
-  <node name="object_localizer" pkg="vs_grasping" type="object_localizer" output="screen" required="true">
+  <!-- respawned: it holds only the requested class, which grasp_manager re-sends (latched) -->
+  <node name="object_localizer" pkg="vs_grasping" type="object_localizer" output="screen"
+        respawn="true" respawn_delay="1">
     <rosparam command="load" file="$(arg config)"/>
     <param name="target_class" value="$(arg target_class)"/>
     <param name="target_tracking" value="$(arg target_tracking)"/>

@@ -13,11 +13,15 @@
   <arg name="aim_head" default="true" doc="turn the head to the checked pan before moving the arm"/>
   <arg name="surface_service" default="/octomap_builder/get_support_surface" doc="support surface service the planner asks for the table under the object (empty: the prior pregrasp/table_height)"/>
 
-  <node name="octomap_builder" pkg="vs_grasping" type="octomap_builder" output="screen">
+  <!-- both respawned: the map is rebuilt by every grasp's head sweep; a planner goal whose
+       client died is cancelled (its trajectory stopped) -->
+  <node name="octomap_builder" pkg="vs_grasping" type="octomap_builder" output="screen"
+        respawn="true" respawn_delay="1">
     <rosparam command="load" file="$(arg params)"/>
   </node>
 
-  <node name="pregrasp_planner" pkg="vs_grasping" type="pregrasp_planner" output="screen">
+  <node name="pregrasp_planner" pkg="vs_grasping" type="pregrasp_planner" output="screen"
+        respawn="true" respawn_delay="1">
     <rosparam command="load" file="$(arg params)"/>
     <param name="octomap_service" value="$(arg octomap_service)"/>
     <param name="aim_head" value="$(arg aim_head)"/>

@@ -24,7 +24,10 @@
   <param name="robot_description"
          command="xacro $(find vs_grasping)/urdf/mbot_kinova.urdf.xacro arm_mount_error:='$(arg arm_mount_error)' camera_mount_error:='$(arg camera_mount_error)'"/>
 
-  <node name="pybullet_bridge" pkg="vs_grasping" type="pybullet_bridge" output="screen" required="true">
+  <!-- not required (the stack reports a dead simulator: its /diagnostics "clock" ERROR, the
+       grasp's action waits give up) and not respawned: a new simulator restarts sim time at 0,
+       which rospy's timers in the running nodes do not survive -->
+  <node name="pybullet_bridge" pkg="vs_grasping" type="pybullet_bridge" output="screen">
     <param name="gui" value="$(arg gui)"/>
     <param name="renderer" value="$(arg renderer)"/>
     <param name="real_time_factor" value="$(arg real_time_factor)"/>
@@ -37,7 +40,8 @@
     <rosparam command="load" file="$(find vs_grasping)/config/sim.yaml"/>
   </node>
 
-  <node name="robot_state_publisher" pkg="robot_state_publisher" type="robot_state_publisher">
+  <node name="robot_state_publisher" pkg="robot_state_publisher" type="robot_state_publisher"
+        respawn="true" respawn_delay="1">
     <param name="publish_frequency" value="100.0"/>
   </node>
 
