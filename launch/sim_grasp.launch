@@ -5,6 +5,7 @@
   simulated truth.
   Usage: roslaunch vs_grasping sim_grasp.launch [scenario:=$(rospack find vs_grasping)/config/scenarios/smoke.yaml]
                    [arm_mount_error:="0 -0.08 0 0 0 0"] [visual_feedback:=false] [gui:=true] [rviz:=true]
+                   [arm_interface:=kinova]   (the arm through kinova_adapter + fake_kinova_driver)
          rosservice call /grasp_object "object_class: 'bottle'"
 -->
 <launch>
@@ -22,13 +23,27 @@
   <arg name="log_dir" default="~/.ros/vs_grasping/episodes" doc="episode logs and plots; empty = none"/>
   <arg name="output" default="screen" doc="screen | log, for the perception and servo nodes"/>
 
-  <include file="$(find vs_grasping)/launch/sim.launch">
+  <arg name="arm_interface" default="sim" doc="sim: the stack talks to pybullet_bridge directly | kinova: through kinova_adapter and fake_kinova_driver (the kinova-ros interface, sim_kinova.launch)"/>
+
+  <include if="$(eval arm_interface == 'sim')" file="$(find vs_grasping)/launch/sim.launch">
     <arg name="gui" value="$(arg gui)"/>
     <arg name="rviz" value="$(arg rviz)"/>
     <arg name="arm_mount_error" value="$(arg arm_mount_error)"/>
     <arg name="camera_mount_error" value="$(arg camera_mount_error)"/>
     <arg name="real_time_factor" value="$(arg real_time_factor)"/>
   </include>
+  <group if="$(eval arm_interface == 'kinova')">
+    <include file="$(find vs_grasping)/launch/sim_kinova.launch">
+      <arg name="gui" value="$(arg gui)"/>
+      <arg name="rviz" value="$(arg rviz)"/>
+      <arg name="arm_mount_error" value="$(arg arm_mount_error)"/>
+      <arg name="camera_mount_error" value="$(arg camera_mount_error)"/>
+      <arg name="real_time_factor" value="$(arg real_time_factor)"/>
+    </include>
+    <include file="$(find vs_grasping)/launch/kinova_adapter.launch"/>
+  </group>
+  <!-- any other arm_interface stops the launch here (KeyError naming it) -->
+  <arg name="arm_interface_is_sim_or_kinova" value="$(eval {'sim': 1, 'kinova': 1}[arm_interface])" doc="a check, not an argument"/>
   <include file="$(find vs_grasping)/launch/grasp_stack.launch">
     <arg name="target_tracking" value="$(arg target_tracking)"/>
     <arg name="stopping_distance" value="$(arg stopping_distance)"/>
