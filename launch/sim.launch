@@ -24,8 +24,8 @@
   <param name="robot_description"
          command="xacro $(find vs_grasping)/urdf/mbot_kinova.urdf.xacro arm_mount_error:='$(arg arm_mount_error)' camera_mount_error:='$(arg camera_mount_error)'"/>
 
-  <!-- not required (the stack reports a dead simulator: its /diagnostics "clock" ERROR, the
-       grasp's action waits give up) and not respawned: a new simulator restarts sim time at 0,
+  <!-- not required (the stack reports a dead simulator: every node's /diagnostics "clock"
+       ERROR) and not respawned: a new simulator restarts sim time at 0,
        which rospy's timers in the running nodes do not survive -->
   <node name="pybullet_bridge" pkg="vs_grasping" type="pybullet_bridge" output="screen">
     <param name="gui" value="$(arg gui)"/>

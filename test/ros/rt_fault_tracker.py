@@ -173,6 +173,8 @@ class TrackerDeath(unittest.TestCase):
                         "no grasp result %.0f s after the kill (state %s)" % (ANSWER_WITHIN,
                                                                               self.state))
         result = self.action.get_result()
+        back = self.poses.arrived_after(t_kill + 0.2)         # the respawned tracker's first
+        t_back = back[0][0] if back else float("inf")
         print("rt_fault_tracker: answered %.1f s (sim) after the kill: %s %r; recoveries %s; "
               "tracker back %.1f s after the kill" % (
                   rospy.get_time() - t_kill, result.code_name, result.message,
