@@ -17,6 +17,7 @@ simulation) and sleep, a logging.Logger-like logger, and publish_state(active, o
 state, previous_state, previous_outcome, message, recoveries), called at each transition and at
 the end of a request (the node publishes vs_grasping/GraspState).
 """
+import ctypes
 import logging
 import math
 import os
@@ -30,6 +31,24 @@ from vs_grasping.executive.episode_log import EpisodeLog
 from vs_grasping.executive.grasp_states import (ABORTED, BUSY, CODE_NAMES, SUCCESS, UNKNOWN_CLASS,
                                                 build_grasp_machine, new_userdata, object_position,
                                                 result_code)
+
+
+_MALLOC_TRIM = []       # [glibc's malloc_trim or None], looked up once
+
+
+def release_free_memory():
+    """Hand the C heap's free pages back to the system (glibc's malloc_trim(0); nothing where
+    there is no such call); True when it released some. A node serves each service call and
+    action goal in a thread of its own, and glibc gives threads malloc arenas of their own: what
+    a grasp allocated there and freed stayed in the process's RSS (grasp_manager rose about
+    4 MB per grasp in the soak, 11.5 of 25 MB of it given back by one malloc_trim)."""
+    if not _MALLOC_TRIM:
+        try:
+            _MALLOC_TRIM.append(ctypes.CDLL(None).malloc_trim)
+        except (OSError, AttributeError):
+            _MALLOC_TRIM.append(None)
+    trim = _MALLOC_TRIM[0]
+    return bool(trim(0)) if trim is not None else False
 
 
 def grasp_reply(code, message, duration, ud=None):
@@ -122,6 +141,7 @@ class GraspSession:
         self.episode.event(self.clock(), "result", CODE_NAMES.get(code, str(code)), message)
         reply["log"], reply["plot"] = self._write_episode(object_class, reply)
         self.episode, self.userdata, self.state_name = None, None, ""
+        release_free_memory()        # the episode's log, plot and machine are garbage now
         self.publish_state(False, object_class, "", outcome, "", message, reply["recoveries"])
         (self.log.info if code == SUCCESS else self.log.warning)(
             "%s %s in %.1f s (%.1f s wall): %s; final error %.4f m, %d recoveries",

@@ -276,3 +276,30 @@ def test_episode_plot_frees_its_figure_at_once(tmp_path):
         gc.enable()
     assert alive == before
     assert (tmp_path / "ep2.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_release_free_memory_returns_a_threads_freed_heap():
+    """The rest of that growth: memory a grasp's thread (one per service call or action goal)
+    allocated in its own malloc arena and freed stayed in the RSS until malloc_trim."""
+    import ctypes
+    import threading
+    from vs_grasping.executive.grasp_session import release_free_memory
+    libc = ctypes.CDLL(None)
+    libc.malloc.restype = ctypes.c_void_p
+    libc.free.argtypes = [ctypes.c_void_p]
+
+    def rss_mb():
+        return process_stats(os.getpid())["rss_mb"]
+
+    def grasp_like():
+        blocks = [libc.malloc(1000) for _ in range(30000)]
+        for b in blocks:
+            ctypes.memset(b, 1, 1000)
+        for b in blocks[:-1]:          # the last one pins the arena's top: free alone keeps it
+            libc.free(b)
+    t = threading.Thread(target=grasp_like)
+    t.start()
+    t.join()
+    before = rss_mb()
+    assert release_free_memory()
+    assert before - rss_mb() > 15.0     # of the 30 MB freed
