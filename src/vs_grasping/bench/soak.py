@@ -310,9 +310,11 @@ def soak_summary(episodes: Sequence[dict], growth_from: int = 20) -> dict:
     benchmark's), outcome_codes, stuck (episode numbers without an answer in time), aborted,
     answer_time_s and episode_time_s stats, growth per node (`growth` of rss_mb, fds, threads
     from episode growth_from, or from the first when there are no more than growth_from
-    episodes; growth_from_episode says which), put_back (error stats over the successful
-    episodes, m; within PUT_BACK_TOLERANCE; mean drift toward the robot; pickup shift stats;
-    tipped count)."""
+    episodes; growth_from_episode says which), put_back (over the successful episodes, m: the
+    error from where the object stood to where it ended, how many within PUT_BACK_TOLERANCE, the
+    mean drift toward the robot, the pickup shift (moved before it left the table: the closing
+    fingers) and the set-down error (from where it left the table to where it ended), the
+    stack's estimate error; the episodes where it fell over)."""
     episodes = list(episodes)
     n = len(episodes)
     k = sum(1 for e in episodes if e["success"])
@@ -329,6 +331,7 @@ def soak_summary(episodes: Sequence[dict], growth_from: int = 20) -> dict:
                              for key in ("rss_mb", "fds", "threads")}
     ok = [e for e in episodes if e["success"]]
     errors = [e["put_back_error_m"] for e in ok]
+    set_down = [set_down_error(e) for e in ok]
     return {
         "n_episodes": n, "n_success": k, "success_rate": k / n if n else None,
         "success_rate_ci95": [lo, hi], "outcome_codes": codes,
@@ -344,6 +347,8 @@ def soak_summary(episodes: Sequence[dict], growth_from: int = 20) -> dict:
             within_5mm=sum(1 for x in errors if x is not None and x <= PUT_BACK_TOLERANCE),
             mean_toward_robot_m=_stats(e["toward_robot_m"] for e in ok)["mean"],
             pickup_shift=_stats(e["pickup_shift_m"] for e in ok),
+            set_down=dict(_stats(set_down), within_5mm=sum(
+                1 for x in set_down if x is not None and x <= PUT_BACK_TOLERANCE)),
             estimate_error=_stats(e.get("estimate_error_m") for e in ok),
             tipped=[e["episode"] for e in episodes if e["tipped"]]),
     }
@@ -368,7 +373,19 @@ def short_summary(summary: dict) -> dict:
         "put_back_error_mm": {"median": mm(pb["median"]), "p95": mm(pb["p95"]),
                               "max": mm(pb["max"]), "within_5mm": pb["within_5mm"], "n": pb["n"]},
         "mean_toward_robot_mm": mm(pb["mean_toward_robot_m"]),
+        "pickup_shift_mm_median": mm(pb["pickup_shift"]["median"]),
+        "set_down_error_mm": {"median": mm(pb["set_down"]["median"]),
+                              "max": mm(pb["set_down"]["max"]),
+                              "within_5mm": pb["set_down"]["within_5mm"]},
     }
+
+
+def set_down_error(e: dict) -> Optional[float]:
+    """m, horizontal, from where an episode's object left the table to where it ended (what the
+    lift-and-lower and the release moved it; None when it was never lifted)."""
+    if not e.get("pickup") or not e.get("final"):
+        return None
+    return math.hypot(e["final"][0] - e["pickup"][0], e["final"][1] - e["pickup"][1])
 
 
 def _max_growth(node_growth, key):

@@ -100,7 +100,7 @@ def episode(n, success=True, rss=100.0, fds=40, pid=11, stuck=False, code="SUCCE
     return {"episode": n, "success": success, "stuck": stuck, "aborted": stuck,
             "code_name": code, "answer_time_s": answer, "episode_time_s": 25.0,
             "put_back_error_m": error, "toward_robot_m": error, "pickup_shift_m": 0.001,
-            "tipped": False,
+            "tipped": False, "pickup": [0.6, -0.1], "final": [0.6, -0.098],
             "nodes": {"grasp_manager": {"pid": pid, "rss_mb": rss, "fds": fds, "threads": 9},
                       MASTER: {"pid": 5, "rss_mb": 20.0, "fds": 12, "threads": 4}}}
 
@@ -137,6 +137,7 @@ def test_soak_summary_counts_rates_stuck_growth_and_put_back():
     pb = s["put_back"]                           # over the 28 successes only
     assert pb["n"] == 28 and pb["max"] == pytest.approx(0.030)
     assert pb["within_5mm"] == 3                 # episodes 1, 2, 3 (4 and 5 failed)
+    assert pb["set_down"]["n"] == 28 and pb["set_down"]["max"] == pytest.approx(0.002)
     json.dumps(s)
     short = soak_summary(eps[:5], growth_from=20)    # too few episodes: growth from the first
     assert short["growth_from_episode"] == 1
@@ -251,6 +252,8 @@ def test_soak_runs_episodes_on_one_stack_and_writes_every_record(tmp_path, mode)
     short = short_summary(doc["summary"])
     assert short["successes"] == 3 and short["put_back_error_mm"]["median"] == 12.0
     assert short["put_back_error_mm"]["within_5mm"] == 0 and short["stuck"] == []
+    # the fake moves the bottle while it is up: it leaves the table at one place, lands 12 mm off
+    assert short["set_down_error_mm"]["median"] == 12.0
 
 
 # ------------------------------------------------------------------------------ the plot
