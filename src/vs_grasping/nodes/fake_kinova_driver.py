@@ -52,6 +52,7 @@ SIM_TRAJECTORY = "sim/arm/follow_joint_trajectory"
 SIM_FINGERS = "sim/arm/finger_positions"
 SIM_JOINT_STATES = "/sim/joint_states"
 POLL = 0.02     # s, between two checks of a running goal
+BACKLOG_WARNING = 10   # queued velocity commands (0.1 s of motion) that make the driver warn
 
 
 def finger_msg(counts):
@@ -132,6 +133,11 @@ class FakeKinovaDriver:
         while not rospy.is_shutdown():
             with self.lock:
                 v = None if self.position_goal else self.dsp.cycle(rospy.get_time())
+                backlog = len(self.dsp)
+            if backlog > BACKLOG_WARNING:
+                rospy.logwarn_throttle(5.0, "fake_kinova_driver: %d joint velocity commands queued "
+                                       "(the arm runs %.2f s behind them: more than 100 Hz "
+                                       "streamed)" % (backlog, backlog * self.dsp.period))
             if v is not None:
                 self.sim_vel_pub.publish(JointState(name=list(ARM_JOINTS),
                                                     velocity=deg_to_rad(v).tolist()))

@@ -204,8 +204,8 @@ class KinovaAdapter:
             if done is not None:
                 code = OUTCOMES[done.outcome]
                 result.final_error, result.status = done.final_error, status(code, done.message)
-                if code != SimStatus.SUCCESS:
-                    rospy.logwarn("kinova_adapter: trajectory ended: %s" % done.message)
+                (rospy.loginfo if code == SimStatus.SUCCESS else rospy.logwarn)(
+                    "kinova_adapter: trajectory of %.1f s ended: %s" % (traj.duration, done.message))
                 (server.set_succeeded if code == SimStatus.SUCCESS else server.set_aborted)(
                     result, done.message)
                 return

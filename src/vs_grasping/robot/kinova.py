@@ -33,10 +33,15 @@ FINGER_DEGREES_CLOSED = 80.0
 """deg, the finger angle the driver reports at FINGER_COUNTS_CLOSED (finger_conv_ratio 80/6800)."""
 DSP_PERIOD = 0.01
 """s, the arm's control cycle: one joint velocity command moves the arm for one cycle (100 Hz)."""
+DSP_TRAVEL_EPS = 1e-4
+"""deg, travel still owed below which the fake driver's arm counts as at rest."""
 N_ARM, N_FINGERS = 6, 3
 KINOVA_JOINT_FIELDS = tuple("joint%d" % i for i in range(1, 8))
 """Fields of kinova_msgs/JointVelocity and JointAngles (joint7 unused on 6-DoF arms)."""
 FINGER_FIELDS = ("finger1", "finger2", "finger3")
+
+JACO2_MAX_VELOCITY_DEG = (36.0, 36.0, 36.0, 48.0, 48.0, 48.0)
+"""deg/s, the Jaco2 actuators' speed limits (the URDF's joint velocity limits)."""
 
 _ROBOT_TYPE = re.compile(r"^([a-z])(\d)([a-z])(\d)([a-z])(\d)00_$")
 
@@ -300,6 +305,7 @@ class TrajectoryTracker:
         self.traj, self.t0, self.gain = trajectory, start_time, gain
         self.max_velocity = np.asarray(max_velocity, dtype=float)
         self.goal_tolerance, self.settle, self.path_tolerance = goal_tolerance, settle, path_tolerance
+        self.max_deviation = 0.0        # rad, the largest |q - q_des(t)| seen so far
 
     def step(self, now, q) -> TrackStep:
         t = now - self.t0
@@ -307,13 +313,15 @@ class TrajectoryTracker:
         q_des, v_des = self.traj.sample(t)
         error = float(np.max(np.abs(q - self.traj.goal)))
         deviation = float(np.max(np.abs(q - q_des)))
+        self.max_deviation = max(self.max_deviation, deviation)
         zero = np.zeros(N_ARM)
         if self.path_tolerance > 0 and deviation > self.path_tolerance:
             return TrackStep(zero, "path_deviated", "%.3f rad from the trajectory at t = %.2f s "
                              "(path_tolerance %.3f rad)" % (deviation, t, self.path_tolerance),
                              error)
         if t >= self.traj.duration and error <= self.goal_tolerance:
-            return TrackStep(zero, "succeeded", "reached the goal within %.4f rad" % error, error)
+            return TrackStep(zero, "succeeded", "reached the goal within %.4f rad (tracking error "
+                             "at most %.3f rad)" % (error, self.max_deviation), error)
         if t >= self.traj.duration + self.settle:
             return TrackStep(zero, "goal_missed", "goal missed by %.4f rad > tolerance %.4f rad "
                              "%.1f s after the trajectory's end" % (error, self.goal_tolerance,
@@ -351,20 +359,29 @@ def trajectory_for_arm(names, points, q_now, start_tolerance, max_velocity):
 # ----------------------------------------------------------------------------- the driver's DSP
 class DspCommandBuffer:
     """What the arm does with kinova-ros's joint velocity commands (the fake driver's model):
-    each command received is queued (FIFO, at most `capacity`; older ones dropped when full) and
-    drives the arm for exactly one DSP cycle (10 ms). A cycle with no queued command is a cycle
-    at rest, so commands streamed at less than 100 Hz give less than the commanded speed, and
-    the arm stops one cycle after they stop.
+    each command received is queued (FIFO, at most `capacity`; the oldest dropped when full) and
+    moves the arm by exactly one DSP cycle's worth (command x 10 ms). A cycle with no queued
+    command is a cycle at rest, so commands streamed at less than 100 Hz give less than the
+    commanded speed, and the arm stops one cycle after they stop.
 
-    cycle(now) -> mean velocity (driver units) over the cycles elapsed since the last call (one
-    command consumed per elapsed cycle, rest counted as zero), to be applied until the next call;
-    None once the arm has been at rest for a call (nothing more to send)."""
+    cycle(now) -> the velocity (driver units, (6,)) to apply until the next call, or None once
+    the arm is at rest and nothing is owed (nothing more to send). Each call consumes one queued
+    command per DSP cycle elapsed since the last, and the velocity is chosen so that what was
+    applied so far (the previous velocities times how long each was applied) catches up with
+    the consumed commands' travel over the next two intervals (each as long as the last one):
+    the travel is exact whatever the caller's loop jitter, at the price of one more cycle of lag
+    (the arm starts and stops over a few cycles). Scaled as a whole to max_velocity."""
 
-    def __init__(self, capacity=2000, period=DSP_PERIOD):
+    def __init__(self, capacity=2000, period=DSP_PERIOD, max_velocity=None):
         self.period = period
+        self.max_velocity = np.asarray(max_velocity if max_velocity is not None
+                                       else JACO2_MAX_VELOCITY_DEG, dtype=float)
         self._queue = deque(maxlen=capacity)
-        self._last = None
-        self._resting = True
+        self._last_cycle = None          # time of the last DSP cycle boundary counted
+        self._sent_at = None             # when the current velocity started to be applied
+        self._current = np.zeros(N_ARM)
+        self._owed = np.zeros(N_ARM)     # travel consumed but not applied yet (driver units x s)
+        self._quiet = True
 
     def push(self, v):
         self._queue.append(np.asarray(v, dtype=float))
@@ -373,31 +390,41 @@ class DspCommandBuffer:
         return len(self._queue)
 
     def clear(self):
+        """Drop the queued commands and what is owed (a position goal took over)."""
         self._queue.clear()
+        self._owed[:] = 0.0
+        self._current[:] = 0.0
+        self._quiet, self._sent_at = True, None
 
     def cycle(self, now):
-        if self._last is None:
-            self._last = now - self.period
-        n = int(math.floor((now - self._last) / self.period + 1e-9))
-        if n < 1:
-            return None if self._resting else self._current
-        self._last += n * self.period
-        taken = [self._queue.popleft() for _ in range(min(n, len(self._queue)))]
-        if not taken:
-            if self._resting:
+        if self._last_cycle is None:
+            self._last_cycle = now - self.period
+        n = int(math.floor((now - self._last_cycle) / self.period + 1e-9))
+        self._last_cycle += max(n, 0) * self.period
+        taken = [self._queue.popleft() for _ in range(min(max(n, 0), len(self._queue)))]
+        interval = self.period
+        if self._sent_at is not None:
+            interval = max(now - self._sent_at, 1e-6)
+            self._owed -= self._current * interval          # what the arm did since
+        for v in taken:
+            self._owed += v * self.period
+        if not taken and not self._queue and np.max(np.abs(self._owed)) < DSP_TRAVEL_EPS:
+            self._owed[:] = 0.0
+            if self._quiet:
+                self._sent_at = None
                 return None
-            self._resting, self._current = True, np.zeros(N_ARM)
+            self._quiet = True                                # one zero, then quiet
+            self._current, self._sent_at = np.zeros(N_ARM), now
             return self._current
-        self._resting = False
-        self._current = np.sum(taken, axis=0) / n
+        self._quiet = False
+        # over two intervals: stable for any jitter below 4x, exact travel at a steady rate
+        self._current = scale_to_limit(self._owed / (2.0 * max(interval, self.period)),
+                                       self.max_velocity)
+        self._sent_at = now
         return self._current
 
 
 # ----------------------------------------------------------------------------- parameters
-JACO2_MAX_VELOCITY_DEG = (36.0, 36.0, 36.0, 48.0, 48.0, 48.0)
-"""deg/s, the Jaco2 actuators' speed limits (the URDF's joint velocity limits)."""
-
-
 def _check_prefix(prefix):
     driver_names(prefix)
 
@@ -422,7 +449,8 @@ class KinovaAdapterParams:
     trajectory_gain: float = 2.0        # 1/s, position error feedback while tracking a trajectory
     goal_tolerance: float = 0.0175      # rad, a trajectory goal's tolerance given as 0
     goal_time_tolerance: float = 1.0    # s after the trajectory's end to reach it, given as 0
-    path_tolerance: float = 0.25        # rad, |q - q_desired| that aborts a trajectory; 0 = off
+    path_tolerance: float = 0.5         # rad, |q - q_desired| that aborts a trajectory (the arm
+                                        # blocked); 0 = off
     start_tolerance: float = 0.05       # rad, a trajectory's first point from the current position
     joint_state_timeout: float = 0.5    # s, driver joint states older than this refuse trajectories
     finger_timeout: float = 15.0        # s, a finger goal's limit before it is cancelled

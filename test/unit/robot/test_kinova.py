@@ -200,36 +200,41 @@ def test_trajectory_goals_are_reordered_and_checked_like_the_bridge_does():
 
 
 # ----------------------------------------------------------------------------- the DSP
-def drive(buffer, rate, seconds, v=10.0, tail=0.2, loop=DSP_PERIOD):
-    """Joint 1's travel (deg) when commands of v deg/s arrive at `rate` Hz for `seconds`, with
-    the driver's loop every `loop` s applying what cycle() returns until its next call."""
-    angle, applied, t = 0.0, 0.0, 0.0
-    next_cmd, end = 0.0, seconds + tail
-    while t < end - 1e-9:
+def drive(buffer, rate, seconds, v=10.0, tail=0.3, loops=None):
+    """Joint 1's travel (deg) when commands of v deg/s arrive at `rate` Hz for `seconds`, the
+    driver's loop calling cycle() at the times `loops` (default every 10 ms) and the arm applying
+    what it returns until the next call. Returns (travel, last velocity applied)."""
+    end = seconds + tail
+    if loops is None:
+        loops = np.arange(0.0, end, DSP_PERIOD)
+    angle, applied, t_prev, next_cmd = 0.0, 0.0, 0.0, 0.0
+    for t in loops:
+        angle += applied * (t - t_prev)
         while next_cmd <= t + 1e-9 and next_cmd < seconds - 1e-9:
             buffer.push([v, 0, 0, 0, 0, 0])
             next_cmd += 1.0 / rate
         out = buffer.cycle(t)
         if out is not None:
             applied = out[0]
-        angle += applied * loop
-        t += loop
+        t_prev = t
     return angle, applied
 
 
 def test_the_dsp_moves_10_degrees_for_one_second_of_10_deg_s_at_100_hz():
     angle, applied = drive(DspCommandBuffer(), 100.0, 1.0)
-    assert angle == pytest.approx(10.0, abs=1e-6) and applied == 0.0   # and then stopped
+    assert angle == pytest.approx(10.0, abs=1e-3) and applied == 0.0   # and then stopped
 
 
 def test_commands_at_50_hz_give_half_the_speed():
     angle, _ = drive(DspCommandBuffer(), 50.0, 1.0)
-    assert angle == pytest.approx(5.0, abs=0.1)
+    assert angle == pytest.approx(5.0, abs=1e-3)
 
 
-def test_a_late_driver_loop_consumes_one_command_per_elapsed_cycle():
-    angle, _ = drive(DspCommandBuffer(), 100.0, 1.0, loop=0.03)
-    assert angle == pytest.approx(10.0, abs=0.31)        # within one loop's command
+def test_the_travel_is_exact_whatever_the_driver_loops_jitter():
+    rng = np.random.default_rng(3)
+    loops = np.cumsum(rng.uniform(0.004, 0.035, size=200))     # 4 .. 35 ms between wakes
+    angle, applied = drive(DspCommandBuffer(), 100.0, 1.0, loops=loops[loops < 1.5])
+    assert angle == pytest.approx(10.0, abs=1e-3) and applied == 0.0
 
 
 def test_the_dsp_goes_quiet_after_one_zero_and_keeps_at_most_capacity_commands():
@@ -238,10 +243,14 @@ def test_the_dsp_goes_quiet_after_one_zero_and_keeps_at_most_capacity_commands()
     for _ in range(5):
         b.push([1, 0, 0, 0, 0, 0])
     assert len(b) == 3
-    np.testing.assert_allclose(b.cycle(0.01)[0], 1.0)
-    np.testing.assert_allclose(b.cycle(0.03)[0], 1.0)     # two cycles, two commands
-    np.testing.assert_allclose(b.cycle(0.04)[0], 0.0)     # empty: one zero ...
-    assert b.cycle(0.05) is None                          # ... then nothing
+    outs = [b.cycle(0.01 * k) for k in range(1, 40)]
+    quiet = [o is None for o in outs].index(True)
+    assert len(b) == 0 and quiet < 30 and all(o is None for o in outs[quiet:])
+    assert outs[quiet - 1][0] == 0.0                      # one zero, then nothing
+    travel = sum(o[0] * 0.01 for o in outs if o is not None)
+    assert travel == pytest.approx(0.03, abs=1e-4)      # the 3 commands kept, 10 ms each
+    b.push([1e3, 0, 0, 0, 0, 0])                         # far above the joint's 36 deg/s
+    assert b.cycle(0.5)[0] <= 36.0
 
 
 # ----------------------------------------------------------------------------- parameters
