@@ -12,7 +12,10 @@
   <arg name="driver_namespace" default="" doc="the driver's namespace; empty = /(robot_prefix)driver, as kinova_robot.launch names it"/>
   <arg name="extra_joint_states" default="head/joint_states" doc="other drivers' joint states merged into /joint_states (the head); empty = none"/>
 
-  <node name="kinova_adapter" pkg="vs_grasping" type="kinova_adapter" output="screen" required="true">
+  <!-- respawned: while it is gone no velocity reaches the driver (the arm stops within one
+       10 ms cycle) and a running trajectory or finger goal ends for grasp_manager as SERVER_LOST -->
+  <node name="kinova_adapter" pkg="vs_grasping" type="kinova_adapter" output="screen"
+        respawn="true" respawn_delay="1">
     <param name="robot_prefix" value="$(arg robot_prefix)"/>
     <param name="driver_namespace" value="$(arg driver_namespace)"/>
     <param name="extra_joint_states" value="$(arg extra_joint_states)"/>

@@ -29,7 +29,10 @@
   <param name="robot_description"
          command="xacro $(find vs_grasping)/urdf/mbot_kinova.urdf.xacro arm_mount_error:='$(arg arm_mount_error)' camera_mount_error:='$(arg camera_mount_error)'"/>
 
-  <node name="pybullet_bridge" pkg="vs_grasping" type="pybullet_bridge" output="screen" required="true">
+  <!-- as in sim.launch: not required (the stack reports a dead simulator: every node's
+       /diagnostics "clock" ERROR) and not respawned: a new simulator restarts sim time at 0,
+       which rospy's timers in the running nodes do not survive -->
+  <node name="pybullet_bridge" pkg="vs_grasping" type="pybullet_bridge" output="screen">
     <param name="gui" value="$(arg gui)"/>
     <param name="renderer" value="$(arg renderer)"/>
     <param name="real_time_factor" value="$(arg real_time_factor)"/>
@@ -55,12 +58,15 @@
     <remap from="arm/finger_positions/result" to="sim/arm/finger_positions/result"/>
   </node>
 
-  <node name="$(arg robot_prefix)driver" pkg="vs_grasping" type="fake_kinova_driver" output="screen" required="true">
+  <!-- respawned: it holds no state but the queued commands, which stop with it (the arm stops) -->
+  <node name="$(arg robot_prefix)driver" pkg="vs_grasping" type="fake_kinova_driver" output="screen"
+        respawn="true" respawn_delay="1">
     <param name="robot_prefix" value="$(arg robot_prefix)"/>
     <param name="status_interval_seconds" value="$(arg status_interval)"/>
   </node>
 
-  <node name="robot_state_publisher" pkg="robot_state_publisher" type="robot_state_publisher">
+  <node name="robot_state_publisher" pkg="robot_state_publisher" type="robot_state_publisher"
+        respawn="true" respawn_delay="1">
     <param name="publish_frequency" value="100.0"/>
   </node>
 
