@@ -433,6 +433,13 @@ class _SoakLink:
         return reply
 
 
+class SoakWorker(Worker):
+    """The benchmark's worker, run in the soak's own process: there is no runner whose exit it
+    must follow (a soak left running under nohup goes on when its shell is gone)."""
+
+    parent = property(lambda self: os.getppid(), lambda self, _value: None)
+
+
 def make_trial(cfg: SoakConfig, index: int) -> Trial:
     """Episode `index` (0-based) as a benchmark trial."""
     oid = cfg.objects[index % len(cfg.objects)]
@@ -578,7 +585,7 @@ def main(argv=None, ros=None) -> int:
         ros = RosLink()
     say = lambda m: print(m, file=sys.stderr, flush=True)
     link = _SoakLink(ros)
-    soak = Soak(cfg, Worker(worker_args(cfg), link), link, say)
+    soak = Soak(cfg, SoakWorker(worker_args(cfg), link), link, say)
 
     def on_term(signum, _frame):
         raise KeyboardInterrupt

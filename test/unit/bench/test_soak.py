@@ -13,9 +13,10 @@ import time
 import numpy as np
 import pytest
 
-from vs_grasping.bench.benchmark_worker import GroundTruth, Worker
+from vs_grasping.bench.benchmark_worker import GroundTruth
 from vs_grasping.bench.scoring import wilson_interval
 from vs_grasping.bench.soak import (EPISODE_KEYS, MASTER, NODE_KEYS, SOAK_FILE, Soak, SoakConfig,
+                                    SoakWorker,
                                     _SoakLink, growth, node_name, node_pids, object_id,
                                     process_stats, process_table, put_back, short_summary,
                                     soak_summary,
@@ -199,7 +200,13 @@ class FakeRos:
                 "object_position": (self.x + 0.012 + 0.003, -0.1, 0.845)}
 
 
-class StandInWorker(Worker):
+def test_the_soaks_worker_follows_no_parent(tmp_path):
+    cfg = SoakConfig(episodes=1, out=str(tmp_path)).validate()
+    w = SoakWorker(worker_args(cfg), _SoakLink(FakeRos()))
+    assert w.parent == os.getppid()             # so the worker's "runner gone" check never fires
+
+
+class StandInWorker(SoakWorker):
     """A benchmark worker whose master and stack are `sleep` processes (no ROS)."""
 
     def start_master(self):
