@@ -171,14 +171,17 @@ def _cluster_from(points, seed_index, link):
     return np.flatnonzero(seen)
 
 
-def _layer_radius(nearest, farthest, cap):
-    """The radius (m) crossing most of one layer's cells: least squares of the cells it misses
-    (each miss capped at `cap`: a handle's cells)."""
+def _layer_radius(nearest, farthest, tolerance=0.0005):
+    """The radius (m) crossing most of one layer's cells (a cell missed by more than
+    `tolerance` m counts one), the smallest of those: a handle's
+    cells lie only outside the body, so a larger circle that also crosses them is not the
+    body's (least squares of the misses preferred a circle passing near every cell, handle
+    included, over one crossing all the body's cells)."""
     rs = np.arange(max(nearest.min(), 0.005), farthest.max() + 1e-4, 0.0005)
     miss = np.maximum(nearest[None, :] - rs[:, None], 0.0) \
         + np.maximum(rs[:, None] - farthest[None, :], 0.0)
-    cost = np.sum(np.minimum(miss, cap) ** 2, axis=1)
-    return float(rs[int(np.argmin(cost))])
+    missed = np.sum(miss > tolerance, axis=1)
+    return float(rs[int(np.argmin(missed))])     # argmin: the first (smallest) of the best
 
 
 def _cell_fit(xy, layer, shell, c0, r0, half, cap, span=0.008, step=0.001):
@@ -282,7 +285,7 @@ def measure_object_shape(points, object_point, surface, sight_xy, prior_radius, 
     for k in np.unique(layer):
         sel = (layer == k) & shell
         if sel.sum() >= 4:
-            body_r[layer == k] = _layer_radius(nearest[sel], farthest[sel], cfg.handle_margin)
+            body_r[layer == k] = _layer_radius(nearest[sel], farthest[sel])
             radii.append(body_r[sel][0])
     if radii:
         r = float(np.clip(np.median(radii), lo, hi))

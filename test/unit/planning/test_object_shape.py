@@ -2,10 +2,12 @@
 handle from synthetic map voxels (the objects' collision shapes quantised to the map's 1.5 cm
 voxels) and finer depth-like points, over yaws all around and on a tilted plane."""
 import math
+import os
 
 import numpy as np
 import pytest
 
+from vs_grasping import PACKAGE_ROOT
 from vs_grasping.bench.grasp_hold_bench import object_voxels
 from vs_grasping.planning.object_shape import (SHAPE_INVALID, SHAPE_OK, SHAPE_PRIOR,
                                                ObjectShapeConfig, measure_object_shape)
@@ -47,6 +49,25 @@ def test_the_handle_is_mostly_found_in_the_maps_voxels(object_id):
             err = (shape.handle.angle - yaw + math.pi) % (2 * math.pi) - math.pi
             found += abs(err) < 0.4
     assert found >= 8, found
+
+
+def test_a_handle_at_the_end_of_the_visible_arc_is_not_swallowed_by_the_body():
+    """A simulated sweep's map (test/data/tall_mug_yaw2.1_map.npz: occupied voxel centres near a
+    tall mug at yaw 2.1 rad on a 0.65 m table, seen from the head only from the robot's side):
+    its handle sticks out at one end of the visible arc. A radius fitted to pass near every cell
+    (0.048 m against the true 0.040) took the handle's cells into the body, no handle was found
+    and the fingers closed on it (the mug slipped and fell in the lift)."""
+    data = np.load(os.path.join(PACKAGE_ROOT, "test", "data", "tall_mug_yaw2.1_map.npz"))
+    table = HorizontalPlane(float(data["table_height"]))
+    g = data["object_point"]
+    sight = g[:2] - data["camera_xy"]
+    shape = measure_object_shape(data["occupied"], g, table, sight, 0.04,
+                                 float(data["resolution"]))
+    assert shape.code == SHAPE_OK and shape.handle is not None, shape.message
+    true = math.atan2(data["true_handle"][1], data["true_handle"][0])
+    err = (shape.handle.angle - true + math.pi) % (2 * math.pi) - math.pi
+    assert abs(err) < 0.3, shape.message
+    assert shape.radius == pytest.approx(OBJECTS["tall_mug"].width / 2, abs=0.003), shape.message
 
 
 @pytest.mark.parametrize("object_id", ["water_bottle", "coffee_cup", "small_bottle", "orange"])
