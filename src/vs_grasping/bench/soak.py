@@ -479,27 +479,28 @@ class Soak:
         start_failures = 0
         for index in range(len(self.episodes), self.cfg.episodes):
             trial = make_trial(self.cfg, index)
+            self.link.answer_time = self.link.object_position = None
             try:
                 launched = self.worker.ensure_stack(trial)
-            except Aborted as e:
+            except Aborted as e:                 # recorded as an aborted episode
                 start_failures += 1
-                self.say("episode %d: %s" % (index + 1, e))
-                if start_failures >= MAX_START_FAILURES:
-                    self.stopped = "the grasp stack failed to start %d times in a row: %s" % (
-                        start_failures, e)
-                    return
-                continue
-            start_failures = 0
-            placed = self.cfg.mode == "respawn" or launched or not self.episodes
-            self.link.keep_scene = not placed
-            self.link.answer_time = self.link.object_position = None
-            raw = self.worker.run_trial(trial)
+                launched, placed = False, False
+                raw = {"abort": str(e), "stack_start_failed": True, "worker": "soak"}
+            else:
+                start_failures = 0
+                placed = self.cfg.mode == "respawn" or launched or not self.episodes
+                self.link.keep_scene = not placed
+                raw = self.worker.run_trial(trial)
             rec = episode_record(index + 1, self.cfg.mode, trial, raw, placed, launched,
                                  self.link.answer_time, stack_stats(self.roots()),
                                  self.cfg.out, self.link.object_position)
             self.episodes.append(rec)
             self.write()
             self.say(_progress(rec, self.cfg.episodes))
+            if start_failures >= MAX_START_FAILURES:
+                self.stopped = "the grasp stack failed to start %d times in a row: %s" % (
+                    start_failures, raw["abort"])
+                return
 
 
 def _progress(e, total):

@@ -263,6 +263,28 @@ def test_soak_runs_episodes_on_one_stack_and_writes_every_record(tmp_path, mode)
     assert short["set_down_error_mm"]["median"] == 12.0
 
 
+class NeverStartsWorker(StandInWorker):
+    def ensure_stack(self, trial):
+        from vs_grasping.bench.benchmark_worker import Aborted
+        raise Aborted("the grasp stack exited (code 1) while starting")
+
+
+def test_a_stack_that_never_starts_is_recorded_and_stops_the_soak(tmp_path):
+    cfg = SoakConfig(episodes=10, out=str(tmp_path)).validate()
+    link = _SoakLink(FakeRos())
+    soak = Soak(cfg, NeverStartsWorker(worker_args(cfg), link), link, say=lambda m: None)
+    try:
+        soak.run()
+    finally:
+        soak.worker.master.kill()
+        soak.worker.master.wait()
+    assert [e["episode"] for e in soak.episodes] == [1, 2, 3]      # MAX_START_FAILURES
+    assert all(e["aborted"] and e["code_name"] == "ABORTED" and not e["stuck"]
+               for e in soak.episodes)
+    assert "failed to start 3 times" in soak.stopped
+    assert not soak.document()["complete"]
+
+
 # ------------------------------------------------------------------------------ the plot
 def test_episode_plot_frees_its_figure_at_once(tmp_path):
     """grasp_manager's RSS rose about 1 MB per grasp: each episode's matplotlib Figure (reference
