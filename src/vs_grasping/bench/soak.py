@@ -23,8 +23,9 @@ ground_truth.csv under DIR/trials/.
 DIR/soak.json ({"config", "episodes", "summary"}) is rewritten whole after every episode
 (vs_grasping.atomic_file), so an interrupted soak keeps what it measured; the summary
 (`soak_summary`: success rate with the benchmark's 95% Wilson interval, stuck episodes, RSS / fd /
-thread growth per node from episode --growth-from to the last, put-back error statistics) is
-printed as one JSON object at the end. DIR/stack/ has the master's and the stack's logs.
+thread growth per node from episode --growth-from to the last, put-back error statistics) is in
+it, and its headline figures (`short_summary`) are printed as one JSON line at the end.
+DIR/stack/ has the master's and the stack's logs; progress lines go to stderr.
 Exit status: 0 when every episode was run, 1 when the soak stopped early (the stack would not
 start, or Ctrl-C), 2 for bad arguments.
 
