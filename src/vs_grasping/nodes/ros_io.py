@@ -5,6 +5,8 @@ cores' logger over rosconsole, and the parameter reader. Nodes import from here;
 Frames and units are the messages' own: poses and transforms in m, images as numpy arrays
 (RGB HxWx3 uint8, mono HxW uint8, depth HxW float32 in m with NaN where invalid, REP-118).
 """
+import traceback
+
 import numpy as np
 import rospy
 from cv_bridge import CvBridge, CvBridgeError
@@ -293,10 +295,15 @@ class RosLogger:
         else:
             rospy.logwarn(self._text(msg, args))
 
-    def error(self, msg, *args):
-        rospy.logerr(self._text(msg, args))
+    def error(self, msg, *args, exc_info=False):
+        """exc_info (as logging's): True appends the exception being handled's traceback."""
+        text = self._text(msg, args)
+        if exc_info:
+            text += "\n" + traceback.format_exc().rstrip()
+        rospy.logerr(text)
 
-    exception = error
+    def exception(self, msg, *args):
+        self.error(msg, *args, exc_info=True)
 
 
 # ----------------------------------------------------------------------------- parameters
