@@ -16,6 +16,8 @@ import rostest
 from actionlib_msgs.msg import GoalStatus
 
 from kinova_msgs.msg import JointVelocity, SetFingersPositionActionResult
+from vs_grasping.msg import GraspState
+from vs_grasping.srv import GetContacts
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from rt_grasp import GraspCases  # noqa: E402  (the sibling rostest node's cases and helpers)
@@ -33,6 +35,15 @@ class GraspThroughKinova(GraspCases):
                          SetFingersPositionActionResult, cls._on_finger_result, queue_size=10)
         rospy.Subscriber(DRIVER + "/in/joint_velocity", JointVelocity, cls._on_velocity,
                          queue_size=100)
+        cls.contacts = rospy.ServiceProxy("sim/get_contacts", GetContacts)
+        cls.resting_seen = False
+        rospy.Subscriber("grasp_manager/state", GraspState, cls._on_kinova_state, queue_size=50)
+
+    @classmethod
+    def _on_kinova_state(cls, msg):
+        if msg.state == "GO_TO_RESTING" and not cls.resting_seen:
+            cls.resting_seen = True
+            cls.contacts(bodies=[], clear=True)     # from here: what the move to rest touches
 
     @classmethod
     def _on_finger_result(cls, msg):
@@ -50,6 +61,9 @@ class GraspThroughKinova(GraspCases):
             results, commands = list(self.finger_results), self.velocity_commands
         rospy.loginfo("kinova interface: %d joint velocity commands, finger goal results %s",
                       commands, results)
+        touched = self.contacts(bodies=[], clear=False)
+        rospy.loginfo("the move to rest touched: %s", sorted(set(zip(touched.robot_links,
+                                                                    touched.bodies))))
         self.assertGreater(commands, 100, "the arm did not move through in/joint_velocity")
         self.assertIn(GoalStatus.ABORTED, results, "no finger goal ended in a stall (ABORTED)")
         self.assertIn(GoalStatus.SUCCEEDED, results, "no finger goal reached its goal (opening)")

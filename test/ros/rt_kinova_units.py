@@ -6,11 +6,13 @@ and the adapter report (out/joint_angles deg, /joint_states rad).
 
 Tolerance of the "10 deg/s for 1 s moves 10 deg" checks: TRAVEL_TOL = 0.5 deg (5 %). The fake
 driver's DSP model makes the travel exactly commands x 10 ms x 10 deg/s whatever its loop's jitter
-(robot.kinova.DspCommandBuffer, unit-tested to 1e-3 deg); what remains is physics: the
-velocity-controlled joint's start and stop transients (about one 4.2 ms physics step each, 0.04
-deg each), the bridge zeroing a velocity held past its 0.1 s watchdog when the fake driver is
-starved that long (each such stall loses at most the travel of the stall), and float32 messages
-(1e-5 deg). On the stack side the adapter must also keep its 100 Hz: each cycle it misses is
+(robot.kinova.DspCommandBuffer, unit-tested to 1e-3 deg) as long as the simulator applies each
+velocity when it is sent; what remains is that it applies each change up to a physics step (4.2
+ms) late: 0.04 deg at the start and at the stop, and after each late wake of the fake driver's
+loop (its catch-up changes the velocity by up to ~7 deg/s) about 0.03 deg more, at random signs
+(on a loaded machine: 10-20 late wakes per second); the bridge zeroing a velocity held past its
+0.1 s watchdog when the fake driver is starved that long; float32 messages (1e-5 deg). Measured
+here at load 15: -0.13 .. +0.33 deg. On the stack side the adapter must also keep its 100 Hz: each cycle it misses is
 0.1 deg less. Confusing deg with rad (x 57), streaming at half the rate (5 deg) or one command
 too many per cycle (20 deg) all fail it by far.
 """
@@ -220,7 +222,7 @@ class KinovaUnits(unittest.TestCase):
                       "%.3f; the adapter streamed %d commands of %s deg/s", span, truth, stack,
                       driver, len(moving), sorted(set(round(w, 4) for w in moving)))
         self.assertEqual(sorted(set(round(w, 4) for w in moving)), [10.0])    # rad/s -> deg/s
-        self.assertAlmostEqual(truth, 0.01 * sum(moving), delta=0.1)       # the DSP: exact
+        self.assertAlmostEqual(truth, 0.01 * sum(moving), delta=TRAVEL_TOL)   # what it streamed
         self.assertAlmostEqual(truth, 10.0 * span, delta=TRAVEL_TOL)
         self.assertAlmostEqual(stack, 10.0 * span, delta=TRAVEL_TOL)
         self.assertLess(span, 1.1, "this process sent the zero %.3f s late: inconclusive" % (span - 1))

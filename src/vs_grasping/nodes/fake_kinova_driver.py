@@ -65,6 +65,7 @@ class FakeKinovaDriver:
         self.lock = threading.Lock()
         self.dsp = DspCommandBuffer(p.command_buffer)
         self.sim_state = None
+        self.last_stamp = rospy.Time(0)
         self.position_goal = False      # a joint_angles goal moves the arm (velocity ignored)
         self.sim_vel_pub = rospy.Publisher(SIM_VELOCITY, JointState, queue_size=10, tcp_nodelay=True)
         self.js_pub = rospy.Publisher("~out/joint_state", JointState, queue_size=10)
@@ -105,9 +106,11 @@ class FakeKinovaDriver:
         with self.lock:
             state = self.sim_state
         driver = stack_to_driver_state(state, self.names) if state is not None else None
-        if driver is None:
+        stamp = rospy.Time.now()
+        if driver is None or stamp == self.last_stamp:     # a late timer's catch-up: same time
             return
-        self.js_pub.publish(to_msg(driver, rospy.Time.now()))
+        self.last_stamp = stamp
+        self.js_pub.publish(to_msg(driver, stamp))
         self.angles_pub.publish(JointAngles(**to_kinova_joints(rad_to_deg(driver.position[:6]))))
         self.fingers_pub.publish(finger_msg(self._finger_counts(state)))
 

@@ -78,6 +78,7 @@ class KinovaAdapter:
         self.tracking = None            # [TrajectoryTracker, TrackStep or None] while a goal runs
         self.q, self.q_time, self.closure = None, -np.inf, None
         self.extra, self.extra_time = None, -np.inf
+        self.last_stamp = rospy.Time(0)
         self.vel_pub = rospy.Publisher(ns + "/in/joint_velocity", JointVelocity, queue_size=10,
                                        tcp_nodelay=True)
         self.js_pub = rospy.Publisher("/joint_states", JointState, queue_size=50)
@@ -109,6 +110,9 @@ class KinovaAdapter:
             return
         now = rospy.get_time()
         with self.lock:
+            if msg.header.stamp == self.last_stamp and not msg.header.stamp.is_zero():
+                return          # a repeated stamp (tf would refuse it): nothing new
+            self.last_stamp = msg.header.stamp
             self.q, self.q_time = np.array(state.position[:N_ARM]), now
             if len(state.position) > N_ARM:      # the fingers' closure, 0..100 (feedback)
                 self.closure = angle_to_closure(state.position[N_ARM:N_ARM + 3])
@@ -139,7 +143,9 @@ class KinovaAdapter:
         with self.lock:
             if self.tracking is None:
                 return self.stream.command(now)
-            tracker, _ = self.tracking
+            tracker, done = self.tracking
+            if done is not None:                        # ended; the goal's thread reports it
+                return self.stream.command(now)
             if now - self.q_time > self.p.joint_state_timeout:
                 step = tracker.step(now, self.q)
                 step.outcome, step.message = "no_joint_states", (
@@ -153,11 +159,22 @@ class KinovaAdapter:
             return self.stream.command(now)
 
     def spin(self):
-        rate = rospy.Rate(self.p.stream_rate)
+        rate, period = rospy.Rate(self.p.stream_rate), 1.0 / self.p.stream_rate
+        last, missed, report = None, 0, rospy.get_time() + 5.0
         while not rospy.is_shutdown():
             v = self._cycle()
+            now = rospy.get_time()
             if v is not None:
                 self.vel_pub.publish(JointVelocity(**to_kinova_joints(rad_to_deg(v))))
+                if last is not None:    # cycles this loop woke too late for (the arm idled them)
+                    missed += max(0, int(round((now - last) / period)) - 1)
+            last = now if v is not None else None
+            if now >= report:
+                if missed:
+                    rospy.logwarn("kinova_adapter: %d streaming cycles missed in the last 5 s "
+                                  "(this process starved: the arm moved slower than commanded)"
+                                  % missed)
+                missed, report = 0, now + 5.0
             try:
                 rate.sleep()
             except rospy.ROSInterruptException:

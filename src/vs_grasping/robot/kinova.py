@@ -293,7 +293,7 @@ class TrackStep:
 
 class TrajectoryTracker:
     """Executes a joint trajectory by velocity streaming: each cycle sends
-    qdot = qdot_des(t) + gain * (q_des(t) - q), scaled as a whole to max_velocity (rad/s), as
+    qdot = qdot_des(t) + gain * (q_des(t) - q), clipped per joint to max_velocity (rad/s), as
     kinova-ros's own trajectory controller does on top of in/joint_velocity.
 
     Ends "succeeded" once t >= duration and every |q - q_goal| <= goal_tolerance (rad);
@@ -316,9 +316,10 @@ class TrajectoryTracker:
         self.max_deviation = max(self.max_deviation, deviation)
         zero = np.zeros(N_ARM)
         if self.path_tolerance > 0 and deviation > self.path_tolerance:
-            return TrackStep(zero, "path_deviated", "%.3f rad from the trajectory at t = %.2f s "
-                             "(path_tolerance %.3f rad)" % (deviation, t, self.path_tolerance),
-                             error)
+            worst = int(np.argmax(np.abs(q - q_des)))
+            return TrackStep(zero, "path_deviated", "joint %d %.3f rad from the trajectory at t = "
+                             "%.2f s (path_tolerance %.3f rad)" % (worst + 1, deviation, t,
+                                                                   self.path_tolerance), error)
         if t >= self.traj.duration and error <= self.goal_tolerance:
             return TrackStep(zero, "succeeded", "reached the goal within %.4f rad (tracking error "
                              "at most %.3f rad)" % (error, self.max_deviation), error)
@@ -326,7 +327,11 @@ class TrajectoryTracker:
             return TrackStep(zero, "goal_missed", "goal missed by %.4f rad > tolerance %.4f rad "
                              "%.1f s after the trajectory's end" % (error, self.goal_tolerance,
                                                                    self.settle), error)
-        return TrackStep(scale_to_limit(v_des + self.gain * (q_des - q), self.max_velocity))
+        # clipped per joint, not scaled as a whole: each joint keeps to its own path as under
+        # position control (scaling would slow every joint when one lags, e.g. a fingertip
+        # dragging on the table would hold back the joints that lift the hand off it)
+        return TrackStep(np.clip(v_des + self.gain * (q_des - q), -self.max_velocity,
+                                 self.max_velocity))
 
 
 def trajectory_for_arm(names, points, q_now, start_tolerance, max_velocity):
