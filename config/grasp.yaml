@@ -41,6 +41,7 @@ empty_closure: 95.0             # finger closure 0..100: every finger at or beyo
 retreat: 0.10                   # m, retreat along the approach after releasing, before going to rest
 rest_clearance: 0.08            # m, hand raised straight up before the joint-space move to rest (clears the table and the object)
 resting_pose: resting           # named pose of config/arm_poses.yaml at the end
+calibration_warning: 0.02       # m, at the pregrasp the wrist tags put the hand this far from the arm model's hand (through the believed camera): warn that the arm or camera mount moved since calibration (the servo cancels it; planning and the open-loop baseline do not)
 
 # --- per-state timeouts, s (a state past its timeout ends the request with its failure code)
 state_timeouts:

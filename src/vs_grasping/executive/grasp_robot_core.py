@@ -112,6 +112,19 @@ class GraspRobotCore(GraspRobot):
     def head_pan_towards(self, point, offset):
         return self.head_model.pan_towards(point, offset)
 
+    def hand_model_error(self):
+        """m between the last wrist-tag hand (camera frame, put in base_link through the
+        believed camera) and the arm model's hand (forward kinematics); NaN when either is
+        unknown. Both come through the believed model: a mount error shows here (and the servo
+        cancels it)."""
+        with self.lock:
+            h_cam = self.last_hand_cam
+        t = self._camera_from_base()
+        if h_cam is None or t is None:
+            return math.nan
+        h_base = t[:3, :3].T @ (h_cam - t[:3, 3])
+        return float(np.linalg.norm(h_base - np.asarray(self.believed_hand_position(), float)))
+
     def detections_since(self, t):
         with self.lock:
             return [Observation(p, 1) for (ts, p) in self.detections if ts >= t]

@@ -144,6 +144,8 @@ class GraspConfig:
     retreat: float = 0.10                 # m, retreat along the approach after releasing
     rest_clearance: float = 0.08          # m, hand raised before the joint move to rest
     resting_pose: str = "resting"         # named arm pose at the end
+    calibration_warning: float = 0.02     # m, the tags' hand this far from the arm model's at
+                                          # the pregrasp: warn that the calibration drifted
     state_timeouts: StateTimeouts = field(default_factory=StateTimeouts)   # s per state
 
     def validate(self):
@@ -176,6 +178,8 @@ class GraspConfig:
         check("back_off", 0.0 <= self.back_off <= 0.3, "in [0, 0.3] m")
         check("retreat", 0.0 <= self.retreat <= 0.3, "in [0, 0.3] m")
         check("rest_clearance", 0.0 <= self.rest_clearance <= 0.3, "in [0, 0.3] m")
+        check("calibration_warning", 0.001 <= self.calibration_warning <= 1.0,
+              "in [0.001, 1] m")
         if isinstance(self.state_timeouts, dict):       # GraspConfig(state_timeouts={...})
             self.state_timeouts = fill_dataclass(StateTimeouts, self.state_timeouts,
                                                  "state_timeouts")
@@ -284,6 +288,7 @@ class GraspRobot:
         raise NotImplementedError                                # -> PregraspOutcome
     def wait_for_hand(self, ctx, timeout): raise NotImplementedError   # bool: tags seen
     def believed_hand_position(self): raise NotImplementedError        # base_link, m
+    def hand_model_error(self): raise NotImplementedError   # m, last seen h to the model's, NaN
     def set_servo_goal_offset(self, offset): raise NotImplementedError # base_link m or None
     def hold_target(self, point): raise NotImplementedError      # base_link m, None = live g
     def visual_servo(self, ctx, stopping_distance, timeout, desired_orientation, feedback):
@@ -303,7 +308,7 @@ def new_userdata(object_class):
             "recoveries": [], "reaims": 0, "regrasps": 0, "pending_code": None,
             "look_again": False, "resweeps": 0, "grasp_failure": "", "objects_seen": 0,
             "final_error": float("nan"), "servo_time": 0.0, "code": ABORTED, "message": "",
-            "servo_error": float("nan"), "substate": ""}
+            "servo_error": float("nan"), "substate": "", "hand_model_error": float("nan")}
 
 
 _COMMON = ("preempted", "aborted")
@@ -500,7 +505,7 @@ class CheckTags(GraspState):
     def execute(self, ud, ctx):
         self.robot.turn_head(ud["head_pan"], ctx)
         if self.robot.wait_for_hand(ctx, self.cfg.tag_timeout):
-            return "visible"
+            return self.visible(ud, ctx)
         base = self.robot.head_pan_towards(self.robot.believed_hand_position(), 0.0)
         for offset in self.cfg.reaim_offsets:
             if ud["reaims"] >= self.cfg.max_reaims:
@@ -512,9 +517,24 @@ class CheckTags(GraspState):
             self.robot.turn_head(pan, ctx)
             if self.robot.wait_for_hand(ctx, self.cfg.tag_timeout):
                 ud["head_pan"] = pan
-                return "visible"
+                return self.visible(ud, ctx)
         self.recover(ud, ctx, "wrist tags not in view", "next pregrasp candidate", MARKER_LOST)
         return "next_candidate"
+
+    def visible(self, ud, ctx):
+        """Calibration drift: with the arm still at the pregrasp, the tags' hand against the arm
+        model's (the servo cancels the difference; planning, the head's aim and the open-loop
+        baseline do not)."""
+        error = self.robot.hand_model_error()
+        ud["hand_model_error"] = error
+        if math.isfinite(error):
+            (ctx.log.warning if error > self.cfg.calibration_warning else ctx.log.info)(
+                "wrist tags put the hand %.1f mm from the arm model's hand%s", 1000 * error,
+                "" if error <= self.cfg.calibration_warning else
+                " (> %.0f mm: the arm or camera mount has moved since calibration; measure it "
+                "and correct arm_mount_error / camera_mount_error)"
+                % (1000 * self.cfg.calibration_warning))
+        return "visible"
 
 
 class VisualServo(GraspState):

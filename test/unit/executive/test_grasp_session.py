@@ -123,8 +123,13 @@ def test_core_detections_goals_and_the_measured_error():
     assert core.live_goal_offset([0.1, 0.2, 0.5]) is None   # the held g rules
     goal = core.held_servo_goal()
     np.testing.assert_allclose(goal, core.t_cam[:3, :3] @ (G + [0.03, 0, 0]) + core.t_cam[:3, 3])
+    assert math.isnan(core.hand_model_error())          # no hand seen yet
     core.hand_seen(goal + [0.0, 0.0, 0.004])
     assert core.measured_error() == pytest.approx(0.004)
+    # the tags' hand (camera 1 m above base_link, looking down) against the model's
+    core.believed_hand_position = lambda: np.array([0.0, 0.0, 0.0])
+    h_base = core.t_cam[:3, :3].T @ (goal + [0.0, 0.0, 0.004] - core.t_cam[:3, 3])
+    assert core.hand_model_error() == pytest.approx(np.linalg.norm(h_base))
     assert core.wait_for_hand(ctx, 0.5) is True
     clock.sleep(0.1)
     assert core.wait_for_hand(ctx, 0.5) is False       # seen before the wait began

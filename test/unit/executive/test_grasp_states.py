@@ -52,6 +52,7 @@ class FakeRobot(GraspRobot):
         self.obj = G.copy()                       # where the object is (m, base_link)
         self.others = []                          # [(point, pans seen at)]: others of the class
         self.after_close = []                     # callables, one per closing of the fingers
+        self.model_error = 0.003                  # m, the tags' hand to the arm model's
 
     def move_object(self, point, seen_at):
         """The object is now at `point`, detected at the pans `seen_at` (() = gone)."""
@@ -131,6 +132,9 @@ class FakeRobot(GraspRobot):
 
     def believed_hand_position(self):
         return self.hand.copy()
+
+    def hand_model_error(self):
+        return self.model_error
 
     def set_servo_goal_offset(self, offset):
         self.offset = offset
@@ -386,6 +390,32 @@ def test_chosen_object_is_the_last_detections_when_steady():
     # a last detection seen once is no choice to follow: the nearest steady one
     objects = gs.group_objects(pts[:2] + [G], 0.06)
     assert gs.chosen_object(objects, np.array(G), 2).point[0] == pytest.approx(0.40)
+
+
+def test_the_hand_model_error_is_measured_at_the_tags_and_a_drift_warned(clock, caplog):
+    robot = FakeRobot(clock)
+    with caplog.at_level("INFO"):
+        code, message, ud, _ = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    assert ud["hand_model_error"] == pytest.approx(0.003)
+    assert "3.0 mm from the arm model's hand" in caplog.text
+    assert "mount has moved" not in caplog.text
+    robot = FakeRobot(clock)
+    robot.model_error = 0.08                      # the arm mount 8 cm off: servoing still works
+    caplog.clear()
+    with caplog.at_level("INFO"):
+        code, message, ud, _ = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    warned = [r for r in caplog.records if r.levelname == "WARNING" and "80.0 mm" in r.message]
+    assert warned and "mount has moved since calibration" in warned[0].message
+    robot = FakeRobot(clock)
+    robot.model_error = float("nan")              # unknown (no camera transform): no claim
+    caplog.clear()
+    with caplog.at_level("INFO"):
+        code, _, ud, _ = run(robot, clock)
+    assert code == gs.SUCCESS and "arm model's hand" not in caplog.text
+    with pytest.raises(ValueError, match="calibration_warning"):
+        GraspConfig(calibration_warning=0.0).validate()
 
 
 def test_group_objects_and_nearest():
