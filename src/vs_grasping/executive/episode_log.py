@@ -8,8 +8,8 @@ Samples (one CSV row each, ``<stem>.csv``):
     servo_error                  m, |h - g| measured by the camera; NaN when not servoing
     q1..q6                       rad, arm joint positions
     qd1..qd6                     rad/s, arm joint velocities
-Events (``<stem>_events.csv``): t (s since t0), kind ('state' | 'recovery' | 'result'), name,
-message. Missing values are written as ``nan``.
+Events (``<stem>_events.csv``): t (s since t0), kind ('state' | 'recovery' | 'result' |
+'calibration': the wrist tags' hand against the arm model's at the pregrasp), name, message. Missing values are written as ``nan``.
 
 sample()/event() are thread-safe (a 20 Hz ROS timer may sample while the executive adds events).
 Times passed to sample()/event() are on the same clock as ``t0`` (s); they are stored relative.
@@ -30,7 +30,7 @@ _QD = ["qd%d" % i for i in range(1, 7)]
 SAMPLE_COLUMNS = (["t", "state", "eef_x", "eef_y", "eef_z", "target_x", "target_y", "target_z",
                    "servo_error"] + _Q + _QD)
 EVENT_COLUMNS = ["t", "kind", "name", "message"]
-EVENT_KINDS = ("state", "recovery", "result")
+EVENT_KINDS = ("state", "recovery", "result", "calibration")
 SERVO_STATE = "VISUAL_SERVO"
 
 _NAN = float("nan")

@@ -155,6 +155,10 @@ class GraspSession:
         message = "%s -> %s" % (outcome, to_state) if from_state else "start"
         if self.episode is not None:
             self.episode.event(self.clock(), "state", to_state or "", message)
+            error = ud_dict.get("hand_model_error", math.nan)
+            if from_state == "CHECK_TAGS" and outcome == "visible" and math.isfinite(error):
+                self.episode.event(self.clock(), "calibration", "HAND_MODEL_ERROR",
+                                   "wrist tags' hand %.1f mm from the arm model's" % (1000 * error))
         self.publish_state(True, ud_dict.get("object_class", ""), to_state or "",
                            from_state or "", outcome or "", message,
                            len(ud_dict.get("recoveries", [])))

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from test_grasp_states import G, FakeClock, FakeRobot
+from vs_grasping.executive.episode_log import EpisodeLog
 from vs_grasping.executive.grasp_robot_core import GraspRobotCore
 from vs_grasping.executive.grasp_session import GraspSession
 from vs_grasping.executive.grasp_states import (ABORTED, BUSY, SUCCESS, UNKNOWN_CLASS,
@@ -38,6 +39,9 @@ def test_a_grasp_is_served_logged_and_cleaned_up(tmp_path):
     assert transitions[0] == "START_LOCALIZER" and transitions[-1] == "succeeded"
     assert s.states[-1][0] is False and s.states[-1][3] == "succeeded"   # idle again
     assert os.path.exists(r["log"]) and os.path.exists(r["plot"])
+    events = EpisodeLog.read_events(r["log"][:-len(".csv")] + "_events.csv")
+    calibration = [e for e in events if e["kind"] == "calibration"]
+    assert len(calibration) == 1 and "3.0 mm from the arm model's" in calibration[0]["message"]
     assert robot.names()[-1] == "stop_localizer" and "stop_arm" not in robot.names()
     assert s.episode is None and s.feedback is None and s.try_begin()   # the slot is free
 
