@@ -155,6 +155,19 @@ def code_report(name: str, code: Optional[int], code_name: str, message: str,
     return Report(level, text, {name: "%s (%d)" % (code_name, code)})
 
 
+def calibration_report(hand_model_error: float, warning: float) -> Report:
+    """The last calibration check (m between the wrist tags' hand and the arm model's at a
+    pregrasp; NaN: none yet, OK): at or above `warning` m WARN (the mounts moved)."""
+    if not math.isfinite(hand_model_error):
+        return Report(OK, "calibration: not checked yet", {"hand model error (m)": "none"})
+    drifted = hand_model_error >= warning
+    return Report(WARN if drifted else OK, "calibration: the wrist tags put the hand %.1f mm "
+                  "from the arm model's%s" % (1000 * hand_model_error,
+                                              " (drifted: measure the arm and camera mounts)"
+                                              if drifted else ""),
+                  {"hand model error (m)": fmt(hand_model_error)})
+
+
 def merge(reports: Sequence[Report]) -> Report:
     """One status of several: the worst level; the message of the worst ones joined (all of
     them when everything is OK); every value."""

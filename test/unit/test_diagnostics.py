@@ -88,3 +88,11 @@ def test_merge_keeps_the_worst():
     assert d.merge([ok, d.Report(d.OK, "z")]).message == "a; z"
     assert d.merge([]).level == d.OK
     assert d.level_name(d.WARN) == "WARN"
+
+
+def test_calibration_report_warns_from_the_threshold():
+    assert d.calibration_report(float("nan"), 0.02).level == d.OK
+    ok = d.calibration_report(0.004, 0.02)
+    assert ok.level == d.OK and "4.0 mm" in ok.message
+    drifted = d.calibration_report(0.08, 0.02)
+    assert drifted.level == d.WARN and "drifted" in drifted.message

@@ -76,6 +76,7 @@ class GraspSession:
         self.episode = None
         self.userdata = None
         self.state_name = ""
+        self.hand_model_error = math.nan    # m, the last calibration check's (CHECK_TAGS)
         self.feedback = None
 
     # ------------------------------------------------------------------ requests
@@ -157,6 +158,7 @@ class GraspSession:
             self.episode.event(self.clock(), "state", to_state or "", message)
             error = ud_dict.get("hand_model_error", math.nan)
             if from_state == "CHECK_TAGS" and outcome == "visible" and math.isfinite(error):
+                self.hand_model_error = error
                 self.episode.event(self.clock(), "calibration", "HAND_MODEL_ERROR",
                                    "wrist tags' hand %.1f mm from the arm model's" % (1000 * error))
         self.publish_state(True, ud_dict.get("object_class", ""), to_state or "",

@@ -11,6 +11,8 @@ Interfaces (relative names, remappable):
   topic   ~state         vs_grasping/GraspState (latched) every state change
   topic   ~servo_target  geometry_msgs/PointStamped      the servo's goal (camera frame)
   topic   /diagnostics   "grasp_manager: grasp" (state, last outcome; a failed request WARN),
+                         "grasp_manager: calibration" (the wrist tags' hand against the arm
+                         model's at the last pregrasp; WARN from ~calibration_warning m),
                          "grasp_manager: inputs" (/joint_states and servo_status ages and rates,
                          ~diagnostics/joint_state_age_*), "grasp_manager: clock"
 Parameters (private, read once, validated): the pipeline keys of config/grasp.yaml (see
@@ -107,6 +109,9 @@ class GraspManagerNode:
                                {"active": str(s.active), "state": s.state,
                                 "message": s.message, "recoveries": str(s.recoveries)})
         self.diag.add("grasp", grasp)
+        self.diag.add("calibration", lambda: diag.calibration_report(
+            self.session.hand_model_error if hasattr(self, "session") else math.nan,
+            self.config.calibration_warning))
 
     # ------------------------------------------------------------------ inputs
     def _on_servo(self, msg):
