@@ -75,6 +75,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from vs_grasping.msg import PlanningStatus
+from vs_grasping.planning.arm_motion import straight_line
 from vs_grasping.planning.collision import WRIST_LINK
 from vs_grasping.robot.chain import fixed_transform
 from vs_grasping.planning.kinematics import ArmKinematics
@@ -494,8 +495,9 @@ class PregraspSelector:
     def behind(self, choice, distance, max_jump=0.5):
         """(q, offset) of the hand `distance` m behind the choice's pregrasp along its approach,
         orientation kept: q (rad) the collision-free configuration there within max_jump (rad)
-        of q_pregrasp, offset (3,) m the straight move from there to the pregrasp; or None when
-        there is none (the planner then goes straight to the pregrasp)."""
+        of q_pregrasp, offset (3,) m the straight move from there to the pregrasp (checked: IK
+        along it without a joint flip); or None when there is none (the planner then goes
+        straight to the pregrasp)."""
         pose = choice.pregrasp_pose.copy()
         offset = distance * pose[:3, 2]
         pose[:3, 3] -= offset
@@ -503,6 +505,14 @@ class PregraspSelector:
         if not res.success or np.max(np.abs(res.q - choice.q_pregrasp)) >= max_jump:
             return None
         if self.checker is not None and not self.checker.is_valid(res.q):
+            return None
+        # the arm goes the last centimetres by IK along the line (manipulation's
+        # move_eef_relative): a line that needs a joint flip fails there, after the planned move
+        # (household: "the straight line needs a joint flip 83% along" on every candidate)
+        line, why = straight_line(self.kin, res.q, offset, self.kin.max_velocity)
+        if line is None:
+            self.log.info("no straight approach from %.2f m behind the pregrasp: %s", distance,
+                          why)
             return None
         return res.q, offset
 

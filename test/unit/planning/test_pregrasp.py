@@ -5,6 +5,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from vs_grasping.planning import pregrasp as pregrasp_module
+from vs_grasping.planning.arm_motion import straight_line
 from vs_grasping.planning.collision import ArmCollisionChecker
 from vs_grasping.planning.pregrasp import (NO_PREGRASP, SUCCESS, HeadModel, HorizontalPlane,
                                            Plane, PregraspConfig, PregraspSelector, hand_pose)
@@ -140,7 +142,18 @@ def test_behind_the_pregrasp_along_the_approach_or_none(selector):
     np.testing.assert_allclose(moved[:3, 3] + offset, choice.pregrasp_pose[:3, 3], atol=2e-3)
     np.testing.assert_allclose(moved[:3, :3], choice.pregrasp_pose[:3, :3], atol=1e-2)
     assert selector.checker.is_valid(q)
+    line, why = straight_line(selector.kin, q, offset, selector.kin.max_velocity)
+    assert line is not None, why
     assert selector.behind(choice, 2.0) is None          # out of reach
+
+
+def test_behind_is_none_when_the_straight_approach_needs_a_joint_flip(selector, monkeypatch):
+    g = object_point(selector, "water_bottle", 0.0, 0.1)
+    choice = selector.select(g, half_depth=OBJECTS["water_bottle"].width / 2)
+    assert selector.behind(choice, 0.06) is not None
+    monkeypatch.setattr(pregrasp_module, "straight_line",
+                        lambda *a, **k: (None, "the straight line needs a joint flip 83% along"))
+    assert selector.behind(choice, 0.06) is None
 
 
 def test_no_pregrasp_with_reason_when_out_of_reach(selector):
