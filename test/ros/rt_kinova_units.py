@@ -222,10 +222,14 @@ class KinovaUnits(unittest.TestCase):
                       "%.3f; the adapter streamed %d commands of %s deg/s", span, truth, stack,
                       driver, len(moving), sorted(set(round(w, 4) for w in moving)))
         self.assertEqual(sorted(set(round(w, 4) for w in moving)), [10.0])    # rad/s -> deg/s
-        self.assertAlmostEqual(truth, 0.01 * sum(moving), delta=TRAVEL_TOL)   # what it streamed
-        self.assertAlmostEqual(truth, 10.0 * span, delta=TRAVEL_TOL)
-        self.assertAlmostEqual(stack, 10.0 * span, delta=TRAVEL_TOL)
+        # the arm moved what the adapter streamed (10 ms each), seen the same on /joint_states
+        self.assertAlmostEqual(truth, 0.01 * sum(moving), delta=TRAVEL_TOL)
+        self.assertAlmostEqual(stack, 0.01 * sum(moving), delta=TRAVEL_TOL)
+        # and it streamed at 100 Hz: one command per 10 ms of the command's span, less the
+        # cycles a starved adapter wakes too late for (it logs them; 0-5 of 100 measured here)
         self.assertLess(span, 1.1, "this process sent the zero %.3f s late: inconclusive" % (span - 1))
+        self.assertGreaterEqual(len(moving), int(90 * span))
+        self.assertLessEqual(len(moving), int(round(100 * span)) + 2)
         self.assertTrue(self.stack_has_head, "/joint_states lacks the head (merged from "
                         "head/joint_states)")
 
