@@ -10,7 +10,7 @@ import vs_grasping
 SRC = os.path.join(vs_grasping.PACKAGE_ROOT, "src", "vs_grasping")
 ROS_MODULES = ("rospy", "rosgraph", "actionlib", "tf2_ros", "message_filters")
 ROBOT_STACK_NODES = ("grasp_manager", "pregrasp_planner", "object_localizer", "marker_tracker",
-                     "octomap_builder", "manipulation")
+                     "octomap_builder", "manipulation", "kinova_adapter", "calibrate_arm_mount")
 ROBOT_CORES = ("robot", "perception", "mapping", "planning", "executive")
 
 
