@@ -36,9 +36,13 @@ class CalibrateArmMount(unittest.TestCase):
         self.assertLess(position_mm, 3.0, result)
         self.assertLess(angle_deg, 0.3, result)
         with open(out) as f:
-            written = [float(v) for v in yaml.safe_load(f)["arm_mount_error"].split()]
-        for a, b in zip(written, est):
+            written = yaml.safe_load(f)
+        for a, b in zip([float(v) for v in written["arm_mount_error"].split()], est):
             self.assertAlmostEqual(a, b, places=4)
+        # the correction undoes the error: for this pure offset, its negative
+        correction = [float(v) for v in written["arm_mount_correction"].split()]
+        for a, b in zip(correction, est):
+            self.assertAlmostEqual(a, -b, places=3)
 
 
 if __name__ == "__main__":

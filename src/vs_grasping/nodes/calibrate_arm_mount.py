@@ -10,8 +10,9 @@ path the collision checker accepts), records at each the believed forward kinema
 hand_tool) and the tracked hand pose in the camera frame (the median of up to --samples OK
 measurements after --settle s, at least half of them within --sample-timeout s), and solves the camera-to-arm transform (robot.arm_calibration).
 Prints one JSON object: arm_mount_error_estimate [x, y, z, roll, pitch, yaw] (m, rad, the
-convention of arm_mount_error), residual_mm_median, residual_mm_max, poses_used, poses_rejected,
-code, message; --out FILE writes `arm_mount_error: "x y z roll pitch yaw"` as YAML. Without
+convention of arm_mount_error), arm_mount_correction (its inverse: the arm_mount_error a model
+without one needs), residual_mm_median, residual_mm_max, poses_used, poses_rejected, code,
+message; --out FILE writes both as YAML strings "x y z roll pitch yaw". Without
 --execute it prints the plan and moves nothing. Exit status 0 on success, 1 when the
 calibration failed, 2 on bad arguments.
 
@@ -153,9 +154,19 @@ def main(argv=None):
         result.update({"arm_mount_error_estimate": [round(float(v), 5) for v in error],
                        "residual_mm_median": float(np.median(res.residual_mm)),
                        "residual_mm_max": float(np.max(res.residual_mm))})
+        # the model's correction: built with it as arm_mount_error (from none), the believed
+        # arm root moves onto the measured one
+        correction = cal.pose6_from_matrix(np.linalg.inv(cal.matrix_from_pose6(error)))
+        result["arm_mount_correction"] = [round(float(v), 5) for v in correction]
         if args.out:
-            write_text(args.out, "# calibrate_arm_mount: %s\narm_mount_error: \"%s\"\n" % (
-                res.message, " ".join("%.5f" % v for v in error)))
+            write_text(args.out, "# calibrate_arm_mount: %s\n"
+                       "# arm_mount_error: the believed arm root is the measured one moved by this\n"
+                       "arm_mount_error: \"%s\"\n"
+                       "# arm_mount_correction: xacro arm_mount_error:=this on a model built\n"
+                       "# without one puts the believed arm root on the measured one\n"
+                       "arm_mount_correction: \"%s\"\n" % (
+                           res.message, " ".join("%.5f" % v for v in error),
+                           " ".join("%.5f" % v for v in correction)))
             result["out"] = args.out
     return report(result)
 
