@@ -30,7 +30,7 @@ import numpy as np
 from vs_grasping.executive.episode_log import EpisodeLog
 from vs_grasping.executive.grasp_states import (ABORTED, BUSY, CODE_NAMES, SUCCESS, UNKNOWN_CLASS,
                                                 build_grasp_machine, new_userdata, object_position,
-                                                result_code)
+                                                result_code, shown_name)
 
 
 _MALLOC_TRIM = []       # [glibc's malloc_trim or None], looked up once
@@ -114,8 +114,8 @@ class GraspSession:
         known = self.robot.known_classes()
         if object_class not in known:
             return grasp_reply(UNKNOWN_CLASS, "unknown object class '%s' (the detector knows: "
-                               "%s)" % (object_class, ", ".join(known) or "nothing yet: is "
-                                        "object_localizer running?"), 0.0)
+                               "%s)" % (shown_name(object_class), ", ".join(known) or
+                                        "nothing yet: is object_localizer running?"), 0.0)
         wall0 = self.wall_clock()
         ud = new_userdata(object_class)
         self.userdata = ud

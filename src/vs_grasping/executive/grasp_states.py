@@ -301,6 +301,13 @@ class GraspRobot:
     def stop_arm(self): raise NotImplementedError
 
 
+def shown_name(name, limit=40):
+    """A requested class name for a message: as given up to `limit` characters, else its start
+    and its length (a 10,000-character request must not come back in every reply and log)."""
+    name = str(name)
+    return name if len(name) <= limit else "%s... (%d characters)" % (name[:limit], len(name))
+
+
 def new_userdata(object_class):
     """The blackboard one request starts with."""
     return {"object_class": object_class, "target": None, "detections": [],
@@ -348,7 +355,7 @@ class StartLocalizer(GraspState):
         known = list(self.robot.known_classes())
         if ud["object_class"] not in known:
             self.fail(ud, UNKNOWN_CLASS, "unknown object class '%s' (the detector knows: %s)"
-                      % (ud["object_class"], ", ".join(known)))
+                      % (shown_name(ud["object_class"]), ", ".join(known)))
             return "unknown_class"
         self.robot.start_localizer(ud["object_class"])
         return "started"

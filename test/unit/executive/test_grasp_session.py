@@ -171,3 +171,12 @@ def test_the_shipped_grasp_yaml_fills_both_readers(pytestconfig):
     assert node.log_dir == os.path.expanduser("~/.ros/vs_grasping/episodes")
     with pytest.raises(ValueError, match="log_rate"):
         fill_dataclass(GraspManagerParams, {"log_rate": 0.0})
+
+
+def test_a_huge_class_name_is_not_repeated_in_the_reply():
+    clock = FakeClock()
+    s = session(FakeRobot(clock), clock)
+    r = s.run("x" * 10000)
+    assert r["code"] == UNKNOWN_CLASS and len(r["message"]) < 200, len(r["message"])
+    assert "(10000 characters)" in r["message"]
+    assert "'бутылка'" in s.run("бутылка")["message"]       # short names as given
