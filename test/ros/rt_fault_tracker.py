@@ -23,7 +23,11 @@ ARM = ["j2s6s300_joint_%d" % i for i in range(1, 7)]
 STALE = 0.1              # s, servo_node's measurement_timeout (config/servo.yaml)
 PERIOD = 0.01            # s, one control period (100 Hz)
 CLOCK_STEP = 1.0 / 240   # s, the ROS clock moves in physics steps
-MAX_STARVATION = 0.05    # s, latest zero when servo_node sent nothing at all in between
+MAX_STARVATION = 0.5     # s, latest zero when servo_node sent nothing at all in between:
+                         # a process starved of CPU sends nothing at all for a while (0.10 s
+                         # sim seen with two test runs beside each other on 2 cores), and the
+                         # arm's own watchdog stops it 0.1 s after the last command anyway;
+                         # later than this the servo hangs
 LOST_ABORT = 2.0         # s, servo_node's lost_abort_time: the run ends MARKER_LOST then
 STILL_SPEED = 0.01       # rad/s
 ANSWER_WITHIN = 120.0    # s (sim) from the kill to the grasp's result

@@ -45,7 +45,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 from vs_grasping.atomic_file import write_json
 from vs_grasping.bench.benchmark_worker import Aborted, Worker
-from vs_grasping.bench.scoring import CODE_NAMES, make_result, wilson_interval
+from vs_grasping.bench.scoring import make_result, wilson_interval
 from vs_grasping.bench.trial import StackConfig, Trial
 from vs_grasping.sim.objects import OBJECTS
 

@@ -2,7 +2,6 @@
 /proc figures, the put-back error from ground truth, growth and the summary, the episode loop on
 a fake ROS link (no-reset mode spawns once), and the episode plot that grasp_manager's memory
 grew by."""
-import argparse
 import gc
 import json
 import math
