@@ -179,6 +179,11 @@ def merge(reports: Sequence[Report]) -> Report:
     return Report(level, message, values)
 
 
+def constant_names(msg_class) -> Dict[int, str]:
+    """{value: name} of a generated message class's integer constants (its status codes)."""
+    return {v: k for k, v in vars(msg_class).items() if k.isupper() and isinstance(v, int)}
+
+
 def level_name(level: int) -> str:
     return LEVEL_NAMES.get(level, str(level))
 

@@ -10,7 +10,6 @@ import signal
 import subprocess
 import sys
 import threading
-import unittest
 import xmlrpc.client
 
 import actionlib
@@ -19,12 +18,12 @@ import rosnode
 import rospy
 import rostest
 from actionlib_msgs.msg import GoalStatus, GoalStatusArray
-from sensor_msgs.msg import JointState
 
-from vs_grasping.msg import GraspObjectAction, GraspObjectGoal, GraspState
-from vs_grasping.srv import GraspObjectResponse as R, ResetSim, SpawnObject
+from vs_grasping.msg import GraspObjectAction, GraspObjectGoal
+from vs_grasping.srv import GraspObjectResponse as R
 
-ARM = ["j2s6s300_joint_%d" % i for i in range(1, 7)]
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from fault_stack import FaultStackCase  # noqa: E402  (the fault rostests' shared stack case)
 STOP_WITHIN = 0.5        # s (sim) from the kill to the goal stopped / the arm still
 STILL_SPEED = 0.02       # rad/s, largest arm joint speed that counts as stopped
 MOVING_SPEED = 0.05      # rad/s: the trajectory is under way
@@ -57,49 +56,14 @@ def kill9(node):
     return pid
 
 
-class ManagerDeath(unittest.TestCase):
+class ManagerDeath(FaultStackCase):
+    node_name = "rt_fault_manager"
+
     @classmethod
     def setUpClass(cls):
-        rospy.init_node("rt_fault_manager")
-        for srv in ("sim/reset", "sim/spawn_object"):
-            rospy.wait_for_service(srv, timeout=300)
-        cls.reset = rospy.ServiceProxy("sim/reset", ResetSim)
-        cls.spawn = rospy.ServiceProxy("sim/spawn_object", SpawnObject)
-        cls.action = actionlib.SimpleActionClient("grasp", GraspObjectAction)
-        assert cls.action.wait_for_server(rospy.Duration(300)), "grasp action not available"
+        super().setUpClass()
         cls.traj = Statuses("arm/follow_joint_trajectory")
         cls.fingers = Statuses("arm/finger_positions")
-        cls.state, cls.speeds, cls.lock = "", [], threading.Lock()
-        rospy.Subscriber("grasp_manager/state", GraspState, cls._on_state, queue_size=50)
-        rospy.Subscriber("/joint_states", JointState, cls._on_joints, queue_size=50)
-
-    @classmethod
-    def _on_state(cls, msg):
-        cls.state = msg.state
-
-    @classmethod
-    def _on_joints(cls, msg):
-        if all(n in msg.name for n in ARM) and len(msg.velocity):
-            with cls.lock:
-                cls.speeds.append((msg.header.stamp.to_sec(), max(
-                    abs(msg.velocity[msg.name.index(n)]) for n in ARM)))
-
-    def speed_now(self):
-        with self.lock:
-            return self.speeds[-1][1] if self.speeds else 0.0
-
-    def wait_for(self, predicate, timeout):
-        deadline = rospy.get_time() + timeout
-        while not predicate() and rospy.get_time() < deadline and not rospy.is_shutdown():
-            rospy.sleep(0.01)
-        return predicate()
-
-    def place_bottle(self):
-        self.assertEqual(self.reset(arm_pose="", arm_positions=[], remove_objects=True)
-                         .status.code, 0)
-        self.assertEqual(self.spawn(object_id="water_bottle", name="", x=0.0, y=0.10,
-                                    yaw=0.0).status.code, 0)
-        rospy.sleep(1.0)
 
     def test_1_finger_client_killed(self):
         self.place_bottle()

@@ -5,10 +5,10 @@ Timing from servo_node's own stamps (sim time): its commands' and its servo_stat
 stamp - hand_age is when the last hand pose ARRIVED at servo_node (its staleness clock).
 marker_tracker is killed with rosnode, as a crash would end it; marker_tracker.launch respawns it.
 """
+import os
+import sys
 import threading
-import unittest
 
-import actionlib
 import rosnode
 import rospy
 import rostest
@@ -16,10 +16,11 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import JointState
 
-from vs_grasping.msg import GraspObjectAction, GraspObjectGoal, GraspState, ServoStatus
-from vs_grasping.srv import GraspObjectResponse as R, ResetSim, SpawnObject
+from vs_grasping.msg import GraspObjectGoal, ServoStatus
+from vs_grasping.srv import GraspObjectResponse as R
 
-ARM = ["j2s6s300_joint_%d" % i for i in range(1, 7)]
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from fault_stack import FaultStackCase  # noqa: E402  (the fault rostests' shared stack case)
 STALE = 0.1              # s, servo_node's measurement_timeout (config/servo.yaml)
 PERIOD = 0.01            # s, one control period (100 Hz)
 CLOCK_STEP = 1.0 / 240   # s, the ROS clock moves in physics steps
@@ -58,24 +59,17 @@ def moving(cmd):
     return any(abs(v) > 0.0 for v in cmd.velocity)
 
 
-class TrackerDeath(unittest.TestCase):
+class TrackerDeath(FaultStackCase):
+    node_name = "rt_fault_tracker"
+
     @classmethod
     def setUpClass(cls):
-        rospy.init_node("rt_fault_tracker")
-        for srv in ("sim/reset", "sim/spawn_object"):
-            rospy.wait_for_service(srv, timeout=300)
-        cls.reset = rospy.ServiceProxy("sim/reset", ResetSim)
-        cls.spawn = rospy.ServiceProxy("sim/spawn_object", SpawnObject)
-        cls.action = actionlib.SimpleActionClient("grasp", GraspObjectAction)
-        assert cls.action.wait_for_server(rospy.Duration(300)), "grasp action not available"
+        super().setUpClass()
         cls.commands = Recorder("arm/joint_velocity_command", JointState)
         cls.status = Recorder("servo_status", ServoStatus)
         cls.poses = Recorder("marker_tracker/hand_pose", PoseStamped)
-        cls.state, cls.speeds, cls.lock = "", [], threading.Lock()
         cls.diag = []
         rospy.Subscriber("/diagnostics", DiagnosticArray, cls._on_diag, queue_size=100)
-        rospy.Subscriber("grasp_manager/state", GraspState, cls._on_state, queue_size=50)
-        rospy.Subscriber("/joint_states", JointState, cls._on_joints, queue_size=50)
 
     @classmethod
     def _on_diag(cls, msg):
@@ -88,29 +82,8 @@ class TrackerDeath(unittest.TestCase):
             return [d for d in self.diag if d[0] > t0 and d[1] == name and d[2] >= level
                     and text in d[3]]
 
-    @classmethod
-    def _on_state(cls, msg):
-        cls.state = msg.state
-
-    @classmethod
-    def _on_joints(cls, msg):
-        if all(n in msg.name for n in ARM) and len(msg.velocity):
-            with cls.lock:
-                cls.speeds.append((msg.header.stamp.to_sec(), max(
-                    abs(msg.velocity[msg.name.index(n)]) for n in ARM)))
-
-    def wait_for(self, predicate, timeout):
-        deadline = rospy.get_time() + timeout
-        while not predicate() and rospy.get_time() < deadline and not rospy.is_shutdown():
-            rospy.sleep(0.02)
-        return predicate()
-
     def test_marker_tracker_killed_while_servoing(self):
-        self.assertEqual(self.reset(arm_pose="", arm_positions=[], remove_objects=True)
-                         .status.code, 0)
-        self.assertEqual(self.spawn(object_id="water_bottle", name="", x=0.0, y=0.10,
-                                    yaw=0.0).status.code, 0)
-        rospy.sleep(1.0)
+        self.place_bottle()
         self.action.send_goal(GraspObjectGoal(object_class="bottle"))
         self.assertTrue(self.wait_for(lambda: self.state == "VISUAL_SERVO", 300.0),
                         "the grasp never reached VISUAL_SERVO (state %s)" % self.state)

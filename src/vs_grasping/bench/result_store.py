@@ -22,14 +22,14 @@ HEATMAP_PNG = "grid_heatmap.png"
 SCENARIO_COPY = "scenario.yaml"
 
 
-def _json_safe(o):
+def json_safe(o):
     """NaN/inf -> None recursively (results.json is strict JSON)."""
     if isinstance(o, float):
         return o if math.isfinite(o) else None
     if isinstance(o, dict):
-        return {k: _json_safe(v) for k, v in o.items()}
+        return {k: json_safe(v) for k, v in o.items()}
     if isinstance(o, (list, tuple)):
-        return [_json_safe(v) for v in o]
+        return [json_safe(v) for v in o]
     return o
 
 
@@ -98,14 +98,14 @@ class ResultStore:
     def _rewrite_jsonl(self):
         with atomic_write(os.path.join(self.out_dir, TRIALS_JSONL)) as f:
             for i in sorted(self.results):
-                f.write(json.dumps(_json_safe(self.results[i])) + "\n")
+                f.write(json.dumps(json_safe(self.results[i])) + "\n")
 
     def record(self, result: dict, write_outputs: bool = True):
         """Keep one finished trial (appended to trials.jsonl at once and synced; a line cut by a
         kill is skipped when the folder is reopened), then rewrite outputs."""
         self.results[result["index"]] = result
         with open(os.path.join(self.out_dir, TRIALS_JSONL), "a") as f:
-            f.write(json.dumps(_json_safe(result)) + "\n")
+            f.write(json.dumps(json_safe(result)) + "\n")
             f.flush()
             os.fsync(f.fileno())
         if write_outputs:
@@ -125,7 +125,7 @@ class ResultStore:
                "seed": self.scenario.seed, "n_planned": len(self.scenario.trials),
                "complete": len(results) == len(self.scenario.trials),
                "trials": results, "summary": summary}
-        write_json(os.path.join(self.out_dir, RESULTS_FILE), _json_safe(doc), indent=1)
+        write_json(os.path.join(self.out_dir, RESULTS_FILE), json_safe(doc), indent=1)
         if results:
             write_text(os.path.join(self.out_dir, SUMMARY_MD),
                        summary_markdown(self.scenario.name, summary, self.run_info))

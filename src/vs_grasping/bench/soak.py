@@ -45,6 +45,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 from vs_grasping.atomic_file import write_json
 from vs_grasping.bench.benchmark_worker import Aborted, Worker
+from vs_grasping.bench.result_store import json_safe
 from vs_grasping.bench.scoring import make_result, wilson_interval
 from vs_grasping.bench.trial import StackConfig, Trial
 from vs_grasping.sim.objects import OBJECTS
@@ -467,7 +468,7 @@ class Soak:
                 "summary": soak_summary(self.episodes, self.cfg.growth_from)}
 
     def write(self) -> dict:
-        doc = _json_safe(self.document())
+        doc = json_safe(self.document())
         write_json(os.path.join(self.cfg.out, SOAK_FILE), doc, indent=1)
         return doc
 
@@ -516,16 +517,6 @@ def _progress(e, total):
                "n/a" if gm is None else "%.1f MB, %d fds, %d threads"
                % (gm["rss_mb"], gm["fds"], gm["threads"]))
             + ("" if e["success"] or not e["message"] else " -- " + e["message"][:200]))
-
-
-def _json_safe(o):
-    if isinstance(o, float):
-        return o if math.isfinite(o) else None
-    if isinstance(o, dict):
-        return {k: _json_safe(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_json_safe(v) for v in o]
-    return o
 
 
 def parse_args(argv=None) -> SoakConfig:

@@ -37,14 +37,14 @@ import numpy as np
 
 from vs_grasping.executive.state_machine import Preempted, State, StateMachine
 from vs_grasping.msg import PlanningStatus, ServoStatus
+from vs_grasping.diagnostics import constant_names
 from vs_grasping.params import fill_dataclass
 from vs_grasping.srv import GraspObjectResponse
 
 # Result codes: the generated classes' constants are the one source (srv/GraspObject.srv here;
 # PregraspOutcome.code is a msg/PlanningStatus code, ServoOutcome.code a msg/ServoStatus one);
 # test/test_result_codes.py checks every name used against the files.
-CODE_NAMES = {v: k for k, v in vars(GraspObjectResponse).items()
-              if k.isupper() and isinstance(v, int)}           # GraspObject code -> its name
+CODE_NAMES = constant_names(GraspObjectResponse)                # GraspObject code -> its name
 SUCCESS = GraspObjectResponse.SUCCESS
 UNKNOWN_CLASS = GraspObjectResponse.UNKNOWN_CLASS
 NOT_DETECTED = GraspObjectResponse.NOT_DETECTED

@@ -50,15 +50,6 @@ def parse_args(argv):
     return args
 
 
-def average_pose(poses):
-    """The median position and the mean rotation of 4x4 poses."""
-    from scipy.spatial.transform import Rotation
-    out = np.eye(4)
-    out[:3, :3] = Rotation.from_matrix([p[:3, :3] for p in poses]).mean().as_matrix()
-    out[:3, 3] = np.median([p[:3, 3] for p in poses], axis=0)
-    return out
-
-
 def main(argv=None):
     import rospy
     from sensor_msgs.msg import JointState
@@ -118,8 +109,7 @@ def main(argv=None):
     arm_poses, observed, skipped = [], [], []
     q_now = arm.joint_positions()
     for i, q in enumerate(plan.poses):
-        path = [q_now + s * (q - q_now) for s in np.linspace(0.0, 1.0, 12)]
-        if not all(selector.checker.is_valid(p) for p in path):
+        if not selector.checker.edge_valid(q_now, q):
             skipped.append((i, "joint path collides"))
             continue
         out = arm.go_to_joints(q)
@@ -139,7 +129,7 @@ def main(argv=None):
             skipped.append((i, "%d tag poses in %.0f s" % (len(hands), args.sample_timeout)))
             continue
         arm_poses.append(arm_kin.fk(q_now))
-        observed.append(average_pose(hands[:args.samples]))
+        observed.append(cal.average_pose(hands[:args.samples]))
         rospy.loginfo("calibrate_arm_mount: pose %d of %d measured", i + 1, len(plan.poses))
     arm.go_to_pose("ready")
     res = cal.solve_arm_calibration(arm_poses, observed)
@@ -154,9 +144,7 @@ def main(argv=None):
         result.update({"arm_mount_error_estimate": [round(float(v), 5) for v in error],
                        "residual_mm_median": float(np.median(res.residual_mm)),
                        "residual_mm_max": float(np.max(res.residual_mm))})
-        # the model's correction: built with it as arm_mount_error (from none), the believed
-        # arm root moves onto the measured one
-        correction = cal.pose6_from_matrix(np.linalg.inv(cal.matrix_from_pose6(error)))
+        correction = cal.mount_correction(error)
         result["arm_mount_correction"] = [round(float(v), 5) for v in correction]
         if args.out:
             write_text(args.out, "# calibrate_arm_mount: %s\n"

@@ -76,6 +76,8 @@ class GraspManagerNode:
                                     sleep=rospy.sleep, publish_state=self._publish_state,
                                     log_dir=node.log_dir, logger=RosLogger("grasp_manager"))
         self.session.check_log_dir()       # an unwritable ~log_dir: one clear error at start
+        self.diag.add("calibration", lambda: diag.calibration_report(
+            self.session.hand_model_error, self.config.calibration_warning))
         self._publish_state(False, "", "", "", "", "idle", 0)
         rospy.Subscriber("servo_status", ServoStatus, self._on_servo, queue_size=1)
         rospy.Service("grasp_object", GraspObject, self.on_service)
@@ -109,9 +111,6 @@ class GraspManagerNode:
                                {"active": str(s.active), "state": s.state,
                                 "message": s.message, "recoveries": str(s.recoveries)})
         self.diag.add("grasp", grasp)
-        self.diag.add("calibration", lambda: diag.calibration_report(
-            self.session.hand_model_error if hasattr(self, "session") else math.nan,
-            self.config.calibration_warning))
 
     # ------------------------------------------------------------------ inputs
     def _on_servo(self, msg):

@@ -25,6 +25,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool
 
+from vs_grasping.diagnostics import constant_names
 from vs_grasping.executive.grasp_robot_core import POLL, GraspRobotCore
 from vs_grasping.executive.grasp_states import PregraspOutcome, ServoOutcome
 from vs_grasping.executive.state_machine import Preempted
@@ -241,5 +242,4 @@ class RosGraspRobot(GraspRobotCore):
         state = client.get_state()
         if state == GoalStatus.LOST:
             return "the action server lost the goal (it restarted)"
-        names = {v: k for k, v in vars(GoalStatus).items() if k.isupper() and isinstance(v, int)}
-        return "no result (goal state %s)" % names.get(state, state)
+        return "no result (goal state %s)" % constant_names(GoalStatus).get(state, state)

@@ -100,8 +100,7 @@ class MarkerTrackerNode:
         self.diag.add("camera", lambda: diag.merge([m.report(rospy.get_time())
                                                     for m in inputs]))
         latency = params.limits("latency")
-        names = {v: k for k, v in vars(HandTracking).items() if k.isupper()
-                 and isinstance(v, int)}
+        names = diag.constant_names(HandTracking)
 
         def tracking():
             code, message, seconds = self.last_status or (None, "", None)

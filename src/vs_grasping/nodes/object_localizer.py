@@ -129,8 +129,7 @@ class ObjectLocalizerNode:
         self.diag.add("camera", lambda: diag.merge([m.report(rospy.get_time())
                                                     for m in self.monitors.values()]))
         latency = params.limits("latency")
-        names = {v: k for k, v in vars(ObjectDetection).items() if k.isupper()
-                 and isinstance(v, int)}
+        names = diag.constant_names(ObjectDetection)
 
         def detector():
             code, message, seconds = self.last_status or (None, "", None)

@@ -142,8 +142,7 @@ class PregraspPlannerNode:
         self.diag.add("inputs", lambda: joints.report(rospy.get_time()))
         latency = params.limits("latency")
         slow = diag.Limits(latency.warn * 100, latency.error * 100)     # planning takes seconds
-        names = {v: k for k, v in vars(PlanningStatus).items() if k.isupper()
-                 and isinstance(v, int)}
+        names = diag.constant_names(PlanningStatus)
 
         def requests():
             code, message, seconds = self.last_reply or (None, "", None)

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 from typing import List, Sequence
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 SUCCESS = 0
 NOT_ENOUGH_POSES = -1     # fewer usable poses than min_poses
@@ -80,7 +81,6 @@ class ArmCalibration:
 
 
 def transform(rotvec, translation):
-    from scipy.spatial.transform import Rotation
     t = np.eye(4)
     t[:3, :3] = Rotation.from_rotvec(rotvec).as_matrix()
     t[:3, 3] = translation
@@ -89,12 +89,10 @@ def transform(rotvec, translation):
 
 def pose6_from_matrix(t):
     """[x, y, z, roll, pitch, yaw] (m, rad; URDF rpy) of a 4x4 transform."""
-    from scipy.spatial.transform import Rotation
     return list(np.r_[t[:3, 3], Rotation.from_matrix(t[:3, :3]).as_euler("xyz")])
 
 
 def matrix_from_pose6(pose):
-    from scipy.spatial.transform import Rotation
     p = np.asarray(pose, float).reshape(6)
     t = np.eye(4)
     t[:3, :3] = Rotation.from_euler("xyz", p[3:]).as_matrix()
@@ -109,20 +107,31 @@ def _inverse(t):
     return out
 
 
+def average_pose(poses):
+    """The median position and the mean rotation of 4x4 poses."""
+    out = np.eye(4)
+    out[:3, :3] = Rotation.from_matrix([p[:3, :3] for p in poses]).mean().as_matrix()
+    out[:3, 3] = np.median([p[:3, 3] for p in poses], axis=0)
+    return out
+
+
+def _pose_errors(x_t, y_t, arm, observed):
+    """(position errors (N, 3) m, rotation errors as rotation vectors (N, 3) rad) of O_i
+    against X A_i Y."""
+    pred = np.einsum("ij,njk,kl->nil", x_t, arm, y_t)
+    rel = np.einsum("nji,njk->nik", pred[:, :3, :3], observed[:, :3, :3])
+    return pred[:, :3, 3] - observed[:, :3, 3], Rotation.from_matrix(rel).as_rotvec()
+
+
 def _residuals(x_t, y_t, arm, observed):
     """(position errors (N,) m, rotation errors (N,) rad) of O_i against X A_i Y."""
-    from scipy.spatial.transform import Rotation
-    pred = np.einsum("ij,njk,kl->nil", x_t, arm, y_t)
-    dp = np.linalg.norm(pred[:, :3, 3] - observed[:, :3, 3], axis=1)
-    rel = np.einsum("nji,njk->nik", pred[:, :3, :3], observed[:, :3, :3])
-    dr = np.linalg.norm(Rotation.from_matrix(rel).as_rotvec(), axis=1)
-    return dp, dr
+    dp, dr = _pose_errors(x_t, y_t, arm, observed)
+    return np.linalg.norm(dp, axis=1), np.linalg.norm(dr, axis=1)
 
 
 def _rotation_spread(arm):
     """rad: how far the poses' rotations reach about a second axis (0 when all rotations
     between poses share one axis, or there are none)."""
-    from scipy.spatial.transform import Rotation
     r0 = arm[0, :3, :3]
     vecs = [Rotation.from_matrix(r0.T @ a[:3, :3]).as_rotvec() for a in arm[1:]]
     vecs = [v for v in vecs if np.linalg.norm(v) > 1e-6]
@@ -143,29 +152,19 @@ def _initial(arm, observed):
     root_T_cam = np.eye(4)
     root_T_cam[:3, :3], root_T_cam[:3, 3] = r_cam_base, np.ravel(t_cam_base)
     x_t = _inverse(root_T_cam)
-    # Y: X^-1 O_i per pose, rotations averaged
-    from scipy.spatial.transform import Rotation
-    ys = [_inverse(x_t @ a) @ o for a, o in zip(arm, observed)]
-    y_t = np.eye(4)
-    y_t[:3, :3] = Rotation.from_matrix([y[:3, :3] for y in ys]).mean().as_matrix()
-    y_t[:3, 3] = np.median([y[:3, 3] for y in ys], axis=0)
-    return x_t, y_t
+    # Y: X^-1 O_i per pose, averaged
+    return x_t, average_pose([_inverse(x_t @ a) @ o for a, o in zip(arm, observed)])
 
 
 def _refine(x_t, y_t, arm, observed, weight):
     from scipy.optimize import least_squares
-    from scipy.spatial.transform import Rotation
 
     def unpack(v):
         return transform(v[0:3], v[3:6]), transform(v[6:9], v[9:12])
 
     def fun(v):
-        xt, yt = unpack(v)
-        pred = np.einsum("ij,njk,kl->nil", xt, arm, yt)
-        dp = (pred[:, :3, 3] - observed[:, :3, 3]).ravel()
-        rel = np.einsum("nji,njk->nik", pred[:, :3, :3], observed[:, :3, :3])
-        dr = Rotation.from_matrix(rel).as_rotvec().ravel() * weight
-        return np.r_[dp, dr]
+        dp, dr = _pose_errors(*unpack(v), arm, observed)
+        return np.r_[dp.ravel(), dr.ravel() * weight]
 
     v0 = np.r_[Rotation.from_matrix(x_t[:3, :3]).as_rotvec(), x_t[:3, 3],
                Rotation.from_matrix(y_t[:3, :3]).as_rotvec(), y_t[:3, 3]]
@@ -221,6 +220,12 @@ def solve_arm_calibration(arm_T_tag_link: Sequence, camera_T_tag: Sequence,
         1000 * np.max(dp))
     return ArmCalibration(SUCCESS, msg, x_t, y_t, list(1000 * dp), list(np.degrees(dr)),
                           used, rejected)
+
+
+def mount_correction(error):
+    """[x, y, z, roll, pitch, yaw]: the arm_mount_error that a model built without one needs
+    to put its believed arm root on the measured one (the inverse of `mount_error`'s)."""
+    return pose6_from_matrix(_inverse(matrix_from_pose6(error)))
 
 
 def mount_error(believed_base_T_arm_root, believed_base_T_camera, camera_T_arm_root):

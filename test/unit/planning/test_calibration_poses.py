@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from vs_grasping.nodes.calibrate_arm_mount import average_pose, parse_args
+from vs_grasping.nodes.calibrate_arm_mount import parse_args
 from vs_grasping.planning.calibration_poses import plan_calibration_poses
 from vs_grasping.planning.collision import ArmCollisionChecker
 from vs_grasping.planning.pregrasp import PregraspConfig, PregraspSelector
@@ -44,7 +44,7 @@ def test_poses_qualify_and_spread(selector):
 def test_average_pose_and_arguments():
     a = cal.transform([0.0, 0.0, 0.1], [0.1, 0.0, 0.0])
     b = cal.transform([0.0, 0.0, 0.3], [0.3, 0.0, 0.0])
-    mean = average_pose([a, b, a])
+    mean = cal.average_pose([a, b, a])
     np.testing.assert_allclose(mean[:3, 3], [0.1, 0.0, 0.0])
     angle = Rotation.from_matrix(mean[:3, :3]).as_rotvec()[2]
     assert 0.1 < angle < 0.3
