@@ -18,6 +18,8 @@ class StackConfig:
     target_tracking: bool = False
     stopping_distance: float = 0.005                    # m
     servo_gain: str = ""                                # "" = default, else 1/s as text
+    calibrate: bool = False     # the worker runs calibrate_arm_mount first, then relaunches
+                                # the stack with its correction (launch_args leaves it out)
 
     def launch_args(self) -> List[str]:
         """`name:=value` arguments for sim_grasp.launch."""
@@ -89,4 +91,6 @@ class Trial:
         timeout is left out."""
         d = self.to_dict()
         d.pop("trial_timeout")
+        if not d["stack"]["calibrate"]:
+            d["stack"].pop("calibrate")      # keys of results from before the field stay valid
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]

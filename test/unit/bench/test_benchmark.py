@@ -5,6 +5,7 @@ The runner tests replace the ROS worker by this file run as a fake worker (`--fa
 same JSON-lines protocol, synthetic measurements derived from the trial seed, so parallel and
 serial runs, resume and a dying worker can be checked in seconds.
 """
+import hashlib
 import argparse
 import copy
 import json
@@ -215,6 +216,25 @@ def test_trial_round_trips_through_json():
     t2 = Trial.from_dict(json.loads(json.dumps(t.to_dict())))
     assert t2 == t and t2.key() == t.key()
     assert t.dirname == "000_tall_mug_0.000_0.100"
+
+
+def test_calibrate_is_a_stack_field_that_keeps_old_keys():
+    s = parse({"groups": [{"name": "cal", "calibrate": True, "trials": [
+        {"object": "orange", "position": [0, 0.1]}]},
+        {"name": "plain", "trials": [{"object": "orange", "position": [0, 0.1]}]}]})
+    cal, plain = s.trials
+    assert cal.stack.calibrate and not plain.stack.calibrate
+    assert cal.stack != plain.stack              # a calibrated stack is not shared
+    assert not any("calibrate" in a for a in cal.stack.launch_args())
+    assert Trial.from_dict(json.loads(json.dumps(cal.to_dict()))) == cal
+    # the fingerprint of an uncalibrated trial is what it was before the field existed
+    d = plain.to_dict()
+    d.pop("trial_timeout")
+    d["stack"].pop("calibrate")
+    assert plain.key() == hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+    assert cal.key() != plain.key()
+    with pytest.raises(ValueError, match="calibrate: expected true or false"):
+        parse({"calibrate": "maybe", "trials": [{"object": "orange", "position": [0, 0.1]}]})
 
 
 def test_household_and_camera_error_scenarios_load():
