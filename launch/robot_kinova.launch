@@ -19,6 +19,7 @@
   <arg name="camera" default="openni2" doc="openni2 | astra | none: the head camera's driver (namespace camera, registered depth, frames from the URDF: publish_tf false)"/>
   <arg name="arm_mount_error" default="0 0 0 0 0 0" doc="'x y z roll pitch yaw' (m, rad): the measured arm mount minus the xacro's (calibrate_arm_mount's estimate)"/>
   <arg name="camera_mount_error" default="0 0 0 0 0 0" doc="'x y z roll pitch yaw' (m, rad): the measured camera mount minus the xacro's"/>
+  <arg name="arm_mount_correction" default="" doc="a calibrate_arm_mount --out YAML whose arm_mount_correction the believed model takes (in front of arm_mount_error); empty = none"/>
   <arg name="visual_feedback" default="true" doc="false = the reference's open-loop baseline"/>
   <arg name="log_dir" default="~/.ros/vs_grasping/episodes" doc="episode logs and plots; empty = none"/>
   <!-- any other camera stops the launch here (KeyError naming it) -->
@@ -26,7 +27,7 @@
 
   <param name="/use_sim_time" value="false"/>
   <param name="robot_description"
-         command="xacro $(find vs_grasping)/urdf/mbot_kinova.urdf.xacro arm_mount_error:='$(arg arm_mount_error)' camera_mount_error:='$(arg camera_mount_error)'"/>
+         command="rosrun vs_grasping robot_description arm_mount_error:='$(arg arm_mount_error)' camera_mount_error:='$(arg camera_mount_error)' arm_mount_correction:='$(arg arm_mount_correction)'"/>
 
   <!-- kinova_bringup's kinova_robot.launch would load its own robot_description over ours (or,
        with use_urdf false, publish the arm's tf itself): the driver node alone, as it starts it -->

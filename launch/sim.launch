@@ -11,6 +11,7 @@
   <arg name="rviz" default="false" doc="start RViz with config/sim.rviz"/>
   <arg name="arm_mount_error" default="0 0 0 0 0 0" doc="'x y z roll pitch yaw' (m, rad) added to the believed arm mount, base_link axes"/>
   <arg name="camera_mount_error" default="0 0 0 0 0 0" doc="'x y z roll pitch yaw' (m, rad) added to the believed camera mount, head axes"/>
+  <arg name="arm_mount_correction" default="" doc="a calibrate_arm_mount --out YAML whose arm_mount_correction the believed model takes (in front of arm_mount_error); empty = none"/>
   <arg name="real_time_factor" default="1.0" doc="sim time per wall time; 0 = as fast as possible"/>
   <arg name="renderer" default="auto" doc="auto (EGL if available) | egl | tiny"/>
   <arg name="camera_width" default="640" doc="px"/>
@@ -22,7 +23,7 @@
 
   <param name="/use_sim_time" value="true"/>
   <param name="robot_description"
-         command="xacro $(find vs_grasping)/urdf/mbot_kinova.urdf.xacro arm_mount_error:='$(arg arm_mount_error)' camera_mount_error:='$(arg camera_mount_error)'"/>
+         command="rosrun vs_grasping robot_description arm_mount_error:='$(arg arm_mount_error)' camera_mount_error:='$(arg camera_mount_error)' arm_mount_correction:='$(arg arm_mount_correction)'"/>
 
   <!-- not required (the stack reports a dead simulator: every node's /diagnostics "clock"
        ERROR) and not respawned: a new simulator restarts sim time at 0,

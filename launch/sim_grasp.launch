@@ -17,6 +17,7 @@
   <arg name="servo_gain" default="" doc="servo gain k, 1/s; empty = config/servo.yaml's"/>
   <arg name="arm_mount_error" default="0 0 0 0 0 0" doc="'x y z roll pitch yaw' (m, rad) added to the believed arm mount"/>
   <arg name="camera_mount_error" default="0 0 0 0 0 0" doc="'x y z roll pitch yaw' (m, rad) added to the believed camera mount"/>
+  <arg name="arm_mount_correction" default="" doc="a calibrate_arm_mount --out YAML whose arm_mount_correction the believed model takes (in front of arm_mount_error); empty = none"/>
   <arg name="visual_feedback" default="true" doc="false = the reference's open-loop baseline"/>
   <arg name="use_rotation" default="true" doc="servo the hand orientation too"/>
   <arg name="real_time_factor" default="1.0" doc="sim time per wall time; 0 = as fast as possible"/>
@@ -30,6 +31,7 @@
     <arg name="rviz" value="$(arg rviz)"/>
     <arg name="arm_mount_error" value="$(arg arm_mount_error)"/>
     <arg name="camera_mount_error" value="$(arg camera_mount_error)"/>
+    <arg name="arm_mount_correction" value="$(arg arm_mount_correction)"/>
     <arg name="real_time_factor" value="$(arg real_time_factor)"/>
   </include>
   <group if="$(eval arm_interface == 'kinova')">
@@ -38,6 +40,7 @@
       <arg name="rviz" value="$(arg rviz)"/>
       <arg name="arm_mount_error" value="$(arg arm_mount_error)"/>
       <arg name="camera_mount_error" value="$(arg camera_mount_error)"/>
+      <arg name="arm_mount_correction" value="$(arg arm_mount_correction)"/>
       <arg name="real_time_factor" value="$(arg real_time_factor)"/>
     </include>
     <include file="$(find vs_grasping)/launch/kinova_adapter.launch"/>

@@ -12,6 +12,12 @@
     arm_mount_error               "x y z roll pitch yaw" added in base_link axes before the arm mount:
                                   the believed arm root is the true one moved by this offset.
     camera_mount_error            "x y z roll pitch yaw" added in head_pan_link axes before the camera mount.
+    arm_mount_correction          "x y z roll pitch yaw" from calibrate_arm_mount's YAML (the launch
+                                  files' arm_mount_correction:=FILE, through scripts/robot_description),
+                                  or empty: the correction goes in base_link axes in front of
+                                  everything else on the arm's side (base_link -> arm_mount_correction
+                                  -> arm_mount -> arm root), so the corrected model is the measured one
+                                  whatever the model was. Empty = no such link (the true robot's tree).
   The simulator always loads the true model (zero errors); only the control stack's
   robot_description may carry errors.
 -->
@@ -20,6 +26,7 @@
   <xacro:arg name="arm_mount_rpy" default="1.5707963267949 0 0"/>
   <xacro:arg name="arm_mount_error" default="0 0 0 0 0 0"/>
   <xacro:arg name="camera_mount_error" default="0 0 0 0 0 0"/>
+  <xacro:arg name="arm_mount_correction" default=""/>
 
   <xacro:include filename="$(find vs_grasping)/urdf/j2s6s300.xacro"/>
   <xacro:include filename="$(find vs_grasping)/urdf/wrist_tags.xacro"/>
@@ -28,6 +35,8 @@
   <xacro:property name="cme" value="$(arg camera_mount_error)"/>
   <xacro:property name="ame_v" value="${ame.split()}"/>
   <xacro:property name="cme_v" value="${cme.split()}"/>
+  <xacro:property name="amc" value="$(arg arm_mount_correction)"/>
+  <xacro:property name="amc_v" value="${amc.split()}"/>
 
   <!-- A frame-only link; a token inertia keeps PyBullet from giving it a default 1 kg. -->
   <xacro:macro name="frame_link" params="name">
@@ -125,9 +134,19 @@
   </joint>
   <xacro:frame_link name="camera_rgb_optical_frame"/>
 
+  <!-- The calibration's correction (calibrate_arm_mount), only when one is given. -->
+  <xacro:if value="${amc != ''}">
+    <joint name="arm_mount_correction_joint" type="fixed">
+      <parent link="base_link"/>
+      <child link="arm_mount_correction"/>
+      <origin xyz="${amc_v[0]} ${amc_v[1]} ${amc_v[2]}" rpy="${amc_v[3]} ${amc_v[4]} ${amc_v[5]}"/>
+    </joint>
+    <xacro:frame_link name="arm_mount_correction"/>
+  </xacro:if>
+
   <!-- Arm mount error (zero in the true model), in base_link axes. -->
   <joint name="arm_mount_error_joint" type="fixed">
-    <parent link="base_link"/>
+    <parent link="${'arm_mount_correction' if amc != '' else 'base_link'}"/>
     <child link="arm_mount"/>
     <origin xyz="${ame_v[0]} ${ame_v[1]} ${ame_v[2]}" rpy="${ame_v[3]} ${ame_v[4]} ${ame_v[5]}"/>
   </joint>

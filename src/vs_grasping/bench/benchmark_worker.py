@@ -12,7 +12,15 @@ another configuration or the stack died.
 Protocol, one JSON object per line: the runner writes `{"cmd": "trial", "trial": {...}}` (a
 `trial.Trial` as dict) or `{"cmd": "quit"}` on stdin; the worker answers
 `{"type": "result", "index": i, "raw": {...}}` (raw measurements for `scoring.make_result`)
-on the protocol stream (the original stdout; everything else printed goes to stderr).
+on the protocol stream (the original stdout; everything else printed goes to stderr), and
+before it any number of `{"type": "event", "text": "..."}` progress lines (a stack launching,
+up after N s, a calibration and its outcome) that the runner shows.
+
+A stack whose configuration has `calibrate: true` is calibrated once when it is launched:
+`calibrate_arm_mount --execute --out WORKDIR/calibration_NN.yaml` against it, then the stack is
+relaunched with `arm_mount_correction:=` that file, and every trial it runs records the
+calibration's JSON (`raw["calibration"]`). A failed calibration aborts the trial (the next one
+tries again).
 
 A trial (scoring reads ground truth, like a motion-capture referee; the stack never does):
 sim/reset(remove_objects, the trial's table) -> spawn the target (+ distractors) -> settle
@@ -104,8 +112,9 @@ class Worker:
     (one per name, one call), grasp(object_class) -> the reply's fields as a dict; its calls
     raise ServiceFailure."""
 
-    def __init__(self, args, ros):
+    def __init__(self, args, ros, event=None):
         self.args, self.ros = args, ros
+        self.event = event or _log          # progress lines for the runner (and the log)
         self.work_dir = os.path.abspath(args.work_dir)
         self.out = os.path.abspath(args.out)
         self.episodes = os.path.join(self.work_dir, "episodes")
@@ -115,6 +124,7 @@ class Worker:
         self.stack_config = None
         self.stack_log = None
         self.n_launches = 0
+        self.calibration = None             # calibrate_arm_mount's JSON for the running stack
         self.parent = os.getppid()
 
     # ------------------------------------------------------------------ processes
@@ -142,24 +152,38 @@ class Worker:
         self.stack, self.stack_config = None, None
 
     def ensure_stack(self, trial):
-        """A running stack with the trial's configuration (relaunched if needed)."""
+        """A running stack with the trial's configuration (relaunched if needed; calibrated
+        first when the configuration asks for it). True when it was (re)launched."""
         if self.stack_alive() and self.stack_config == trial.stack:
             return False
         self.stop_stack()
+        self.calibration = None
+        self._launch(trial.stack, [])
+        if trial.stack.calibrate:
+            path = os.path.join(self.work_dir, "calibration_%02d.yaml" % self.n_launches)
+            result = self._calibrate(path)
+            self.stop_stack()
+            self._launch(trial.stack, ["arm_mount_correction:=%s" % path])
+            self.calibration = result
+        self.stack_config = trial.stack
+        return True
+
+    def _launch(self, stack, extra_args):
         self.n_launches += 1
         self.stack_log = os.path.join(self.work_dir, "stack_%02d.log" % self.n_launches)
         if os.path.isabs(self.args.launch):
             cmd = ["roslaunch", self.args.launch]
         else:
             cmd = ["roslaunch", "vs_grasping", self.args.launch]
-        cmd += trial.stack.launch_args() + ["log_dir:=%s" % self.episodes,
-                                           "real_time_factor:=%g" % self.args.real_time_factor]
+        cmd += stack.launch_args() + extra_args + [
+            "log_dir:=%s" % self.episodes, "real_time_factor:=%g" % self.args.real_time_factor]
         cmd += self.args.launch_arg
         _log("launching: %s" % " ".join(cmd))
+        self.event("stack %d launching (%s)" % (self.n_launches, " ".join(
+            stack.launch_args() + extra_args)))
         with open(self.stack_log, "w") as log:
             self.stack = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
                                           stdin=subprocess.DEVNULL, start_new_session=True)
-        self.stack_config = trial.stack
         t0 = time.monotonic()
         for name in self.ros.SERVICES:
             while True:
@@ -174,8 +198,46 @@ class Worker:
                                   % (name, self.args.startup_timeout, self.stack_log))
                 if self.ros.wait_for_service(name, timeout=1.0):
                     break
-        _log("stack up in %.1f s" % (time.monotonic() - t0))
-        return True
+        self.event("stack %d up in %.1f s" % (self.n_launches, time.monotonic() - t0))
+
+    def _calibrate(self, path) -> dict:
+        """calibrate_arm_mount --execute --out `path` against the running stack: its JSON, or
+        Aborted (the stack is stopped)."""
+        log_path = os.path.join(self.work_dir, "calibration_%02d.log" % self.n_launches)
+        self.event("stack %d: calibrating the arm mount (calibrate_arm_mount --execute)"
+                   % self.n_launches)
+        t0 = time.monotonic()
+        with open(log_path, "w") as log:
+            proc = subprocess.Popen(
+                ["rosrun", "vs_grasping", "calibrate_arm_mount", "--execute", "--out", path],
+                stdout=subprocess.PIPE, stderr=log, stdin=subprocess.DEVNULL, text=True,
+                start_new_session=True)
+            try:
+                out, _ = proc.communicate(timeout=self.args.calibration_timeout)
+            except subprocess.TimeoutExpired:
+                stop_process_group(proc, grace=5.0)
+                self.stop_stack()
+                raise Aborted("calibrate_arm_mount gave no answer within %.0f s (wall); see %s"
+                              % (self.args.calibration_timeout, log_path))
+        result = None
+        for line in reversed(out.splitlines()):
+            try:
+                result = json.loads(line)
+                break
+            except ValueError:
+                continue
+        if proc.returncode != 0 or not isinstance(result, dict) or not os.path.isfile(path):
+            self.stop_stack()
+            raise Aborted("calibrate_arm_mount failed (exit code %s): %s; see %s" % (
+                proc.returncode, (result or {}).get("message", "no JSON reply"), log_path))
+        result["wall_time"] = time.monotonic() - t0
+        result["file"] = path
+        self.event("stack %d calibrated in %.0f s wall: arm_mount_error_estimate %s, residual "
+                   "median %.2f mm, %d poses used" % (
+                       self.n_launches, result["wall_time"],
+                       " ".join("%.4f" % v for v in result["arm_mount_error_estimate"]),
+                       result["residual_mm_median"], result["poses_used"]))
+        return result
 
     def shutdown(self):
         self.stop_stack()
@@ -208,6 +270,7 @@ class Worker:
             raw.update(abort=str(e), stack_start_failed=True,
                        wall_time=time.monotonic() - wall0)
             return raw
+        raw["calibration"] = self.calibration
         try:
             self._run(trial, raw)
         except Aborted as e:
@@ -341,7 +404,7 @@ class Worker:
                         "servo_time": float(resp["servo_time"]),
                         "recoveries": int(resp["recoveries"]),
                         "recovery_log": list(resp["recovery_log"])}
-        raw.update(ground_truth_measurements(samples, sim_start))
+        raw.update(ground_truth_measurements(samples, sim_start, trial.success_lift))
         trial_dir = os.path.join(self.out, "trials", trial.dirname)
         os.makedirs(trial_dir, exist_ok=True)
         gt_path = os.path.join(trial_dir, "ground_truth.csv")
@@ -376,6 +439,8 @@ def parse_args(argv=None):
                     help="sim s per wall s for the simulator (0 = as fast as possible)")
     ap.add_argument("--startup-timeout", type=float, default=300.0,
                     help="s wall for the stack to offer its services")
+    ap.add_argument("--calibration-timeout", type=float, default=900.0,
+                    help="s wall for calibrate_arm_mount on a stack that asks for it")
     args = ap.parse_args(argv)
     args.work_dir = args.work_dir or os.path.join(args.out, "workers", args.name)
     os.makedirs(args.work_dir, exist_ok=True)
@@ -394,7 +459,11 @@ def serve(args, ros) -> int:
     signal.signal(signal.SIGTERM, on_term)
     signal.signal(signal.SIGINT, on_term)
 
-    w = Worker(args, ros)
+    def event(text):
+        _log(text)
+        proto.write(json.dumps({"type": "event", "text": text}) + "\n")
+
+    w = Worker(args, ros, event)
     try:
         w.start_master()
         proto.write(json.dumps({"type": "ready", "port": args.port}) + "\n")

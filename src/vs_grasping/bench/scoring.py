@@ -74,11 +74,23 @@ def ground_truth_sample(sim_time, position, quaternion_xyzw, hand_position, obje
     return (sim_time,) + tuple(float(p) for p in position) + (c[2], hand)
 
 
-def ground_truth_measurements(samples, sim_start: float) -> dict:
+def time_to_lift(samples, threshold: float):
+    """s of sim time from the first sample (the settled object, taken as the grasp request
+    went out) to the first in which the object's centre rose MORE than `threshold` (m) above
+    it; None if it never did."""
+    for s in samples:
+        if s[4] is not None and math.isfinite(s[4]) and s[4] - samples[0][4] > threshold:
+            return s[0] - samples[0][0]
+    return None
+
+
+def ground_truth_measurements(samples, sim_start: float, lift_threshold: float = 0.02) -> dict:
     """The raw keys of one grasp that `make_result` reads, from its ground-truth samples (see
-    ground_truth_sample; the first is the settled object, the lift is measured from it) and the
-    sim time (s) at which the trial's objects were first seen (before settling)."""
+    ground_truth_sample; the first is the settled object, the lift is measured from it), the
+    sim time (s) at which the trial's objects were first seen (before settling) and the rise
+    (m) that counts as lifted for time_to_lift."""
     return {"lift_height": lift_height([s[4] for s in samples], samples[0][4]),
+            "time_to_lift": time_to_lift(samples, lift_threshold),
             "sim_time": samples[-1][0] - sim_start,
             "n_ground_truth_samples": len(samples),
             "min_hand_object_distance": min(s[5] for s in samples),
@@ -177,8 +189,9 @@ def make_result(trial: Trial, raw: dict) -> dict:
     """The results.json record of one trial from the worker's raw measurements `raw`:
 
     grasp (the /grasp_object response as a dict, or None), abort (harness message or None),
-    lift_height (m), initial_position (m, base_link), sim_time and wall_time (s), log and plot
-    (paths relative to DIR), worker. Success is decided here, from the lift alone."""
+    lift_height (m), time_to_lift (s sim), initial_position (m, base_link), sim_time and
+    wall_time (s), log and plot (paths relative to DIR), worker, calibration (the stack's
+    calibrate_arm_mount JSON or None). Success is decided here, from the lift alone."""
     g = raw.get("grasp") or {}
     abort = raw.get("abort")
     lift = _finite_or_none(raw.get("lift_height"))
@@ -205,6 +218,8 @@ def make_result(trial: Trial, raw: dict) -> dict:
         "final_error": _finite_or_none(g.get("final_error")),
         "servo_time": _finite_or_none(g.get("servo_time")),
         "episode_time": _finite_or_none(g.get("duration")),
+        # s sim, request -> the target's centre success_lift above its settled height
+        "time_to_lift": _finite_or_none(raw.get("time_to_lift")) if scored else None,
         "recoveries": int(g.get("recoveries", 0)),
         "recovery_log": list(g.get("recovery_log", [])),
         "log": raw.get("log", ""), "plot": raw.get("plot", ""),
@@ -214,6 +229,7 @@ def make_result(trial: Trial, raw: dict) -> dict:
         "sim_time": _finite_or_none(raw.get("sim_time")) or 0.0,
         "wall_time": _finite_or_none(raw.get("wall_time")) or 0.0,
         "worker": raw.get("worker"),
+        "calibration": raw.get("calibration"),   # calibrate_arm_mount's JSON (calibrate: true)
     }
     r.update(clutter_outcome(trial, raw) if scored else {
         "distractor_disturbed": False, "disturbed_distractors": [], "distractor_motion": [],

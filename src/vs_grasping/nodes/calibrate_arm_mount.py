@@ -66,7 +66,9 @@ def main(argv=None):
     from vs_grasping.robot import arm_calibration as cal
     from vs_grasping.robot.camera import CameraIntrinsics
     from vs_grasping.robot.chain import fixed_transform
-    from vs_grasping.robot.names import (ARM_ROOT_FRAME, BASE_FRAME,
+    import xml.etree.ElementTree as ElementTree
+
+    from vs_grasping.robot.names import (ARM_CORRECTION_FRAME, ARM_ROOT_FRAME, BASE_FRAME,
                                          CAMERA_OPTICAL_FRAME, HAND_FRAME, HEAD_JOINT)
     from vs_grasping.robot.poses import load_named_poses
 
@@ -144,14 +146,21 @@ def main(argv=None):
         result.update({"arm_mount_error_estimate": [round(float(v), 5) for v in error],
                        "residual_mm_median": float(np.median(res.residual_mm)),
                        "residual_mm_max": float(np.max(res.residual_mm))})
-        correction = cal.mount_correction(error)
+        current = np.zeros(6)                # the correction this model was loaded with
+        if ARM_CORRECTION_FRAME in {link.get("name") for link in
+                                    ElementTree.fromstring(urdf).findall("link")}:
+            current = cal.pose6_from_matrix(fixed_transform(urdf, BASE_FRAME,
+                                                            ARM_CORRECTION_FRAME))
+        correction = cal.mount_correction(error, current)
+        result["arm_mount_correction_before"] = [round(float(v), 5) for v in current]
         result["arm_mount_correction"] = [round(float(v), 5) for v in correction]
         if args.out:
             write_text(args.out, "# calibrate_arm_mount: %s\n"
                        "# arm_mount_error: the believed arm root is the measured one moved by this\n"
                        "arm_mount_error: \"%s\"\n"
-                       "# arm_mount_correction: xacro arm_mount_error:=this on a model built\n"
-                       "# without one puts the believed arm root on the measured one\n"
+                       "# arm_mount_correction: the launch files' arm_mount_correction:=THIS_FILE\n"
+                       "# puts the believed arm root on the measured one (it replaces the\n"
+                       "# correction the model had, if any: the two are composed here)\n"
                        "arm_mount_correction: \"%s\"\n" % (
                            res.message, " ".join("%.5f" % v for v in error),
                            " ".join("%.5f" % v for v in correction)))

@@ -222,10 +222,12 @@ def solve_arm_calibration(arm_T_tag_link: Sequence, camera_T_tag: Sequence,
                           used, rejected)
 
 
-def mount_correction(error):
-    """[x, y, z, roll, pitch, yaw]: the arm_mount_error that a model built without one needs
-    to put its believed arm root on the measured one (the inverse of `mount_error`'s)."""
-    return pose6_from_matrix(_inverse(matrix_from_pose6(error)))
+def mount_correction(error, current=(0.0,) * 6):
+    """[x, y, z, roll, pitch, yaw]: the arm_mount_correction (urdf/mbot_kinova.urdf.xacro: in
+    base_link axes in front of the arm mount) that puts the believed arm root on the measured
+    one, for a model that already carries the correction `current` when `mount_error` found
+    `error` (the inverse of `error` for a model without one)."""
+    return pose6_from_matrix(_inverse(matrix_from_pose6(error)) @ matrix_from_pose6(current))
 
 
 def mount_error(believed_base_T_arm_root, believed_base_T_camera, camera_T_arm_root):

@@ -417,6 +417,9 @@ def test_ground_truth_samples_give_the_lift_and_the_closest_hand_distance():
     assert m["sim_time"] == pytest.approx(3.5)
     assert m["min_hand_object_distance"] == pytest.approx(0.0)
     assert (m["n_ground_truth_samples"], m["final_position"]) == (3, [0.6, -0.1, 0.75])
+    # the first sample is the request: 2.0 s of sim time until it rose more than 2 cm
+    assert m["time_to_lift"] == pytest.approx(2.0)
+    assert ground_truth_measurements(samples, 9.5, lift_threshold=0.035)["time_to_lift"] is None
 
 
 # ------------------------------------------------------------------------------ summary
@@ -602,7 +605,9 @@ def test_worker_runs_a_trial_scores_the_lift_and_keeps_the_files(tmp_path):
     assert (trial_dir / "ground_truth.csv").read_text().startswith("sim_time_s,x_m,y_m,z_m")
     assert ros.table == (0.74, 1.2, 0.8)
     assert raw["object_names"] == ["water_bottle", "distractor0_orange"]
+    assert 0.0 < raw["time_to_lift"] < raw["sim_time"] and raw["calibration"] is None
     r = make_result(trial, raw)
+    assert r["time_to_lift"] == raw["time_to_lift"]
     assert r["success_raw"] and r["code"] == 0 and r["grasped"] == "target"
     # the fake pushes the first distractor 5 cm: the benchmark counts the trial as failed
     assert r["distractor_disturbed"] and r["disturbed_distractors"] == ["distractor0_orange"]
@@ -614,6 +619,60 @@ def test_worker_reports_a_failed_service_call_as_an_abort(tmp_path):
     raw = _worker_on_fake_ros(tmp_path, trial, FakeRos("", fail=ServiceFailure("no reply")))
     assert raw["abort"] == "reset call failed: no reply"
     assert make_result(trial, raw)["code_name"] == "ABORTED"
+
+
+FAKE_CALIBRATION = """#!/bin/sh
+# fake `rosrun vs_grasping calibrate_arm_mount --execute --out FILE`: FAIL=1 fails
+echo "$@" >> "$(dirname "$0")/rosrun.calls"
+[ -n "$FAIL" ] && { echo '{"code": -3, "message": "too few poses"}'; exit 1; }
+echo 'arm_mount_correction: "0 0.08 0 0 0 0"' > "$5"
+echo 'some log line'
+echo '{"code": 0, "message": "ok", "arm_mount_error_estimate": [0, -0.08, 0, 0, 0, 0],
+ "residual_mm_median": 0.2, "poses_used": 12}' | tr -d '\n'; echo
+"""
+
+
+def test_worker_calibrates_a_stack_that_asks_and_relaunches_it_corrected(tmp_path,
+                                                                        monkeypatch):
+    trial = parse({"calibrate": True, "arm_mount_error": "0 -0.08 0 0 0 0",
+                   "trials": [{"object": "orange", "position": [0, 0.1]}]}).trials[0]
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    (bin_dir / "roslaunch").write_text('#!/bin/sh\necho "$@" >> "$(dirname "$0")/roslaunch.calls"'
+                                       '\nexec sleep 60\n')
+    (bin_dir / "rosrun").write_text(FAKE_CALIBRATION)
+    for f in bin_dir.iterdir():
+        f.chmod(0o755)
+    monkeypatch.setenv("PATH", "%s:%s" % (bin_dir, os.environ["PATH"]))
+    args = argparse.Namespace(work_dir=str(tmp_path / "w0"), out=str(tmp_path), name="w0",
+                              launch="sim_grasp.launch", launch_arg=[], real_time_factor=0.0,
+                              startup_timeout=10.0, calibration_timeout=30.0)
+    events = []
+    w = Worker(args, FakeRos(""), events.append)
+    try:
+        assert w.ensure_stack(trial)
+        calls = bin_dir / "roslaunch.calls"
+        deadline = time.monotonic() + 10.0          # the fake writes once the process runs
+        while len(calls.read_text().splitlines()) < 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        launches = calls.read_text().splitlines()
+        assert len(launches) == 2 and "arm_mount_correction" not in launches[0]
+        path = os.path.join(args.work_dir, "calibration_01.yaml")
+        assert launches[1].endswith("arm_mount_correction:=%s log_dir:=%s real_time_factor:=0"
+                                    % (path, w.episodes))
+        assert "--execute --out %s" % path in (bin_dir / "rosrun.calls").read_text()
+        assert w.calibration["arm_mount_error_estimate"][1] == -0.08
+        assert w.calibration["file"] == path
+        assert any("calibrated" in e and "0.2" in e for e in events)
+        assert not w.ensure_stack(trial)                # calibrated once per stack
+        # a failed calibration aborts (the stack is stopped, the next trial tries again)
+        w.stop_stack()
+        monkeypatch.setenv("FAIL", "1")
+        raw = w.run_trial(trial)
+        assert raw["stack_start_failed"] and "too few poses" in raw["abort"]
+        assert not w.stack_alive() and w.calibration is None
+    finally:
+        w.stop_stack()
 
 
 # ------------------------------------------------------------------------------ runner
