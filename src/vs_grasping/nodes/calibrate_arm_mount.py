@@ -10,9 +10,11 @@ path the collision checker accepts), records at each the believed forward kinema
 hand_tool) and the tracked hand pose in the camera frame (the median of up to --samples OK
 measurements after --settle s, at least half of them within --sample-timeout s), and solves the camera-to-arm transform (robot.arm_calibration).
 Prints one JSON object: arm_mount_error_estimate [x, y, z, roll, pitch, yaw] (m, rad, the
-convention of arm_mount_error), arm_mount_correction (its inverse: the arm_mount_error a model
-without one needs), residual_mm_median, residual_mm_max, poses_used, poses_rejected, code,
-message; --out FILE writes both as YAML strings "x y z roll pitch yaw". Without
+convention of arm_mount_error), arm_mount_correction (what the launch files' arm_mount_correction:=
+FILE applies: the inverse of the estimate composed with the correction the model already had,
+arm_mount_correction_before), residual_mm_median, residual_mm_max, poses_used, poses_rejected,
+duration (s of ROS time, sim time in simulation, from the first move to the solve), code,
+message; --out FILE writes the estimate and the correction as YAML strings "x y z roll pitch yaw". Without
 --execute it prints the plan and moves nothing. Exit status 0 on success, 1 when the
 calibration failed, 2 on bad arguments.
 
@@ -105,6 +107,7 @@ def main(argv=None):
     arm_kin = ArmKinematics(urdf, root=ARM_ROOT_FRAME, tip=HAND_FRAME)
     camera_kin = ArmKinematics(urdf, root=BASE_FRAME, tip=CAMERA_OPTICAL_FRAME)
 
+    t_start = rospy.get_time()                 # sim time when simulated (the goal: <= 90 s)
     out = arm.go_to_pose("ready")
     if not out.success:
         return report({"code": -10, "message": "the arm did not reach 'ready': %s" % out.message})
@@ -136,6 +139,7 @@ def main(argv=None):
     arm.go_to_pose("ready")
     res = cal.solve_arm_calibration(arm_poses, observed)
     result = {"code": res.code, "message": res.message, "head_pan": pan,
+              "duration": rospy.get_time() - t_start,
               "poses_planned": len(plan.poses), "poses_measured": len(arm_poses),
               "poses_skipped": ["%d: %s" % s for s in skipped],
               "poses_used": len(res.used), "poses_rejected": res.rejected}
