@@ -1,6 +1,6 @@
 """`rosrun vs_grasping benchmark`: run a grasping scenario on the simulated robot, score it.
 
-  rosrun vs_grasping benchmark --scenario FILE|NAME --out DIR [--workers N]
+  rosrun vs_grasping benchmark --scenario FILE|NAME --out DIR [--workers N] [--ray ADDRESS]
 
 FILE is a scenario YAML (`vs_grasping.bench.scenario`); a bare NAME such as `erl_grasping` is
 looked up in the package's config/scenarios/. Each worker is a subprocess
@@ -20,7 +20,18 @@ Rerunning with the same --out resumes: finished trials are kept and skipped (--r
 also reruns the ones the harness aborted). Ctrl-C (or SIGTERM) stops the workers; finished
 trials stay.
 A worker or stack that dies marks its trial ABORTED (code -14, message "benchmark: ...") and is
-restarted. Exit status: 0 when every planned trial (of --trials, if given) has a result, 1
+restarted.
+
+With --ray ADDRESS (`auto`, or host:port of a `ray start --head`) the workers are the same
+`benchmark_worker` subprocesses, each owned by a Ray actor (`ray_pool.StackSlot`, --ray-cpus-per-stack
+CPUs, so a node gets no more stacks than its cores carry) on whichever node Ray places it; this
+process keeps the scheduling, the store and resume, and receives each result (and, when the node
+does not see DIR, the trial's files). A Ray worker or node that dies has its trial run again on
+another slot (up to ray_pool.MAX_RESCHEDULES times), not lost. Ray is imported only with --ray.
+
+Progress: a line when a worker starts and for each event its stack reports (launching, up after
+N s, calibrating), and after each trial the count, the running success rate and an estimated
+time to finish. Exit status: 0 when every planned trial (of --trials, if given) has a result, 1
 otherwise, 2 for a bad scenario or arguments, 130 after Ctrl-C.
 """
 import argparse
@@ -96,12 +107,28 @@ class Scheduler:
             self.pending.remove(t)
             return t
 
+    def put_back(self, trial):
+        """A claimed trial to be run again (its Ray worker died), in index order."""
+        with self.lock:
+            self.pending.append(trial)
+            self.pending.sort(key=lambda t: t.index)
+
+    def empty(self):
+        with self.lock:
+            return not self.pending
+
+
+class SlotLost(Exception):
+    """The process that owned a worker is gone (a Ray actor or its node died): the trial it ran
+    is to be rescheduled, not scored."""
+
 
 class WorkerProcess:
     """One `benchmark_worker` subprocess and its JSON-lines pipes."""
 
-    def __init__(self, name, port, out, argv, worker_args):
+    def __init__(self, name, port, out, argv, worker_args, on_event=None):
         self.name, self.port = name, port
+        self.on_event = on_event or (lambda text: None)     # the worker's progress events
         wdir = os.path.join(out, "workers", name)
         os.makedirs(wdir, exist_ok=True)
         # each worker's master and stack on loopback only (ROS 1 has no authentication), the
@@ -124,15 +151,41 @@ class WorkerProcess:
         self.proc.stdin.flush()
 
     def receive(self, kind):
-        """Next message of type `kind`; None at EOF (the worker died)."""
+        """Next message of type `kind`; None at EOF (the worker died). Events on the way
+        ({"type": "event", "text": ...}) go to on_event; other types are skipped."""
         for line in self.proc.stdout:
             try:
                 msg = json.loads(line)
             except ValueError:
                 continue
+            if not isinstance(msg, dict):
+                continue
             if msg.get("type") == kind:
                 return msg
+            if msg.get("type") == "event":
+                self.on_event(str(msg.get("text", "")))
         return None
+
+    def start(self):
+        """Wait for the worker's ready message; RuntimeError if it does not come."""
+        if self.receive("ready") is None:
+            self.stop(5)
+            raise RuntimeError("worker %s did not start; see %s" % (self.name, self.log.name))
+
+    def run(self, trial):
+        """Run one trial: the worker's raw measurements, or, when the worker died, an abort
+        naming its exit code (the caller scores either with make_result)."""
+        self.stack = trial.stack
+        try:
+            self.send({"cmd": "trial", "trial": trial.to_dict()})
+            msg = self.receive("result")
+        except (BrokenPipeError, OSError):
+            msg = None
+        if msg is not None:
+            return msg["raw"]
+        code = self.proc.wait()
+        return {"abort": "worker %s died (exit code %s); see %s" % (self.name, code, self.log.name),
+                "worker": self.name, "worker_died": True}
 
     def terminate(self):
         """SIGTERM once: the worker shuts its stack and master down, then exits."""
@@ -165,53 +218,127 @@ class WorkerProcess:
         self.log.close()
 
 
-class Run:
-    def __init__(self, scenario, store, n_workers, base_port, worker_argv, worker_args, say):
-        self.scenario, self.store, self.say = scenario, store, say
-        self.n_workers, self.ports = n_workers, Ports(base_port)
+class LocalPool:
+    """Workers as subprocesses of this process (the default): master ports from --base-port."""
+    prefix = "w"
+
+    def __init__(self, base_port, out, worker_argv, worker_args, say):
+        self.ports, self.out, self.say = Ports(base_port), out, say
         self.worker_argv, self.worker_args = worker_argv, worker_args
+
+    def slots(self, wanted):
+        return wanted
+
+    def new_worker(self, name, give_up):
+        """A started worker (RuntimeError if it does not start); `give_up` is for pools whose
+        workers may wait for room (Ray), unused here."""
+        w = WorkerProcess(name, self.ports.take(), self.out, self.worker_argv, self.worker_args,
+                          on_event=lambda text: self.say("[%s] %s" % (name, text)))
+        self.say("[%s] worker started: ROS master port %d, logs in %s"
+                 % (name, w.port, os.path.dirname(w.log.name)))
+        w.start()
+        return w
+
+    def close(self):
+        pass
+
+
+class Progress:
+    """After each trial: the count, the running success rate and an estimated time to finish
+    (wall time so far per finished trial times the trials left; all workers together)."""
+
+    def __init__(self, total, clock=time.monotonic):
+        self.total, self.clock, self.t0 = total, clock, clock()
+        self.done = self.successes = 0
+
+    def add(self, success):
+        self.done += 1
+        self.successes += bool(success)
+
+    def line(self):
+        elapsed = self.clock() - self.t0
+        left = self.total - self.done
+        text = "%d/%d done, success %d/%d (%.0f%%)" % (
+            self.done, self.total, self.successes, self.done,
+            100.0 * self.successes / max(1, self.done))
+        if left <= 0:
+            return text + ", finished in %s" % _duration(elapsed)
+        eta = elapsed / max(1, self.done) * left
+        return text + ", %s left, about %s to go (done at %s)" % (
+            "%d trial%s" % (left, "" if left == 1 else "s"), _duration(eta),
+            time.strftime("%H:%M", time.localtime(time.time() + eta)))
+
+
+def _duration(seconds):
+    seconds = int(round(seconds))
+    if seconds < 90:
+        return "%d s" % seconds
+    if seconds < 5400:
+        return "%d min" % round(seconds / 60.0)
+    return "%.1f h" % (seconds / 3600.0)
+
+
+class Run:
+    def __init__(self, scenario, store, n_workers, pool, say):
+        self.scenario, self.store, self.say = scenario, store, say
+        self.n_workers, self.pool = n_workers, pool
         self.lock = threading.Lock()
         self.stop = threading.Event()
         self.start_failures = 0
         self.gave_up = None
         self.workers = {}
         self.done = 0
+        self.reschedules = {}                   # trial index -> times its worker was lost
 
-    def _new_worker(self, name):
-        w = WorkerProcess(name, self.ports.take(), self.store.out_dir, self.worker_argv,
-                          self.worker_args)
-        with self.lock:
-            self.workers[name] = w
-        if w.receive("ready") is None:
-            w.stop(5)
-            raise RuntimeError("worker %s did not start; see %s" % (name, w.log.name))
+    def _new_worker(self, name, sched):
+        w = self.pool.new_worker(name, give_up=lambda: self.stop.is_set() or sched.empty())
+        if w is not None:
+            with self.lock:
+                self.workers[name] = w
         return w
+
+    def _lost(self, name, trial, sched, why):
+        """The worker's owner died mid-trial: run the trial again elsewhere, or give it up as
+        ABORTED once it has been lost MAX_RESCHEDULES times (returns that raw, else None)."""
+        from_pool = getattr(self.pool, "max_reschedules", 0)
+        with self.lock:
+            n = self.reschedules[trial.index] = self.reschedules.get(trial.index, 0) + 1
+        if n <= from_pool:
+            self.say("[%s] lost during trial #%03d (%s): rescheduled (%d of at most %d)"
+                     % (name, trial.index, why, n, from_pool))
+            sched.put_back(trial)
+            return None
+        return {"abort": "the worker was lost %d times during this trial (%s)" % (n, why),
+                "worker": name}
 
     def worker_loop(self, name, sched):
         w = None
         try:
             while not self.stop.is_set():
-                trial = sched.claim(w.stack if w else None)
-                if trial is None:
+                if sched.empty():
                     break
                 if w is None or not w.alive():
-                    w = self._new_worker(name)
-                w.stack = trial.stack
+                    w = self._new_worker(name, sched)
+                    if w is None:
+                        break                            # nothing left for it, or stopped
+                trial = sched.claim(w.stack)
+                if trial is None:
+                    break
                 try:
-                    w.send({"cmd": "trial", "trial": trial.to_dict()})
-                    msg = w.receive("result")
-                except (BrokenPipeError, OSError):
-                    msg = None
-                if msg is None:
-                    if self.stop.is_set():
-                        break                            # interrupted: the trial is not kept
-                    code = w.proc.wait()
-                    raw = {"abort": "worker %s died (exit code %s); see %s"
-                           % (name, code, w.log.name), "worker": name}
+                    raw = w.run(trial)
+                except SlotLost as e:
                     w.stop(1)
                     w = None
-                else:
-                    raw = msg["raw"]
+                    if self.stop.is_set():
+                        break
+                    raw = self._lost(name, trial, sched, e)
+                    if raw is None:
+                        continue
+                if raw.pop("worker_died", False):
+                    if self.stop.is_set():
+                        break                            # interrupted: the trial is not kept
+                    w.stop(1)
+                    w = None
                 result = make_result(trial, raw)
                 with self.lock:
                     self.start_failures = (self.start_failures + 1
@@ -223,7 +350,9 @@ class Run:
                         break                            # not recorded: rerun resumes it
                     self.store.record(result)
                     self.done += 1
+                    self.progress.add(result["success"])
                     self.say(_progress(result, self.done, self.total))
+                    self.say("    " + self.progress.line())
         except Exception as e:                           # noqa: BLE001: report, stop the run
             self.gave_up = "worker %s: %s" % (name, e)
             self.stop.set()
@@ -235,6 +364,7 @@ class Run:
         """Run `trials` on up to n_workers workers; returns when all are done. On Ctrl-C the
         workers are stopped (their cleanup awaited) and KeyboardInterrupt is re-raised."""
         self.total = len(trials)
+        self.progress = Progress(self.total)
         sched = Scheduler(trials)
         n = max(1, min(self.n_workers, len(trials)))
         finished = []
@@ -244,7 +374,8 @@ class Run:
                 self.worker_loop(name, sched)
             finally:
                 finished.append(name)
-        threads = [threading.Thread(target=loop, args=("w%d" % k,), daemon=True)
+        threads = [threading.Thread(target=loop, args=("%s%d" % (self.pool.prefix, k),),
+                                    daemon=True)
                    for k in range(n)]
         for t in threads:
             t.start()
@@ -307,10 +438,20 @@ def main(argv=None, worker_argv=None):
                     help="s wall for a stack to come up (default 300)")
     ap.add_argument("--dry-run", action="store_true",
                     help="validate and list the trials, run nothing")
+    ap.add_argument("--ray", metavar="ADDRESS",
+                    help="run the workers on a Ray cluster: 'auto' or HOST:PORT of its head "
+                         "(README: Benchmark campaigns on Ray)")
+    ap.add_argument("--ray-cpus-per-stack", type=float, default=1.0,
+                    help="CPUs Ray reserves for each worker's stack (default 1): a node with C "
+                         "CPUs runs at most C / this many stacks")
     args = ap.parse_args(argv)
     say = lambda m: print(m, flush=True)
+    workers_given = any(a == "--workers" or a.startswith("--workers=")
+                        for a in (argv if argv is not None else sys.argv[1:]))
     if args.workers < 1:
         ap.error("--workers must be >= 1")
+    if args.ray_cpus_per_stack <= 0:
+        ap.error("--ray-cpus-per-stack must be > 0")
     try:
         path = resolve_scenario(args.scenario)
         scenario = load_scenario(path)
@@ -330,17 +471,30 @@ def main(argv=None, worker_argv=None):
     out = os.path.abspath(args.out)
     store = ResultStore(out, scenario, args.retry_aborted, logger=say)
     pending = [t for t in store.pending() if subset is None or t.index in subset]
-    say("benchmark %s: %d trials, %d finished before, %d to run with %d worker(s) -> %s"
-        % (scenario.name, len(scenario.trials), len(store.results), len(pending),
-           min(args.workers, max(1, len(pending))), out))
-    previous = store.previous_runs()
     worker_args = ["--launch", args.launch, "--real-time-factor", str(args.real_time_factor),
                    "--startup-timeout", str(args.startup_timeout)]
     for a in args.launch_arg:
         worker_args += ["--launch-arg", a]
-    run = Run(scenario, store, args.workers, args.base_port,
-              worker_argv or [sys.executable, "-m", WORKER_MODULE],
-              worker_args, say)
+    if args.ray:
+        from vs_grasping.bench import ray_pool      # only here: Ray is an optional dependency
+        try:
+            pool = ray_pool.RayPool(args.ray, args.ray_cpus_per_stack, args.base_port, out,
+                                    worker_argv, worker_args, say)
+        except ray_pool.RayUnavailable as e:
+            print("benchmark: --ray: %s" % short_message(e), file=sys.stderr)
+            return 2
+        n_workers = pool.slots(args.workers if workers_given else None)
+        ray_description = pool.describe()
+    else:
+        pool = LocalPool(args.base_port, out, worker_argv or [sys.executable, "-m", WORKER_MODULE],
+                         worker_args, say)
+        n_workers = args.workers
+    n_used = min(n_workers, max(1, len(pending)))
+    say("benchmark %s: %d trials, %d finished before, %d to run with %d worker(s)%s -> %s"
+        % (scenario.name, len(scenario.trials), len(store.results), len(pending), n_used,
+           " on Ray (%s)" % ray_description if args.ray else "", out))
+    previous = store.previous_runs()
+    run = Run(scenario, store, n_workers, pool, say)
     def on_term(_signum, _frame):
         raise KeyboardInterrupt                      # SIGTERM: stop like Ctrl-C
     main_thread = threading.current_thread() is threading.main_thread()
@@ -356,10 +510,13 @@ def main(argv=None, worker_argv=None):
     finally:
         if main_thread:
             signal.signal(signal.SIGTERM, old_term)
+        pool.close()
     wall = time.monotonic() - t0
-    runs = previous + [{"started": started, "wall_time_s": round(wall, 1),
-                        "workers": min(args.workers, max(1, len(pending))),
-                        "trials_run": run.done, "interrupted": interrupted}]
+    this_run = {"started": started, "wall_time_s": round(wall, 1), "workers": n_used,
+                "trials_run": run.done, "interrupted": interrupted}
+    if args.ray:
+        this_run.update(ray=ray_description, rescheduled=sum(run.reschedules.values()))
+    runs = previous + [this_run]
     doc = store.write_outputs(run_info=_run_info(runs, store))
     s = doc["summary"]
     if s["n_trials"]:

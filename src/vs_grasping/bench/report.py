@@ -2,12 +2,14 @@
 intervals, success by table height, clutter (disturbed distractors, which object was grasped),
 failure codes and the failure list (code, object, yaw, table, message: the README's failure
 table), errors and times) and the heat map of success on the table grid, both from a
-`scoring.summarize` summary."""
+`scoring.summarize` summary; for a scenario with sweeps, the envelope (`envelope_lines`: success
+with 95% Wilson intervals against each sweep's magnitude, per mode) as a table and a figure."""
 import math
-from typing import List
+import statistics
+from typing import Dict, List
 
 from vs_grasping.atomic_file import atomic_write
-from vs_grasping.bench.scoring import position_key
+from vs_grasping.bench.scoring import position_key, wilson_interval
 from vs_grasping.sim.objects import OBJECTS
 
 
@@ -104,6 +106,8 @@ def _summary_md_block(s: dict, heading: str, with_failures: bool = True) -> List
              "| mean final error (camera, mm) | %s |" % _fmt(s["mean_final_error_m"], 1e3),
              "| mean servo time (sim, s) | %s |" % _fmt(s["mean_servo_time_s"]),
              "| mean episode time (sim, s) | %s |" % _fmt(s["mean_episode_time_s"]),
+             "| mean time to lift (sim, s; trials that lifted) | %s |"
+             % _fmt(s.get("mean_time_to_lift")),
              "| mean lift height (mm) | %s |" % _fmt(s["mean_lift_height_m"], 1e3),
              "| median closest hand point - object centre (ground truth, mm) | %s |"
              % _fmt(s["median_min_hand_object_distance_m"], 1e3),
@@ -129,9 +133,141 @@ def summary_markdown(scenario_name: str, summary: dict, run: dict) -> str:
                  summary["n_trials"], run.get("wall_time_s", 0.0), run.get("workers", "?"),
                  summary["trial_sim_time_s"], run.get("real_time_factor") or 0.0), ""]
     lines += _summary_md_block(summary, "## All trials")
-    for g, gs in summary.get("by_group", {}).items():
-        lines += _summary_md_block(gs, "## Group `%s`" % g, with_failures=False)
+    if summary.get("envelope"):
+        lines += ["## Envelope", "",
+                  "Success (95%% Wilson interval) against each sweep's error magnitude, per mode "
+                  "(servo = visual servoing, open_loop = the baseline); figure: %s. A point "
+                  "marked * is another sweep's group with the same stack (the shared 0)."
+                  % ENVELOPE_PNG, "", envelope_md(summary["envelope"]), ""]
+    groups = summary.get("by_group", {})
+    if len(groups) > MAX_GROUP_BLOCKS or summary.get("envelope"):   # a campaign: a row each
+        lines += ["## Groups", "", group_table_md(groups), ""]
+    else:
+        for g, gs in groups.items():
+            lines += _summary_md_block(gs, "## Group `%s`" % g, with_failures=False)
     return "\n".join(lines) + "\n"
+
+
+MAX_GROUP_BLOCKS = 8          # more groups than this: a table row each instead of a block
+ENVELOPE_PNG = "envelope.png"
+
+
+def group_table_md(by_group: Dict[str, dict]) -> str:
+    """One row per group: trials, success with its interval, failure codes, median final error
+    and mean time to lift."""
+    lines = ["| group | success | failures | median final error (mm) | mean time to lift (s) |",
+             "|---|---|---|---|---|"]
+    for g, s in by_group.items():
+        entry = {"n": s["n_trials"], "successes": s["n_success"],
+                 "success_rate": s["success_rate"], "ci95_low": s["success_rate_ci95"][0],
+                 "ci95_high": s["success_rate_ci95"][1]}
+        codes = ", ".join("%s %d" % kv for kv in sorted(s["failure_codes"].items(),
+                                                        key=lambda kv: -kv[1])) or "-"
+        lines.append("| %s | %s | %s | %s | %s |" % (
+            _md_text(g), _cell(entry), codes, _fmt(s["median_final_error_m"], 1e3),
+            _fmt(s.get("mean_time_to_lift"))))
+    return "\n".join(lines)
+
+
+def mean_time_to_lift(results) -> float:
+    """Mean time_to_lift (s sim) over the records that have one; None when none has."""
+    v = [r["time_to_lift"] for r in results if r.get("time_to_lift") is not None]
+    return statistics.fmean(v) if v else None
+
+
+def envelope_lines(sweep_points, results) -> List[dict]:
+    """The envelope from `Scenario.sweep_points` (group -> scenario.SweepPoint) and the trial
+    records: one line per (sweep, mode), in scenario order: {sweep, parameter, direction, unit,
+    mode, visual_feedback, points: [{magnitude (m or rad), value (in unit), group, shared, n,
+    successes, success_rate, ci95_low, ci95_high}] by magnitude}. A sweep without magnitude 0
+    takes, as its 0, a sweep group whose stack is the one it would have at 0 (`shared`: true).
+    Points with no finished trial are left out."""
+    by_group = {}
+    for r in results:
+        by_group.setdefault(r["group"], []).append(r)
+    lines = {}
+    for group, p in sweep_points.items():
+        line = lines.setdefault((p.sweep, p.visual_feedback), {
+            "sweep": p.sweep, "parameter": p.parameter, "direction": p.direction,
+            "unit": p.unit, "mode": p.mode, "visual_feedback": p.visual_feedback,
+            "points": [], "_zero": p.zero_stack, "_scale": p.scale})
+        line["points"].append(_envelope_point(group, p.magnitude, p.scale,
+                                              by_group.get(group, []), False))
+    for line in lines.values():
+        if not any(pt["magnitude"] == 0.0 for pt in line["points"]):
+            for group, q in sweep_points.items():
+                if q.stack == line["_zero"] and by_group.get(group):
+                    line["points"].append(_envelope_point(group, 0.0, line["_scale"],
+                                                          by_group[group], True))
+                    break
+        line["points"] = sorted((pt for pt in line["points"] if pt["n"]),
+                                key=lambda pt: pt["magnitude"])
+        del line["_zero"], line["_scale"]
+    return [line for line in lines.values() if line["points"]]
+
+
+def _envelope_point(group, magnitude, scale, results, shared):
+    n, k = len(results), sum(1 for r in results if r["success"])
+    lo, hi = wilson_interval(k, n)
+    return {"magnitude": magnitude, "value": round(magnitude * scale, 3), "group": group,
+            "shared": shared, "n": n, "successes": k, "success_rate": k / n if n else None,
+            "ci95_low": lo, "ci95_high": hi, "mean_time_to_lift": mean_time_to_lift(results)}
+
+
+def envelope_md(lines: List[dict]) -> str:
+    """Markdown: one row per envelope line, one cell per magnitude."""
+    out = []
+    for unit in dict.fromkeys(line["unit"] for line in lines):
+        these = [line for line in lines if line["unit"] == unit]
+        values = sorted({pt["value"] for line in these for pt in line["points"]})
+        out += ["| sweep (%s) | mode | " % unit + " | ".join("%g %s" % (v, unit) for v in values)
+                + " |", "|---|---|" + "---|" * len(values)]
+        for line in these:
+            cells = {pt["value"]: _cell(pt) + ("*" if pt["shared"] else "")
+                     for pt in line["points"]}
+            out.append("| %s (%s %s) | %s | " % (line["sweep"], line["parameter"],
+                                                line["direction"], line["mode"])
+                       + " | ".join(cells.get(v, "-") for v in values) + " |")
+        out.append("")
+    return "\n".join(out).rstrip("\n")
+
+
+def write_envelope_figure(lines: List[dict], path: str, title: str = "") -> str:
+    """PNG: success rate with 95% Wilson intervals against the error, one line per sweep and
+    mode (solid: visual servoing, dashed: open loop; one colour per sweep), one panel per unit
+    (cm of translation, deg of rotation); returns `path`."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    units = list(dict.fromkeys(line["unit"] for line in lines))
+    sweeps = list(dict.fromkeys(line["sweep"] for line in lines))
+    colours = plt.get_cmap("tab10")
+    fig, axes = plt.subplots(1, len(units), figsize=(6.4 * len(units), 4.8), squeeze=False)
+    for ax, unit in zip(axes[0], units):
+        for line in (ln for ln in lines if ln["unit"] == unit):
+            pts = line["points"]
+            x = [pt["value"] for pt in pts]
+            y = [pt["success_rate"] for pt in pts]
+            err = [[pt["success_rate"] - pt["ci95_low"] for pt in pts],
+                   [pt["ci95_high"] - pt["success_rate"] for pt in pts]]
+            servo = line["visual_feedback"]
+            offset = 0.006 * (max(x) - min(x) or 1.0) * (1 if servo else -1)   # bars apart
+            ax.errorbar([v + offset for v in x], y, yerr=err, capsize=3,
+                        color=colours(sweeps.index(line["sweep"]) % 10),
+                        linestyle="-" if servo else "--", marker="o" if servo else "s",
+                        label="%s, %s" % (line["sweep"], "visual servoing" if servo
+                                          else "open loop"))
+        ax.set_xlabel("error magnitude (%s)" % unit)
+        ax.set_ylabel("success rate (95% Wilson interval)")
+        ax.set_ylim(-0.05, 1.05)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="lower left")
+    fig.suptitle(title or "calibration-tolerance envelope")
+    fig.tight_layout()
+    with atomic_write(path, "wb") as f:
+        fig.savefig(f, dpi=100, format="png")
+    plt.close(fig)
+    return path
 
 
 def write_heatmap(summary: dict, path: str, title: str = "") -> str:

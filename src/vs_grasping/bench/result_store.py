@@ -1,5 +1,5 @@
-"""The output folder of a benchmark run: results.json, trials.jsonl, summary.md, the heat map and
-scenario.yaml; reopening a folder resumes the run (`ResultStore`). Every file but the appended
+"""The output folder of a benchmark run: results.json, trials.jsonl, summary.md, the heat map,
+envelope.png (scenarios with sweeps) and scenario.yaml; reopening a folder resumes the run (`ResultStore`). Every file but the appended
 trials.jsonl is written whole or not at all (vs_grasping.atomic_file); a trials.jsonl line cut
 short by a kill is skipped with a warning and its trial run again."""
 import json
@@ -10,7 +10,8 @@ from typing import Dict, List, Optional
 import yaml
 
 from vs_grasping.atomic_file import atomic_write, write_json, write_text
-from vs_grasping.bench.report import summary_markdown, write_heatmap
+from vs_grasping.bench.report import (ENVELOPE_PNG, envelope_lines, mean_time_to_lift,
+                                      summary_markdown, write_envelope_figure, write_heatmap)
 from vs_grasping.bench.scenario import Scenario
 from vs_grasping.bench.scoring import summarize
 from vs_grasping.bench.trial import Trial
@@ -120,6 +121,11 @@ class ResultStore:
             self.run_info = dict(run_info)
         results = self.ordered()
         summary = summarize(results)
+        summary["mean_time_to_lift"] = mean_time_to_lift(results)
+        for g, gs in summary.get("by_group", {}).items():
+            gs["mean_time_to_lift"] = mean_time_to_lift(r for r in results if r["group"] == g)
+        if self.scenario.sweep_points:
+            summary["envelope"] = envelope_lines(self.scenario.sweep_points, results)
         summary.update(self.run_info)
         doc = {"scenario": self.scenario.name, "description": self.scenario.description,
                "seed": self.scenario.seed, "n_planned": len(self.scenario.trials),
@@ -132,4 +138,8 @@ class ResultStore:
             write_heatmap(summary, os.path.join(self.out_dir, HEATMAP_PNG),
                           "%s: success by position (%d trials)" % (self.scenario.name,
                                                                     len(results)))
+            if summary.get("envelope"):
+                write_envelope_figure(summary["envelope"], os.path.join(self.out_dir, ENVELOPE_PNG),
+                                      "%s: success against the calibration error (%d trials)"
+                                      % (self.scenario.name, len(results)))
         return doc

@@ -52,6 +52,22 @@ Scenario YAML (every length in m, angle in rad, time in s)::
     groups:                       # several blocks, each with its own overrides and trials/grid
       - {name: open_loop, visual_feedback: false, trials: [...]}
       - {name: grid, grid: {...}}
+    # a block (a group, or the scenario without groups) may also have a sweep: its trials are
+    # run at each magnitude of one stack error, in each visual_feedback mode
+    sweep:
+      parameter: arm_mount_error  # or camera_mount_error
+      direction: left             # forward, back, left, right, up, down (+-x, +-y, +-z), roll,
+                                  # pitch, yaw, or 6 numbers: the step "x y z roll pitch yaw"
+      magnitudes: [0.0, 0.04, 0.08, 0.12]   # m (translation) or rad (rotation), >= 0: the
+                                  # block's own error + magnitude x direction
+      unit: cm                    # shown in the summary and the envelope figure: cm, mm, m,
+                                  # deg or rad (default cm for a translation, deg for a rotation)
+      visual_feedback: [true, false]        # modes (default: the block's visual_feedback)
+
+A sweep expands its block into one group per (mode, magnitude), named
+`<block>/<servo|open_loop>/<magnitude in unit>` (e.g. `arm_left/servo/8cm`), mode-major then
+magnitude order; `Scenario.sweep_points` describes each such group (`SweepPoint`), from which
+the summary draws the envelope (success against the error, one line per block and mode).
 
 The table grid frame: origin 0.14 m behind the table's near edge on its centre line (base_link
 (0.50, -0.10) for the default table), at the table top's height; x to the robot's left, y away.
@@ -74,7 +90,7 @@ import os
 import random
 import re
 from dataclasses import dataclass, field
-from typing import List, Tuple
+from typing import Dict, List, Tuple
 
 import yaml
 
@@ -94,14 +110,23 @@ WORLD_FIELDS = ("table_height", "table_size")
 PLACEMENT_FIELDS = ("yaw", "position_jitter", "region", "distractors")
 SCENARIO_FIELDS = ("name", "description", "seed", "repetitions", "success_lift",
                    "settle_time", "trial_timeout") + WORLD_FIELDS + STACK_FIELDS + \
-    PLACEMENT_FIELDS + ("trials", "grid", "random", "groups")
+    PLACEMENT_FIELDS + ("trials", "grid", "random", "groups", "sweep")
 GROUP_FIELDS = ("name", "repetitions") + WORLD_FIELDS + STACK_FIELDS + PLACEMENT_FIELDS + (
-    "trials", "grid", "random")
+    "trials", "grid", "random", "sweep")
 TRIAL_FIELDS = ("object", "class", "position") + WORLD_FIELDS + STACK_FIELDS + PLACEMENT_FIELDS
 GRID_FIELDS = ("objects", "x", "y")
 RANDOM_FIELDS = ("objects", "per_object")
 DISTRACTOR_FIELDS = ("object", "class", "position", "yaw")
 DISTRACTOR_DRAW_FIELDS = ("count", "objects")
+SWEEP_FIELDS = ("parameter", "direction", "magnitudes", "unit", "visual_feedback")
+SWEEP_PARAMETERS = ("arm_mount_error", "camera_mount_error")
+SWEEP_DIRECTIONS = {           # unit steps of "x y z roll pitch yaw" (the error's own axes)
+    "forward": (1, 0, 0, 0, 0, 0), "back": (-1, 0, 0, 0, 0, 0),
+    "left": (0, 1, 0, 0, 0, 0), "right": (0, -1, 0, 0, 0, 0),
+    "up": (0, 0, 1, 0, 0, 0), "down": (0, 0, -1, 0, 0, 0),
+    "roll": (0, 0, 0, 1, 0, 0), "pitch": (0, 0, 0, 0, 1, 0), "yaw": (0, 0, 0, 0, 0, 1)}
+SWEEP_UNITS = {"m": 1.0, "cm": 100.0, "mm": 1000.0, "rad": 1.0, "deg": 180.0 / math.pi}
+MAX_SWEEP_MAGNITUDES = 50
 
 REACHABLE_REGION = ((-0.25, 0.25), (0.0, 0.30))
 """m, grid frame (x range, y range): the reachable part of the table where random positions are
@@ -155,6 +180,33 @@ def robot_distance(position, origin) -> float:
     return math.hypot(origin[0] + position[1], origin[1] + position[0])
 
 
+@dataclass(frozen=True)
+class SweepPoint:
+    """One group that a sweep made: the sweep (its block's name), the swept parameter, the
+    direction (a name of SWEEP_DIRECTIONS or the 6 numbers as text), the magnitude (m or rad),
+    the display unit and its scale (unit per m or rad), the mode, this point's stack and the
+    stack the same sweep has at magnitude 0 (another sweep's point with that stack stands in
+    for a missing 0)."""
+    sweep: str
+    parameter: str
+    direction: str
+    magnitude: float
+    unit: str
+    scale: float
+    visual_feedback: bool
+    stack: StackConfig
+    zero_stack: StackConfig
+
+    @property
+    def mode(self) -> str:
+        return mode_name(self.visual_feedback)
+
+
+def mode_name(visual_feedback: bool) -> str:
+    """'servo' (visual servoing) or 'open_loop' (the baseline): a sweep group name's middle."""
+    return "servo" if visual_feedback else "open_loop"
+
+
 @dataclass
 class Scenario:
     """A validated scenario: its trials in run order and the YAML it came from. table_height:
@@ -165,6 +217,7 @@ class Scenario:
     seed: int
     trials: List[Trial] = field(default_factory=list)
     source: dict = field(default_factory=dict)          # the YAML as loaded
+    sweep_points: Dict[str, "SweepPoint"] = field(default_factory=dict)   # by group name
 
     @property
     def groups(self) -> List[str]:
@@ -364,6 +417,88 @@ def _specs_of_block(block, path):
     return specs
 
 
+def _sweep(v, path, block_settings):
+    """Validated sweep mapping -> dict(parameter, direction (label, 6-tuple), magnitudes,
+    unit, scale, modes)."""
+    if not isinstance(v, dict):
+        raise ValueError("%s: expected a mapping {parameter, direction, magnitudes, ...}, got %r"
+                         % (path, v))
+    check_fields(v, SWEEP_FIELDS, path)
+    for req in ("parameter", "direction", "magnitudes"):
+        if req not in v:
+            raise ValueError("%s.%s: missing (required)" % (path, req))
+    param = v["parameter"]
+    if param not in SWEEP_PARAMETERS:
+        raise ValueError("%s.parameter: %r is not one of %s"
+                         % (path, param, ", ".join(SWEEP_PARAMETERS)))
+    d = v["direction"]
+    if isinstance(d, str):
+        if d not in SWEEP_DIRECTIONS:
+            raise ValueError("%s.direction: unknown direction %r (known: %s, or 6 numbers)"
+                             % (path, d, ", ".join(SWEEP_DIRECTIONS)))
+        label, step = d, tuple(float(x) for x in SWEEP_DIRECTIONS[d])
+    else:
+        step = check_pose6(d, path + ".direction")
+        if not any(step):
+            raise ValueError("%s.direction: the step is all zeros" % path)
+        label = " ".join("%g" % x for x in step)
+    mags = v["magnitudes"]
+    if not isinstance(mags, list) or not mags or len(mags) > MAX_SWEEP_MAGNITUDES:
+        raise ValueError("%s.magnitudes: expected a list of 1 to %d numbers (m or rad)"
+                         % (path, MAX_SWEEP_MAGNITUDES))
+    rotation = not any(step[:3])
+    limit = math.pi if rotation else 0.5
+    mags = [check_number(m, "%s.magnitudes[%d]" % (path, i), 0.0, limit)
+            for i, m in enumerate(mags)]
+    if len(set(mags)) != len(mags):
+        raise ValueError("%s.magnitudes: a magnitude is given twice" % path)
+    unit = v.get("unit", "deg" if rotation else "cm")
+    if unit not in SWEEP_UNITS:
+        raise ValueError("%s.unit: %r is not one of %s" % (path, unit, ", ".join(SWEEP_UNITS)))
+    if (unit in ("deg", "rad")) != rotation:
+        raise ValueError("%s.unit: %r does not suit a %s direction"
+                         % (path, unit, "rotational" if rotation else "translational"))
+    modes = v.get("visual_feedback", block_settings["visual_feedback"])
+    modes = modes if isinstance(modes, list) else [modes]
+    if not modes:
+        raise ValueError("%s.visual_feedback: expected true, false or a list of them" % path)
+    modes = [check_bool(m, "%s.visual_feedback[%d]" % (path, i)) for i, m in enumerate(modes)]
+    if len(set(modes)) != len(modes):
+        raise ValueError("%s.visual_feedback: a mode is given twice" % path)
+    return {"parameter": param, "direction": (label, step), "magnitudes": mags, "unit": unit,
+            "scale": SWEEP_UNITS[unit], "modes": modes}
+
+
+def magnitude_label(magnitude: float, unit: str) -> str:
+    """A magnitude (m or rad) in its display unit, e.g. 0.08, 'cm' -> '8cm'."""
+    return "%g%s" % (round(magnitude * SWEEP_UNITS[unit], 4), unit)
+
+
+def _expand_sweep(gname, block, gpath, gset):
+    """[(group name, block, path, settings, SweepPoint or None)] of one block: itself, or one
+    entry per (mode, magnitude) of its sweep."""
+    if "sweep" not in block:
+        return [(gname, block, gpath, gset, None)]
+    sp = (gpath + "." if gpath else "") + "sweep"
+    sw = _sweep(block["sweep"], sp, gset)
+    label, step = sw["direction"]
+    out = []
+    for mode in sw["modes"]:
+        def at(m):
+            s = dict(gset, visual_feedback=mode)
+            s[sw["parameter"]] = tuple(round(b + m * d, 9)
+                                       for b, d in zip(gset[sw["parameter"]], step))
+            return s
+        zero_stack = StackConfig(**{k: at(0.0)[k] for k in STACK_FIELDS})
+        for m in sw["magnitudes"]:
+            s = at(m)
+            point = SweepPoint(gname, sw["parameter"], label, m, sw["unit"], sw["scale"], mode,
+                               StackConfig(**{k: s[k] for k in STACK_FIELDS}), zero_stack)
+            out.append(("%s/%s/%s" % (gname, mode_name(mode), magnitude_label(m, sw["unit"])),
+                        block, gpath, s, point))
+    return out
+
+
 def parse_scenario(data: dict, name: str = "scenario", origin=None) -> Scenario:
     """Validate a loaded scenario mapping and expand it into the ordered list of trials.
 
@@ -381,9 +516,9 @@ def parse_scenario(data: dict, name: str = "scenario", origin=None) -> Scenario:
                     {k: v for k, v in DEFAULTS.items()})
 
     if "groups" in data:
-        if any(k in data for k in ("trials", "grid", "random")):
-            raise ValueError("groups: give either 'groups' or top-level 'trials'/'grid'/'random', "
-                             "not both")
+        if any(k in data for k in ("trials", "grid", "random", "sweep")):
+            raise ValueError("groups: give either 'groups' or top-level 'trials'/'grid'/'random'"
+                             "/'sweep', not both (a group may have a sweep)")
         groups = data["groups"]
         if not isinstance(groups, list) or not groups:
             raise ValueError("groups: expected a non-empty list of groups")
@@ -402,8 +537,15 @@ def parse_scenario(data: dict, name: str = "scenario", origin=None) -> Scenario:
     else:
         blocks = [(data.get("name", name), data, "", top)]
 
+    expanded = [e for b in blocks for e in _expand_sweep(*b)]
+    names = [e[0] for e in expanded]
+    dup = [n for n in names if names.count(n) > 1]
+    if dup:
+        raise ValueError("groups: name %r made twice (a sweep's group names are "
+                         "<name>/<mode>/<magnitude>)" % dup[0])
+    sweep_points = {e[0]: e[4] for e in expanded if e[4] is not None}
     trials = []
-    for gname, block, gpath, gset in blocks:
+    for gname, block, gpath, gset, _point in expanded:
         for spec, tpath in _specs_of_block(block, gpath):
             check_fields(spec, TRIAL_FIELDS, tpath)
             if "object" not in spec:
@@ -428,7 +570,7 @@ def parse_scenario(data: dict, name: str = "scenario", origin=None) -> Scenario:
                                     (round(table.width, 6), round(table.depth, 6))))
     return Scenario(name=data.get("name", name), description=data.get("description", ""),
                     table_height=top["table_height"], seed=top["seed"], trials=trials,
-                    source=data)
+                    source=data, sweep_points=sweep_points)
 
 
 # ---------------------------------------------------------------------------------- placement
