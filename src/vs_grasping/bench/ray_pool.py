@@ -64,6 +64,21 @@ def slot_port(base_port, slot, n_slots, free=port_free):
                        % (MAX_PORT_TRIES, base_port + slot, n_slots))
 
 
+def _probe(address, timeout=10.0):
+    """RayUnavailable unless something accepts a TCP connection at HOST:PORT."""
+    host, _, port = address.rpartition(":")
+    try:
+        port = int(port)
+    except ValueError:
+        raise RayUnavailable("%r is not 'auto' or HOST:PORT" % address)
+    try:
+        socket.create_connection((host.strip("[]") or "127.0.0.1", port), timeout).close()
+    except OSError as e:
+        raise RayUnavailable("cannot connect to the Ray cluster at %r: nothing answers there "
+                             "(%s); start one with `ray start --head` (README)"
+                             % (address, e.strerror or e))
+
+
 class StackSlot:
     """One stack slot (plain class; `RayPool` makes it a Ray actor). Owns a WorkerProcess on the
     node it runs on. Methods may run concurrently (a threaded actor): run() blocks for a trial
@@ -228,6 +243,8 @@ class RayPool:
         self.ray, self.say, self.out = ray, say, out
         self.address, self.cpus = address, float(cpus_per_stack)
         self.base_port, self.worker_argv, self.worker_args = base_port, worker_argv, worker_args
+        if address != "auto":
+            _probe(address)             # ray.init would retry an unreachable head for minutes
         try:
             ray.init(address=address, include_dashboard=False, log_to_driver=False,
                      configure_logging=False)

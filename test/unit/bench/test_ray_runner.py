@@ -217,10 +217,11 @@ def test_a_killed_ray_worker_has_its_trial_rerun(ray_head, tmp_path):
 
 
 def test_unreachable_ray_address_is_one_line_and_exit_2(tmp_path):
-    code, out = _run(tmp_path / "run", ["--ray", "127.0.0.1:16399"],
-                     env={"RAY_gcs_rpc_server_connect_timeout_s": "3"})
+    code, out = _run(tmp_path / "run", ["--ray", "127.0.0.1:16399"])
     assert code == 2
     assert "benchmark: --ray: cannot connect to the Ray cluster at '127.0.0.1:16399'" in out
+    code, out = _run(tmp_path / "run", ["--ray", "nowhere"])
+    assert code == 2 and "'nowhere' is not 'auto' or HOST:PORT" in out
 
 
 # ------------------------------------------------------------------ without a cluster
