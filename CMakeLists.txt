@@ -37,6 +37,23 @@ file(GLOB VS_GRASPING_SCRIPTS RELATIVE ${CMAKE_CURRENT_SOURCE_DIR} CONFIGURE_DEP
 catkin_install_python(PROGRAMS ${VS_GRASPING_SCRIPTS}
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 
+# The resources the nodes read (vs_grasping.PACKAGE_ROOT is share/vs_grasping in an install
+# space); package.xml is installed by catkin_package.
+# The source space links each entry of the checkout (Makefile): install from the checkout itself,
+# or install(DIRECTORY) would copy the links.
+get_filename_component(VS_GRASPING_CHECKOUT ${CMAKE_CURRENT_SOURCE_DIR}/package.xml REALPATH)
+get_filename_component(VS_GRASPING_CHECKOUT ${VS_GRASPING_CHECKOUT} DIRECTORY)
+foreach(d launch config urdf models)
+  install(DIRECTORY ${VS_GRASPING_CHECKOUT}/${d} DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+endforeach()
+install(DIRECTORY ${VS_GRASPING_CHECKOUT}/include/ DESTINATION ${CATKIN_GLOBAL_INCLUDE_DESTINATION})
+# catkin_package installed package.xml as the source space has it, a link: make it a copy
+install(CODE "
+  set(_xml \"\$ENV{DESTDIR}\${CMAKE_INSTALL_PREFIX}/${CATKIN_PACKAGE_SHARE_DESTINATION}/package.xml\")
+  file(REMOVE \"\${_xml}\")
+  file(COPY \"${VS_GRASPING_CHECKOUT}/package.xml\" DESTINATION \"\$ENV{DESTDIR}\${CMAKE_INSTALL_PREFIX}/${CATKIN_PACKAGE_SHARE_DESTINATION}\")
+")
+
 if(CATKIN_ENABLE_TESTING)
   find_package(rostest REQUIRED)
   file(GLOB VS_GRASPING_ROSTESTS RELATIVE ${CMAKE_CURRENT_SOURCE_DIR} CONFIGURE_DEPENDS test/ros/*.test)

@@ -17,7 +17,8 @@ BUILD := $(ROOT)/build
 # parallel jobs of catkin_make: compiling, and rostests (each starts a simulator; more than the
 # cores makes the sims crawl past their wall-clock time limits)
 JOBS ?= 2
-CATKIN_MAKE := catkin_make -j$(JOBS) --build $(BUILD)/catkin -DCATKIN_DEVEL_PREFIX=$(BUILD)/devel
+CATKIN_MAKE := catkin_make -j$(JOBS) --build $(BUILD)/catkin -DCATKIN_DEVEL_PREFIX=$(BUILD)/devel \
+  -DCMAKE_INSTALL_PREFIX=$(BUILD)/install
 STAMPS := $(ROOT)/.build
 OUT ?= $(ROOT)/out
 PY := $(VENV)/bin/python3
@@ -27,7 +28,7 @@ IN_ENV := source $(ROOT)/env.sh &&
 # A master port of our own, so a demo or test never talks to someone else's roscore.
 DEMO_PORT ?= 11611
 
-.PHONY: all setup deps venv build demo test pytest rostests py38-venv py38-test clean distclean
+.PHONY: all setup deps venv build install demo test pytest rostests py38-venv py38-test clean distclean
 
 all: build
 
@@ -65,6 +66,13 @@ build: setup
 	  > $(STAMPS)/catkin_make.log 2>&1 || { tail -n 60 $(STAMPS)/catkin_make.log; echo "catkin_make failed (full log: $(STAMPS)/catkin_make.log)"; exit 1; }
 	@echo "== built ($(WS))"
 
+# An install space in build/install (catkin_make install: the scripts, launch, config, urdf,
+# models, the Python package, servo_node); test/install runs the demo grasp from it.
+install: build
+	@export PATH=$(VENV)/bin:$$PATH && cd $(WS) && $(CATKIN_MAKE) -DCMAKE_BUILD_TYPE=Release -DCATKIN_ENABLE_TESTING=ON -DPYTHON_EXECUTABLE=$(PY) install \
+	  > $(STAMPS)/catkin_install.log 2>&1 || { tail -n 60 $(STAMPS)/catkin_install.log; echo "catkin_make install failed (full log: $(STAMPS)/catkin_install.log)"; exit 1; }
+	@echo "== installed ($(BUILD)/install)"
+
 # The main job: the simulated robot, headless, grasps a bottle through /grasp_object; prints the
 # result and the episode plot's path (launch/demo.launch).
 demo: build
@@ -76,7 +84,7 @@ demo: build
 # Every test: pytest (ROS-free cores), then gtest + rostest through catkin; one summary line.
 # Tests never need a network: ROS on loopback whatever the shell sets (the demo follows env.sh:
 # loopback unless ROS_IP / ROS_HOSTNAME are set).
-test: build
+test: build install
 	@rm -rf $(BUILD)/catkin/test_results $(STAMPS)/pytest.xml
 	@set +e; export ROS_IP=127.0.0.1; unset ROS_HOSTNAME; \
 	  $(IN_ENV) cd $(ROOT) && python3 -m pytest -q test --junitxml=$(STAMPS)/pytest.xml; \
