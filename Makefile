@@ -18,7 +18,7 @@ BUILD := $(ROOT)/build
 # cores makes the sims crawl past their wall-clock time limits)
 JOBS ?= 2
 CATKIN_MAKE := catkin_make -j$(JOBS) --build $(BUILD)/catkin -DCATKIN_DEVEL_PREFIX=$(BUILD)/devel \
-  -DCMAKE_INSTALL_PREFIX=$(BUILD)/install
+  -DCMAKE_INSTALL_PREFIX=$(WS)/install
 STAMPS := $(ROOT)/.build
 OUT ?= $(ROOT)/out
 PY := $(VENV)/bin/python3
@@ -66,12 +66,13 @@ build: setup
 	  > $(STAMPS)/catkin_make.log 2>&1 || { tail -n 60 $(STAMPS)/catkin_make.log; echo "catkin_make failed (full log: $(STAMPS)/catkin_make.log)"; exit 1; }
 	@echo "== built ($(WS))"
 
-# An install space in build/install (catkin_make install: the scripts, launch, config, urdf,
-# models, the Python package, servo_node); test/install runs the demo grasp from it.
+# An install space in .ws/install (catkin_make install: the scripts, launch, config, urdf,
+# models, the Python package, servo_node); test/install runs the demo grasp from it. Not under
+# build/: the source space links build/, and rospack would find a second vs_grasping there.
 install: build
 	@export PATH=$(VENV)/bin:$$PATH && cd $(WS) && $(CATKIN_MAKE) -DCMAKE_BUILD_TYPE=Release -DCATKIN_ENABLE_TESTING=ON -DPYTHON_EXECUTABLE=$(PY) install \
 	  > $(STAMPS)/catkin_install.log 2>&1 || { tail -n 60 $(STAMPS)/catkin_install.log; echo "catkin_make install failed (full log: $(STAMPS)/catkin_install.log)"; exit 1; }
-	@echo "== installed ($(BUILD)/install)"
+	@echo "== installed ($(WS)/install)"
 
 # The main job: the simulated robot, headless, grasps a bottle through /grasp_object; prints the
 # result and the episode plot's path (launch/demo.launch).

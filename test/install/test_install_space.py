@@ -1,4 +1,4 @@
-"""The install space (issue 15): `make install` (catkin_make install into build/install, which
+"""The install space (issue 15): `make install` (catkin_make install into .ws/install, which
 `make test` runs first) holds everything a robot needs, found without the source tree, and the
 demo grasp runs from it.
 
@@ -14,7 +14,7 @@ import subprocess
 import pytest
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
-INSTALL = os.path.join(ROOT, "build", "install")
+INSTALL = os.path.join(ROOT, ".ws", "install")
 SHARE = os.path.join(INSTALL, "share", "vs_grasping")
 PORT = 11613                     # a master of this test's own (make demo uses 11611)
 

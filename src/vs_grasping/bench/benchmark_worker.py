@@ -17,7 +17,7 @@ before it any number of `{"type": "event", "text": "..."}` progress lines (a sta
 up after N s, a calibration and its outcome) that the runner shows.
 
 A stack whose configuration has `calibrate: true` is calibrated once when it is launched:
-`calibrate_arm_mount --execute --out WORKDIR/calibration_NN.yaml` against it, then the stack is
+`calibrate_arm_mount --execute --out WORKDIR/calibration_<time>_NN.yaml` against it, then the stack is
 relaunched with `arm_mount_correction:=` that file, and every trial it runs records the
 calibration's JSON (`raw["calibration"]`). A failed calibration aborts the trial (the next one
 tries again).
@@ -160,7 +160,9 @@ class Worker:
         self.calibration = None
         self._launch(trial.stack, [])
         if trial.stack.calibrate:
-            path = os.path.join(self.work_dir, "calibration_%02d.yaml" % self.n_launches)
+            # named by the time too: a resumed run's worker counts its launches from 1 again
+            path = os.path.join(self.work_dir, "calibration_%s_%02d.yaml" % (
+                time.strftime("%Y%m%d-%H%M%S"), self.n_launches))
             result = self._calibrate(path)
             self.stop_stack()
             self._launch(trial.stack, ["arm_mount_correction:=%s" % path])
@@ -203,7 +205,7 @@ class Worker:
     def _calibrate(self, path) -> dict:
         """calibrate_arm_mount --execute --out `path` against the running stack: its JSON, or
         Aborted (the stack is stopped)."""
-        log_path = os.path.join(self.work_dir, "calibration_%02d.log" % self.n_launches)
+        log_path = os.path.splitext(path)[0] + ".log"
         self.event("stack %d: calibrating the arm mount (calibrate_arm_mount --execute)"
                    % self.n_launches)
         t0 = time.monotonic()

@@ -74,7 +74,8 @@ def check(results, max_mm=3.0, max_deg=0.3, max_duration=90.0, model=None) -> di
         cal = r.get("calibration")
         if not cal:
             continue
-        s = stacks.setdefault(cal.get("file", ""), {"groups": set(), "calibration": cal,
+        key = (cal.get("file", ""), json.dumps(cal.get("arm_mount_error_estimate")))
+        s = stacks.setdefault(key, {"groups": set(), "calibration": cal,
                                                     "arm_mount_error": r["arm_mount_error"],
                                                     "camera_mount_error": r["camera_mount_error"],
                                                     "grasps": [0, 0]})

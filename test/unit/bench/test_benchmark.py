@@ -5,6 +5,7 @@ The runner tests replace the ROS worker by this file run as a fake worker (`--fa
 same JSON-lines protocol, synthetic measurements derived from the trial seed, so parallel and
 serial runs, resume and a dying worker can be checked in seconds.
 """
+import glob
 import hashlib
 import argparse
 import copy
@@ -657,7 +658,7 @@ def test_worker_calibrates_a_stack_that_asks_and_relaunches_it_corrected(tmp_pat
             time.sleep(0.05)
         launches = calls.read_text().splitlines()
         assert len(launches) == 2 and "arm_mount_correction" not in launches[0]
-        path = os.path.join(args.work_dir, "calibration_01.yaml")
+        path = glob.glob(os.path.join(args.work_dir, "calibration_*_01.yaml"))[0]
         assert launches[1].endswith("arm_mount_correction:=%s log_dir:=%s real_time_factor:=0"
                                     % (path, w.episodes))
         assert "--execute --out %s" % path in (bin_dir / "rosrun.calls").read_text()
