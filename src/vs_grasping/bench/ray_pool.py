@@ -110,6 +110,9 @@ class StackSlot:
     def start(self):
         """Start the worker (its master); a dict describing this slot's node."""
         import sys
+        problem = match_parent_priority()
+        if problem:
+            self._event(problem)
         argv = self.worker_argv or [sys.executable, "-m", WORKER_MODULE]
         port = slot_port(self.base_port, self.slot, self.n_slots)
         self.worker = WorkerProcess(self.name, port, self.out, argv, self.worker_args,
@@ -150,6 +153,24 @@ class StackSlot:
         if self.worker is not None:
             self.worker.stop(grace)
             self.worker = None
+
+
+def match_parent_priority():
+    """Take the priority of this process's parent (on a Ray node: the raylet, as niced as the
+    `ray start` that started it) and return None, or say why not. Ray starts its workers at
+    nice 15 (the raylet's worker_niceness) to keep itself responsive; a stack at nice 15 beside
+    other work starves (measured: stack start and trials several times slower than the same run
+    with --workers), where a local run's stack has the runner's priority."""
+    target = None
+    try:
+        target = os.getpriority(os.PRIO_PROCESS, os.getppid())
+        if os.getpriority(os.PRIO_PROCESS, 0) != target:
+            os.setpriority(os.PRIO_PROCESS, 0, target)
+        return None
+    except OSError as e:
+        return ("the stack runs at Ray's worker priority (nice %d), not the node's (nice %s): %s; "
+                "start the node with RAY_worker_niceness=0 (README)"
+                % (os.getpriority(os.PRIO_PROCESS, 0), target, e.strerror or e))
 
 
 def _read_token(path):

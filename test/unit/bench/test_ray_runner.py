@@ -296,3 +296,17 @@ def test_progress_estimates_the_time_to_finish():
     p.add(True)
     p.add(True)
     assert p.line() == "4/4 done, success 3/4 (75%), finished in 2 min"
+
+
+def test_a_slot_takes_its_nodes_priority_not_rays_worker_niceness():
+    """Ray starts its workers at nice 15; the slot takes its parent's (the raylet's) priority,
+    or, where it may not raise its priority, says how to start the node instead."""
+    code = ("import os; os.nice(7); from vs_grasping.bench.ray_pool import match_parent_priority; "
+            "print(repr(match_parent_priority())); print(os.getpriority(os.PRIO_PROCESS, 0))")
+    out = subprocess.run([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True,
+                         check=True, timeout=60).stdout.splitlines()
+    mine = os.getpriority(os.PRIO_PROCESS, 0)
+    if out[0] == "None":
+        assert int(out[1]) == mine
+    else:
+        assert "RAY_worker_niceness=0" in out[0] and int(out[1]) == min(19, mine + 7)
