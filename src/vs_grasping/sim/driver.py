@@ -8,8 +8,11 @@ and the fingers' goals until they end, as the Kinova driver's actions do:
   trajectory: SUCCESS once past its end within the goal tolerance; TOLERANCE_VIOLATED (the arm
     stopped) when still outside it `settle` s after the end; PREEMPTED (the arm stopped) when
     cancelled or replaced by another command;
-  fingers: SUCCESS within 2 (of 0..100) of the goal; STALLED when they stopped short of it for
-    0.3 s (on an object: normal when grasping) or after 5 s; PREEMPTED (held where they are).
+  fingers: SUCCESS within 2 (of 0..100) of the goal; STALLED when they stopped short of it (on
+    an object: normal when grasping): over the last FINGER_STALL_WINDOW s no finger moved more
+    than FINGER_STALL_FRACTION of what it would at full speed, or after 5 s; PREEMPTED (held
+    where they are). A stalled goal stays set: the fingers keep squeezing with their force limit
+    after the reply, as the KG-3's do.
 Codes are vs_grasping/SimStatus's (the generated class's constants). The simulator's services
 (reset, which also rebuilds the table, spawn_object, spawn_box, get_contacts,
 get_ground_truth) answer (code, message, ...).
@@ -37,8 +40,8 @@ POLL = 0.02                  # s of sim time between two checks of a running act
 DEFAULT_GOAL_TOLERANCE = math.radians(1.0)   # rad, a trajectory goal's tolerance given as 0
 DEFAULT_SETTLE = 1.0         # s after a trajectory's end to reach the goal, given as 0
 FINGER_TOLERANCE = 2.0       # of 0..100: a finger goal is reached this close
-FINGER_STILL = 0.05          # of 0..100 per check: fingers moving less are standing still
-FINGER_STALL_TIME = 0.3      # s standing still short of the goal: STALLED
+FINGER_STALL_WINDOW = 0.1    # s of sim time over which the fingers' progress is judged
+FINGER_STALL_FRACTION = 0.1  # moving less than this fraction of the free closing speed = stalled
 FINGER_TIMEOUT = 5.0         # s: STALLED whatever the motion
 
 
@@ -129,6 +132,27 @@ def start_simulator(params: BridgeParams, poses):
     sim = Simulator(config, logger=None)
     sim.reset(poses[params.initial_pose])
     return sim, intrinsics
+
+
+class FingerStall:
+    """Whether closing fingers have stopped on something: over the last `window` s (sim time)
+    no finger moved more than `fraction` of what it would at `free_speed` (closure units of
+    0..100 per s). Fed one (time, closures) sample per check; judged only once the samples span
+    the window (the first ones, taken as the goal is set, cannot tell a stall from a start)."""
+
+    def __init__(self, free_speed, window=FINGER_STALL_WINDOW, fraction=FINGER_STALL_FRACTION):
+        self.free_speed, self.window, self.fraction = float(free_speed), window, fraction
+        self.samples = []                                  # [(t, closures)], oldest first
+
+    def stalled(self, t, closures):
+        self.samples.append((float(t), np.asarray(closures, dtype=float)))
+        while len(self.samples) > 2 and self.samples[1][0] <= t - self.window:
+            self.samples.pop(0)                            # keep one sample at or before the window
+        t0, f0 = self.samples[0]
+        if t - t0 < self.window - 1e-9:
+            return False
+        moved = np.max(np.abs(self.samples[-1][1] - f0))
+        return bool(moved < self.fraction * self.free_speed * (t - t0))
 
 
 class SimDriver:
@@ -255,7 +279,9 @@ class SimDriver:
         with self.lock:
             self.sim.set_fingers(goal)
         target = np.asarray(goal, dtype=float)
-        last, still_since, start = None, None, self.time()
+        stall = FingerStall(free_speed=100.0 * self.sim.config.finger_speed
+                            / self.sim.config.finger_max_closure)
+        start = self.time()
         while not self.is_shutdown():
             now = self.time()
             with self.lock:
@@ -269,12 +295,7 @@ class SimDriver:
             if np.max(np.abs(f - target)) < FINGER_TOLERANCE:
                 return ActionResult(SimStatus.SUCCESS, "fingers at %s" % np.round(f, 1).tolist(),
                                     positions=f.tolist())
-            moving = last is None or np.max(np.abs(f - last)) > FINGER_STILL
-            still_since = None if moving else (still_since or now)
-            last = f
-            # Stopped short of the goal for 0.3 s (on an object) or out of time: report STALLED.
-            if (still_since is not None and now - still_since > FINGER_STALL_TIME) or \
-                    now - start > FINGER_TIMEOUT:
+            if stall.stalled(now, f) or now - start > FINGER_TIMEOUT:
                 return ActionResult(SimStatus.STALLED, "fingers stopped at %s before the goal"
                                     % np.round(f, 1).tolist(), positions=f.tolist())
             self.wait(POLL)

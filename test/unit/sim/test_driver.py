@@ -13,8 +13,8 @@ from vs_grasping.params import fill_dataclass
 from vs_grasping.robot.names import ARM_JOINTS
 from vs_grasping.robot.poses import load_named_poses
 from vs_grasping.robot.trajectory import JointTrajectory
-from vs_grasping.sim.driver import (BridgeParams, SimDriver, arm_order, start_simulator,
-                                    trajectory_from_points)
+from vs_grasping.sim.driver import (FINGER_STALL_WINDOW, BridgeParams, FingerStall, SimDriver,
+                                    arm_order, start_simulator, trajectory_from_points)
 
 POSES = load_named_poses()
 
@@ -85,6 +85,50 @@ def test_fingers_close_on_nothing_succeed_and_on_a_bottle_stall(driver, kin):
     assert r.code == SimStatus.PREEMPTED and len(r.positions) == 3
     with pytest.raises(ValueError):
         driver.move_fingers([150.0, 0.0, 0.0])
+
+
+def test_finger_stall_is_judged_over_the_window_against_the_free_speed():
+    stall = FingerStall(free_speed=66.0, window=0.1, fraction=0.1)   # stalled: < 0.66 in 0.1 s
+    assert not stall.stalled(0.0, [10, 10, 10])          # a start cannot be told from a stall
+    assert not stall.stalled(0.05, [10, 10, 10])         # not a whole window yet
+    assert stall.stalled(0.10, [10.3, 10.3, 10.5])       # 0.5 in 0.1 s: stopped on something
+    creeping = FingerStall(free_speed=66.0, window=0.1, fraction=0.1)
+    for i in range(11):                       # one finger still closing at 10 /s: 15 % of free
+        assert not creeping.stalled(0.02 * i, [50, 50, 30 + 10 * 0.02 * i]) or i < 5
+    assert not creeping.stalled(0.22, [50, 50, 32.2])
+    assert creeping.stalled(0.34, [50, 50, 32.7])   # then 5 /s, under 10 %: it stopped
+    moving = FingerStall(free_speed=66.0, window=0.1, fraction=0.1)
+    assert not any(moving.stalled(0.02 * i, [66 * 0.02 * i] * 3) for i in range(20))
+
+
+def test_fingers_closing_on_a_bottle_stall_soon_after_contact_and_keep_squeezing(driver, kin):
+    """The reply comes as the fingers stop on the bottle (a free closing finger needs 1.5 s for
+    the whole range at the URDF's 1 rad/s; the bottle stops them at about half), not 0.3 s of
+    standing still later; the goal stays set, so the grip only tightens after it."""
+    from vs_grasping.sim.simulator import Simulator
+    horizontal = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    grasp = np.eye(4)
+    grasp[:3, :3] = horizontal
+    grasp[:3, 3] = [0.60, -0.225, driver.sim.config.table.height + 0.06]
+    start = kin.ik(grasp, seed=POSES["ready"], prefer="distance")
+    assert start.success, start.message
+    assert driver.reset(POSES, arm_positions=list(start.q), remove_objects=True)[0] == \
+        SimStatus.SUCCESS
+    gx, gy = driver.sim.config.table.grid_origin
+    assert driver.spawn_object("water_bottle", -0.225 - gy, 0.60 - gx, 0.0)[0] == \
+        SimStatus.SUCCESS
+    driver.wait(0.3)
+    t0 = driver.time()
+    r = driver.move_fingers([100.0, 100.0, 100.0])
+    took = driver.time() - t0
+    assert r.code == SimStatus.STALLED, r.message
+    assert np.all(np.array(r.positions) < 90), r.positions          # on the bottle, not closed
+    free_time = 1.51 / driver.sim.config.finger_speed * max(r.positions) / 100.0
+    assert took < free_time + FINGER_STALL_WINDOW + 0.25, (took, free_time)
+    assert isinstance(driver.sim, Simulator)
+    np.testing.assert_allclose(driver.sim.finger_goals(), [100.0] * 3)   # still squeezing
+    driver.wait(0.5)
+    assert np.all(driver.sim.finger_positions() >= np.array(r.positions) - 1.0)
 
 
 def test_joint_orders_and_malformed_trajectories():
