@@ -12,6 +12,11 @@ an `Outcome` (success, code, message) instead of raising. Motion calls take an o
 `preempted` callable: polled while waiting; when it returns True the goal is cancelled (the
 driver stops the arm) and the Outcome is PREEMPTED.
 
+Straight lines are timed time-optimally (TOPP-RA, robot.trajectory.JointTrajectory.time_optimal)
+within `speed_fraction` of the Kinova joint speed limits (36 deg/s joints 1-3, 48 deg/s joints
+4-6, the URDF's) and an acceleration that reaches that speed in `accel_time` s; joint moves are a
+cubic whose peak speed is that fraction of the limits.
+
 Named poses come from config/arm_poses.yaml (rad). `go_to_pose` moves in joint space, taking the
 short way round on continuous joints; collision-aware planning is the pregrasp planner's job.
 """
@@ -44,10 +49,13 @@ class Outcome:
 class KinovaManipulation:
     """Arm and gripper functions; construct after rospy.init_node()."""
 
-    def __init__(self, speed_fraction=0.5, timeout=60.0):
+    def __init__(self, speed_fraction=0.5, timeout=60.0, accel_time=0.25):
         if not 0.0 < speed_fraction <= 1.0:
             raise ValueError("speed_fraction must be in (0, 1]")
+        if not 0.0 < accel_time <= 5.0:
+            raise ValueError("accel_time must be in (0, 5] s")
         self.speed_fraction = speed_fraction
+        self.accel_time = accel_time
         self.timeout = timeout
         self.poses = load_named_poses()
         self.kin = ArmKinematics(rospy.get_param("robot_description"), root=BASE_FRAME,
@@ -135,6 +143,16 @@ class KinovaManipulation:
         self.finger_client.cancel_all_goals()
 
     # ------------------------------------------------------------------ arm
+    @property
+    def max_velocity(self):
+        """rad/s per joint of the arm's motions: speed_fraction of the limits."""
+        return self.kin.max_velocity * self.speed_fraction
+
+    @property
+    def max_acceleration(self):
+        """rad/s^2 per joint: max_velocity reached in accel_time."""
+        return self.max_velocity / self.accel_time
+
     def execute(self, trajectory: JointTrajectory, goal_tolerance=0.0, preempted=None):
         """Send a joint trajectory (ARM_JOINTS order) and wait for the driver's result."""
         msg = JointTrajectoryMsg(joint_names=list(ARM_JOINTS))
@@ -150,8 +168,11 @@ class KinovaManipulation:
         return Outcome(st.code == SimStatus.SUCCESS, st.code, st.message)
 
     def go_to_joints(self, q_goal, preempted=None):
-        traj, why = joint_move(self.kin, self.joint_positions(), q_goal,
-                               self.kin.max_velocity * self.speed_fraction)
+        # the cubic (peak speed mid-way), not the time-optimal profile: the straight joint path
+        # to 'resting' can brush the table or the object (README 'On a real robot'), and at full
+        # speed from the start it jammed there (1 of 3 smoke grasps, issue 18) where the cubic's
+        # slow start pushes through
+        traj, why = joint_move(self.kin, self.joint_positions(), q_goal, self.max_velocity)
         if traj is None:
             return Outcome(False, SimStatus.INVALID_REQUEST, why)
         return self.execute(traj, preempted=preempted)
@@ -172,8 +193,8 @@ class KinovaManipulation:
         """Translate the end effector by (x, y, z) m in base_link, orientation kept, along a
         straight line (planning.arm_motion.straight_line: IK at waypoints, each seeded by the
         previous one)."""
-        traj, why = straight_line(self.kin, self.joint_positions(), (x, y, z),
-                                  self.kin.max_velocity * self.speed_fraction, steps_per_cm)
+        traj, why = straight_line(self.kin, self.joint_positions(), (x, y, z), self.max_velocity,
+                                  steps_per_cm, self.max_acceleration)
         if traj is None:
             return Outcome(False, SimStatus.INVALID_REQUEST, why)
         return self.execute(traj, preempted=preempted)

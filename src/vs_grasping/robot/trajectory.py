@@ -1,6 +1,8 @@
-"""Joint-space trajectory with cubic Hermite interpolation between waypoints (ROS-free).
+"""Joint-space trajectory with cubic Hermite interpolation between waypoints (ROS-free), and
+time-optimal timing of a geometric path under joint velocity and acceleration limits (TOPP-RA).
 
-Times in s from the trajectory's start, positions in rad, velocities in rad/s.
+Times in s from the trajectory's start, positions in rad, velocities in rad/s, accelerations
+rad/s^2.
 """
 from dataclasses import dataclass
 from typing import Optional
@@ -79,6 +81,41 @@ class JointTrajectory:
         return JointTrajectory(np.concatenate([[0.0], self.times]),
                                np.vstack([q0, self.positions]),
                                np.vstack([np.zeros(len(q0)), self.velocities]))
+
+    @staticmethod
+    def time_optimal(waypoints, max_velocity, max_acceleration, sample_step=0.02):
+        """The fastest motion through `waypoints` (K, J) rad (K >= 2, a cubic spline through
+        them, parametrised by the cumulative joint-space distance; two waypoints give the
+        straight segment) that keeps every joint within max_velocity (rad/s) and
+        max_acceleration (rad/s^2), at rest at both ends: TOPP-RA (Pham and Pham 2018, the
+        `toppra` package), sampled every `sample_step` s with its velocities. None when TOPP-RA
+        finds no parametrisation (the caller falls back to a slower timing)."""
+        import toppra
+        import toppra.algorithm
+        import toppra.constraint
+        toppra.setup_logging("WARNING")
+        q = np.atleast_2d(np.asarray(waypoints, dtype=float))
+        keep = np.concatenate([[True], np.max(np.abs(np.diff(q, axis=0)), axis=1) > 1e-9])
+        q = q[keep]
+        if len(q) < 2:
+            return None
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(q, axis=0), axis=1))])
+        v = np.asarray(max_velocity, dtype=float) * np.ones(q.shape[1])
+        a = np.asarray(max_acceleration, dtype=float) * np.ones(q.shape[1])
+        path = toppra.SplineInterpolator(s, q)
+        instance = toppra.algorithm.TOPPRA(
+            [toppra.constraint.JointVelocityConstraint(np.column_stack([-v, v])),
+             toppra.constraint.JointAccelerationConstraint(np.column_stack([-a, a]))],
+            path, parametrizer="ParametrizeConstAccel")
+        timed = instance.compute_trajectory(0.0, 0.0)
+        if timed is None or not np.isfinite(timed.duration) or timed.duration <= 0:
+            return None
+        n = max(2, int(np.ceil(timed.duration / sample_step)) + 1)
+        t = np.linspace(0.0, timed.duration, n)
+        pos, vel = timed(t), timed(t, 1)
+        pos[0], pos[-1] = q[0], q[-1]                   # exactly where it starts and ends
+        vel[0] = vel[-1] = 0.0
+        return JointTrajectory(t, pos, np.clip(vel, -v, v))
 
     @staticmethod
     def linear(q0, q1, max_velocity, min_duration=0.5):
