@@ -6,8 +6,8 @@
 
 # --- sweep and aim (reference Algorithm 1: sweep_head, turn_head_to_object)
 sweep_pans: [-0.6, -0.2, 0.2]   # rad, head pans of the mapping sweep (the table spans about -0.5..0.3)
-sweep_dwell: 0.5                # s at each pan, after head_settle: the OctoMap integrates depth meanwhile
-head_settle: 0.3                # s after the head reached a pan before images count
+sweep_dwell: 0.25               # s at each pan, after head_settle: the OctoMap integrates depth meanwhile (issue 18: 0.5 -> 0.25)
+head_settle: 0.2                # s after the head reached a pan before images count (0.3 -> 0.2)
 observe_frames: 5               # detections averaged (median) for g after aiming at the object
 observe_timeout: 2.0            # s to collect them; fewer are used if that is all there is
 head_pan_offset: -0.15          # rad, head aimed this much right of the object so the wrist tags stay in view
@@ -34,9 +34,9 @@ max_resweeps: 1                 # re-sweeps of the table per request when a fail
 back_off: 0.08                  # m, hand retreat along the approach before a retry
 
 # --- grasp and verification
-lift_height: 0.06               # m, lift of the lift-and-lower verification (the benchmark's success needs > 0.02)
+lift_height: 0.05               # m, lift of the lift-and-lower verification (the benchmark's success needs > 0.02, the ERL box 0.03; 0.06 -> 0.05)
 lower_gap: 0.01                 # m, the object is put back this much above where it stood (it may have slipped a little in the fingers)
-lift_hold: 0.3                  # s held up before the fingers are checked
+lift_hold: 0.15                 # s held up before the fingers are checked (0.3 -> 0.15)
 empty_closure: 95.0             # finger closure 0..100: every finger at or beyond this = closed on nothing
 retreat: 0.10                   # m, retreat along the approach after releasing, before going to rest
 rest_clearance: 0.08            # m, hand raised straight up before the joint-space move to rest (clears the table and the object)
