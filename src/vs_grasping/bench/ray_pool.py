@@ -316,7 +316,8 @@ class RayPool:
                 ray.kill(actor, no_restart=True)
                 return None
             if not said and time.monotonic() - waited > 10.0:
-                self.say("[%s] waiting for room on the Ray cluster (%g CPU(s))" % (name, self.cpus))
+                self.say("[%s] waiting for Ray to place and start it (%g CPU(s); the cluster "
+                         "may be full)" % (name, self.cpus))
                 said = True
         try:
             info = ray.get(ref)
