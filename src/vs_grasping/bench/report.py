@@ -181,7 +181,9 @@ def envelope_lines(sweep_points, results) -> List[dict]:
     mode, visual_feedback, points: [{magnitude (m or rad), value (in unit), group, shared, n,
     successes, success_rate, ci95_low, ci95_high}] by magnitude}. A sweep without magnitude 0
     takes, as its 0, a sweep group whose stack is the one it would have at 0 (`shared`: true).
-    Points with no finished trial are left out."""
+    Trials the harness aborted (stack died, timeout: no grasp was measured) are not counted,
+    only reported (`aborted`); points with nothing else are left out, and lines with no point
+    of their own."""
     by_group = {}
     for r in results:
         by_group.setdefault(r["group"], []).append(r)
@@ -203,15 +205,18 @@ def envelope_lines(sweep_points, results) -> List[dict]:
         line["points"] = sorted((pt for pt in line["points"] if pt["n"]),
                                 key=lambda pt: pt["magnitude"])
         del line["_zero"], line["_scale"]
-    return [line for line in lines.values() if line["points"]]
+    return [line for line in lines.values()
+            if any(not pt["shared"] for pt in line["points"])]
 
 
 def _envelope_point(group, magnitude, scale, results, shared):
-    n, k = len(results), sum(1 for r in results if r["success"])
+    measured = [r for r in results if not r["aborted_by_benchmark"]]
+    n, k = len(measured), sum(1 for r in measured if r["success"])
     lo, hi = wilson_interval(k, n)
     return {"magnitude": magnitude, "value": round(magnitude * scale, 3), "group": group,
             "shared": shared, "n": n, "successes": k, "success_rate": k / n if n else None,
-            "ci95_low": lo, "ci95_high": hi, "mean_time_to_lift": mean_time_to_lift(results)}
+            "ci95_low": lo, "ci95_high": hi, "aborted": len(results) - n,
+            "mean_time_to_lift": mean_time_to_lift(measured)}
 
 
 def envelope_md(lines: List[dict]) -> str:

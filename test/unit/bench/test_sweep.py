@@ -192,10 +192,18 @@ def test_envelope_lines_rates_intervals_and_the_shared_zero():
     tilt = lines[4]
     assert tilt["unit"] == "deg" and [p["value"] for p in tilt["points"]] == [0.0, 3.0]
     assert tilt["points"][0]["shared"]          # the no-error stack, from the left sweep
-    # a point with no finished trial is left out (a subset run)
-    partial = envelope_lines(sc.sweep_points, [r for r in results
-                                               if r["group"] != "right/servo/8cm"])
-    assert [p["value"] for p in partial[2]["points"]] == [0.0]
+    # a point with no finished trial is left out (a subset run), and a line with only the
+    # shared 0; a trial the harness aborted is reported, not counted
+    partial = [r for r in results if r["group"] != "right/servo/8cm"]
+    aborted = make_result(next(t for t in sc.trials if t.group == "left/servo/8cm"),
+                          {"abort": "the grasp stack exited (code 1) while starting",
+                           "worker": "w0"})
+    partial = [aborted if r["index"] == aborted["index"] else r for r in partial]
+    lines = envelope_lines(sc.sweep_points, partial)
+    assert [(ln["sweep"], ln["mode"]) for ln in lines] == [
+        ("left", "servo"), ("left", "open_loop"), ("right", "open_loop"), ("tilt", "servo")]
+    assert [(p["value"], p["n"], p["aborted"]) for p in lines[0]["points"]] == \
+        [(0.0, 2, 0), (8.0, 1, 1)]
 
 
 def test_the_store_writes_the_envelope_figure_table_and_mean_time_to_lift(tmp_path):
