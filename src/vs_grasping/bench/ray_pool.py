@@ -28,6 +28,7 @@ loopback ADDRESS the runner sets that variable before importing Ray, so a head s
 """
 import base64
 import os
+import signal
 import socket
 import tempfile
 import threading
@@ -115,8 +116,15 @@ class StackSlot:
             self._event(problem)
         argv = self.worker_argv or [sys.executable, "-m", WORKER_MODULE]
         port = slot_port(self.base_port, self.slot, self.n_slots)
-        self.worker = WorkerProcess(self.name, port, self.out, argv, self.worker_args,
-                                    on_event=self._event)
+        # Ray's threads block SIGINT and a child inherits its thread's signal mask: the worker,
+        # and through it roslaunch, would never see the SIGINT that shuts a stack down (its
+        # nodes were left running after roslaunch was killed). Start it with none blocked.
+        blocked = signal.pthread_sigmask(signal.SIG_SETMASK, [])
+        try:
+            self.worker = WorkerProcess(self.name, port, self.out, argv, self.worker_args,
+                                        on_event=self._event)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
         self.worker.start()
         return {"host": socket.gethostname(), "pid": os.getpid(), "port": port,
                 "shared_out": self.shared, "logs": os.path.dirname(self.worker.log.name)}

@@ -52,7 +52,11 @@ def _fake_worker(argv):
     ap.add_argument("--fake-log")
     ap.add_argument("--fake-kill-owner-on")
     ap.add_argument("--fake-mark", default="")
+    ap.add_argument("--fake-sigmask")
     args, _ = ap.parse_known_args(argv)
+    if args.fake_sigmask:                    # the signals blocked in this worker (a stack's too)
+        with open(args.fake_sigmask, "w") as f:
+            f.write(" ".join(str(int(s)) for s in signal.pthread_sigmask(signal.SIG_BLOCK, [])))
     out = sys.stdout
     send = lambda m: (out.write(json.dumps(m) + "\n"), out.flush())
     send({"type": "event", "text": "launching the stack"})
@@ -214,6 +218,17 @@ def test_a_killed_ray_worker_has_its_trial_rerun(ray_head, tmp_path):
     assert not any(r["aborted_by_benchmark"] for r in doc["trials"])
     assert doc["summary"]["runs"][-1]["rescheduled"] == 1
     assert "lost during trial #001" in out and "rescheduled (1 of at most 3)" in out
+
+
+def test_a_ray_slots_worker_gets_sigint(ray_head, tmp_path):
+    """Ray's threads block SIGINT; the worker (and the stack it launches) must not inherit
+    that, or a stack never shuts down on SIGINT and its nodes outlive it."""
+    mask = tmp_path / "mask.txt"
+    code, out = _run(tmp_path / "run", ["--ray", ray_head, "--workers", "1", "--trials", "0"],
+                     fake=["--fake-sigmask", str(mask)])
+    assert code == 0, out
+    assert str(int(signal.SIGINT)) not in mask.read_text().split()
+    assert str(int(signal.SIGTERM)) not in mask.read_text().split()
 
 
 def test_unreachable_ray_address_is_one_line_and_exit_2(tmp_path):
