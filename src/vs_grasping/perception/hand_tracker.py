@@ -88,6 +88,10 @@ class HandTrackerConfig:
         pose's prediction by more than this (median), the pose is REJECTED, m.
     roi_tracking: search first in a window around the previous pose's projection.
     roi_margin: the window is the projected bundle's box grown by this fraction on each side.
+    first_pass_decimate: a whole-image search first looks for tag-like quadrilaterals in the
+        image shrunk by this factor, then decodes only around them at full size (1 = off; see
+        perception.tag_detector). Off by default: with OpenCV on one thread it measured no
+        faster on the rendered wrist views (README, issue 18).
     """
     tag_family: str = "36h11"
     corner_refinement: str = "edges"
@@ -108,6 +112,7 @@ class HandTrackerConfig:
     max_depth_discrepancy: float = 0.03
     roi_tracking: bool = True
     roi_margin: float = 0.6
+    first_pass_decimate: int = 1
 
     def validate(self):
         if self.tag_family not in FAMILIES:
@@ -128,7 +133,7 @@ class HandTrackerConfig:
                   ("max_depth_normal_error", 0.01, math.pi / 2),
                   ("prior_max_age", 0.0, 60.0), ("ambiguity_ratio", 1.0, 1000.0),
                   ("ambiguity_tolerance", 0.0, 1.0), ("max_depth_discrepancy", 0.0, 1.0),
-                  ("roi_margin", 0.0, 10.0)]
+                  ("roi_margin", 0.0, 10.0), ("first_pass_decimate", 1, 4)]
         for name, lo, hi in checks:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
@@ -219,7 +224,8 @@ class HandTracker:
                                     min_side_px=self.config.min_tag_side_px,
                                     min_aspect=self.config.min_tag_aspect,
                                     threshold_windows_px=(self.config.threshold_window_min_px,
-                                                          self.config.threshold_window_max_px))
+                                                          self.config.threshold_window_max_px),
+                                    decimate=int(self.config.first_pass_decimate))
         self._square = square_corners(bundle.tag_size)
         # bundle geometry used for every frame (bundle frame, m)
         self._corners_in_bundle = {i: bundle.object_points(i) for i in bundle.ids}

@@ -17,6 +17,12 @@ Two things on top of plain `cv2.aruco.detectMarkers`:
   own edge refinement does). On 25-40 px tags this is several times more accurate than corner
   windows, which see too few pixels. `refinement="subpix"` uses cv2.cornerSubPix instead.
 
+* A decimated first pass (`decimate`, as AprilTag's quad_decimate): on a whole frame, aruco
+  first runs on the image shrunk by `decimate`; only the windows around the quadrilaterals it
+  finds there (decoded or not: a 25 px tag is too small to decode at half size, not to be seen
+  as a quadrilateral) are searched at full resolution. When those windows cover most of the
+  image (a cluttered view), the full image is searched as before.
+
 Works with OpenCV 4.6 (cv2.aruco.detectMarkers) and >= 4.7 (cv2.aruco.ArucoDetector).
 No ROS here.
 """
@@ -221,12 +227,13 @@ class TagDetector:
     threshold_windows_px: (smallest, largest) window of aruco's adaptive thresholding, tried in
         steps of 10 px; (5, 15) finds the same tags as aruco's (3, 23) on 20-60 px tags in ~20%
         less time.
+    decimate: shrink factor of the first pass on large images (1 = none; see the module doc).
     With refinement "edges", a detection whose edges cannot be fitted is dropped too.
     """
 
     def __init__(self, ids: Sequence[int], family="36h11", plate_margin_cells=1.0,
                  refinement="edges", min_side_px=10.0, min_contrast=30.0, min_aspect=0.3,
-                 border_px=3.0, threshold_windows_px=(5, 15)):
+                 border_px=3.0, threshold_windows_px=(5, 15), decimate=1):
         if family not in FAMILIES:
             raise ValueError("unknown tag family %r (known: %s)" % (family, ", ".join(FAMILIES)))
         if refinement not in REFINEMENTS:
@@ -237,6 +244,9 @@ class TagDetector:
         if not 3 <= win_lo <= win_hi:
             raise ValueError("threshold_windows_px must be (min, max) with 3 <= min <= max, got %s"
                              % (threshold_windows_px,))
+        if not 1 <= int(decimate) <= 4:
+            raise ValueError("decimate must be 1 (none) .. 4, got %r" % (decimate,))
+        self.decimate = int(decimate)
         self.ids = frozenset(int(i) for i in ids)
         self.family = family
         self.refinement = refinement
@@ -273,25 +283,71 @@ class TagDetector:
         ox, oy = int(offset[0]), int(offset[1])
         if image_size is None:
             image_size = (gray.shape[1] + ox, gray.shape[0] + oy)
+        found = {}
+        windows = self._first_pass(view) if self.decimate > 1 else None
+        for wx0, wy0, wx1, wy1 in (windows if windows is not None
+                                   else [(0, 0, view.shape[1], view.shape[0])]):
+            self._search(gray, view[wy0:wy1, wx0:wx1], (x0 + wx0, y0 + wy0), (ox, oy),
+                         image_size, found)
+        return [found[i] for i in sorted(found)]
+
+    # a window grows by this fraction of the quad's size and this many px on each side
+    _WINDOW_GROW, _WINDOW_PAD = 0.5, 8
+    _WINDOW_MAX_AREA = 0.4        # windows covering more of the image: search the whole image
+
+    def _first_pass(self, view):
+        """Full-resolution windows (x0, y0, x1, y1 px in `view`) around every quadrilateral
+        aruco finds in `view` shrunk by `decimate`, merged where they overlap; [] when it finds
+        none; None when the view is small or the windows cover most of it (search it all)."""
+        d = self.decimate
+        h, w = view.shape
+        if min(h, w) < 160 * d // 2:
+            return None
+        small = cv2.resize(view, (w // d, h // d), interpolation=cv2.INTER_AREA)
+        self._aruco.set(minMarkerPerimeterRate=min(
+            1.0, 4.0 * self.min_side_px / d / max(small.shape) * 0.9))
+        corners, _, rejected = self._aruco.detect(small)
+        boxes = []
+        for quad in list(corners) + list(rejected):
+            q = (quad.reshape(4, 2).astype(np.float64) + 0.5) * d - 0.5
+            grow = self._WINDOW_GROW * np.ptp(q, axis=0).max() + self._WINDOW_PAD
+            lo = np.maximum(np.floor(q.min(axis=0) - grow), 0).astype(int)
+            hi = np.minimum(np.ceil(q.max(axis=0) + grow), [w, h]).astype(int)
+            boxes.append([lo[0], lo[1], hi[0], hi[1]])
+        merged = []
+        for b in sorted(boxes):
+            for m in merged:
+                if b[0] <= m[2] and m[0] <= b[2] and b[1] <= m[3] and m[1] <= b[3]:
+                    m[:] = [min(m[0], b[0]), min(m[1], b[1]), max(m[2], b[2]), max(m[3], b[3])]
+                    break
+            else:
+                merged.append(b)
+        if sum((b[2] - b[0]) * (b[3] - b[1]) for b in merged) > self._WINDOW_MAX_AREA * h * w:
+            return None
+        return [tuple(b) for b in merged]
+
+    def _search(self, gray, view, at, offset, image_size, found):
+        """aruco at full resolution in `view` (a window of `gray` whose top-left pixel is `at`
+        (x, y) in `gray`); the wanted ids' black squares into `found` {id: the strongest}."""
+        if view.size == 0:
+            return
         # aruco's size limits are relative to the image: keep the absolute minimum fixed
         self._aruco.set(minMarkerPerimeterRate=min(
             1.0, 4.0 * self.min_side_px / max(view.shape) * 0.9))
         corners, ids, _ = self._aruco.detect(view)
         if ids is None:
-            return []
-        found = {}
+            return
         for quad, tag_id in zip(corners, ids.ravel()):
             tag_id = int(tag_id)
             if tag_id not in self.ids:
                 continue
-            det = self.square_of(gray, quad.reshape(4, 2).astype(np.float64) + [x0, y0], tag_id,
-                                 (ox, oy), image_size)
+            det = self.square_of(gray, quad.reshape(4, 2).astype(np.float64) + at, tag_id,
+                                 offset, image_size)
             if det is None:
                 continue
             best = found.get(tag_id)
             if best is None or det.contrast > best.contrast:
                 found[tag_id] = det
-        return [found[i] for i in sorted(found)]
 
     def square_of(self, gray, quad, tag_id, offset=(0, 0), image_size=None
                   ) -> Optional[TagDetection]:

@@ -145,6 +145,30 @@ def test_detector_reports_only_bundle_ids_with_subpixel_corners():
     assert np.linalg.norm(coarse[0].corners - tag0, axis=1).max() > 0.15
 
 
+def test_decimated_first_pass_finds_the_same_tags_with_the_same_corners():
+    """decimate=2 looks for quadrilaterals at half size and decodes only around them: the same
+    tags as the full-size search, corners identical (they are refined at full size); a frame
+    without tags is answered by the small pass alone. (Its time is measured on rendered wrist
+    views, README: four tags spread over the frame, as here, are four windows and gain nothing.)"""
+    tag0 = np.array([[200.3, 150.2], [241.1, 156.7], [236.4, 198.9], [195.2, 191.6]])
+    tag5 = tag0 + [220.0, 90.0]
+    tag2 = np.array([[420.6, 300.1], [452.2, 311.8], [447.5, 350.4], [415.9, 337.3]])
+    small = np.array([[100.2, 380.4], [126.9, 382.0], [125.7, 408.3], [99.1, 406.6]])  # 27 px
+    gray = synthetic_scene([(0, tag0), (5, tag5), (2, tag2), (1, small)])
+    full, decimated = TagDetector([0, 1, 2]), TagDetector([0, 1, 2], decimate=2)
+    a, b = full.detect(gray), decimated.detect(gray)
+    assert [d.tag_id for d in a] == [d.tag_id for d in b] == [0, 1, 2]
+    for x, y in zip(a, b):
+        np.testing.assert_allclose(x.corners, y.corners, atol=1e-9)
+    windows = decimated._first_pass(gray)
+    assert windows and sum((w[2] - w[0]) * (w[3] - w[1]) for w in windows) < 0.4 * gray.size
+    assert decimated._first_pass(np.full_like(gray, 128)) == []        # nothing to decode
+    assert decimated.detect(np.full_like(gray, 128)) == []
+
+    with pytest.raises(ValueError, match="decimate"):
+        TagDetector([0], decimate=0)
+
+
 def test_detector_maps_a_plate_outline_to_its_black_square():
     square = np.array([[300.0, 200.0], [340.0, 204.0], [337.0, 243.0], [297.0, 240.0]])
     gray = synthetic_scene([(1, square)])
