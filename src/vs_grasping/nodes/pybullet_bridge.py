@@ -3,7 +3,8 @@
 Thin adapter over vs_grasping.sim: the Simulator, and sim.driver.SimDriver (the loop, the
 trajectory and finger supervision, the test services). Publishes /clock (the stack runs on sim
 time), /joint_states, head camera RGB (rgb8) and registered depth (32FC1, m, REP-118) with
-camera_info; takes arm joint velocity commands, joint trajectories (action), finger goals (action)
+camera_info (an image is rendered only while its topic or the other image topic has a
+subscriber); takes arm joint velocity commands, joint trajectories (action), finger goals (action)
 and head pan commands; offers /sim/* services for tests and scoring (never for the grasp stack):
 reset (also rebuilds the table: height, width, depth), spawn_object, get_ground_truth,
 spawn_box (static box obstacle by name), get_contacts
@@ -235,9 +236,17 @@ class PyBulletBridge:
     def _publish_camera(self, now):
         if self.camera_paused:
             return
+        k, stamp = self.intrinsics, rospy.Time.from_sec(now)
+        if self.rgb_pub.get_num_connections() == 0 and self.depth_pub.get_num_connections() == 0:
+            # nobody looks (image_pipeline's convention): the camera_info only, no render (the
+            # render is most of the bridge's CPU time)
+            self.camera_info.header.stamp = stamp
+            self.rgb_info_pub.publish(self.camera_info)
+            self.depth_info_pub.publish(self.camera_info)
+            self.camera_monitor.tick(now)
+            return
         with self.driver.lock:
             rgb, depth, _ = self.sim.render()
-        k, stamp = self.intrinsics, rospy.Time.from_sec(now)
         for pub, info_pub, enc, arr, bpp in (
                 (self.rgb_pub, self.rgb_info_pub, "rgb8", rgb, 3),
                 (self.depth_pub, self.depth_info_pub, "32FC1", depth, 4)):
