@@ -6,7 +6,7 @@
   Needs: robot_description, /joint_states + tf (robot_state_publisher), the RGB-D camera topics,
   the arm's interfaces (arm/follow_joint_trajectory, arm/finger_positions,
   arm/joint_velocity_command) and head/pan_command.
-  Usage: roslaunch vs_grasping grasp_stack.launch [visual_feedback:=false] [target_tracking:=true]
+  Usage: roslaunch vs_grasping grasp_stack.launch [visual_feedback:=false] [target_tracking:=true] [rviz:=true]
          rosservice call /grasp_object "object_class: 'bottle'"
 -->
 <launch>
@@ -18,11 +18,15 @@
   <arg name="log_dir" default="~/.ros/vs_grasping/episodes" doc="episode logs and plots; empty = none"/>
   <arg name="grasp_config" default="$(find vs_grasping)/config/grasp.yaml" doc="grasp_manager parameters"/>
   <arg name="output" default="screen" doc="screen | log, for the perception and servo nodes"/>
+  <arg name="rviz" default="false" doc="RViz with config/grasp_stack.rviz (robot, OctoMap, table plane, g, h, servo target, debug images, state), the debug images on"/>
 
   <include file="$(find vs_grasping)/launch/object_localizer.launch">
     <arg name="target_tracking" value="$(arg target_tracking)"/>
+    <arg name="debug_image" value="$(arg rviz)"/>
   </include>
-  <include file="$(find vs_grasping)/launch/marker_tracker.launch"/>
+  <include file="$(find vs_grasping)/launch/marker_tracker.launch">
+    <arg name="debug_image" value="$(arg rviz)"/>
+  </include>
   <include file="$(find vs_grasping)/launch/planning.launch"/>
   <include file="$(find vs_grasping)/launch/servo.launch">
     <arg name="target_topic" value="grasp_manager/servo_target"/>
@@ -42,4 +46,9 @@
     <param name="stopping_distance" value="$(arg stopping_distance)"/>
     <param name="log_dir" value="$(arg log_dir)"/>
   </node>
+
+  <group if="$(arg rviz)">
+    <node name="grasp_state_marker" pkg="vs_grasping" type="grasp_state_marker"/>
+    <node name="rviz" pkg="rviz" type="rviz" args="-d $(find vs_grasping)/config/grasp_stack.rviz"/>
+  </group>
 </launch>

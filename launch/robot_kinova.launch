@@ -7,8 +7,8 @@
   (grasp_stack.launch). The head is the team's own: it must take head/pan_command
   (std_msgs/Float64, rad, within +/-1.5, as pybullet_bridge does) and publish head/joint_states
   (sensor_msgs/JointState with head_pan_joint, rad). README "On a real robot".
-  Usage: roslaunch vs_grasping robot_kinova.launch [kinova_robot_type:=j2n6s300] [camera:=astra]
-         [arm_mount_error:="0 0.01 0 0 0 0"] [kinova_serial:=PJ00000001030703130]
+  Usage: roslaunch vs_grasping robot_kinova.launch [kinova_robot_type:=j2n6s300] [camera:=astra|realsense]
+         [arm_mount_correction:=calibration.yaml] [kinova_serial:=PJ00000001030703130] [rviz:=true]
          rosservice call /grasp_object "object_class: 'bottle'"
 -->
 <launch>
@@ -16,14 +16,15 @@
   <arg name="kinova_serial" default="not_set" doc="the arm's serial number when several are connected (kinova-ros serial_number)"/>
   <arg name="kinova_connection" default="USB" doc="USB | Ethernet (kinova-ros connection_type; Ethernet needs kinova-ros's ethernet parameters)"/>
   <arg name="start_driver" default="true" doc="false: the kinova-ros driver is started elsewhere (its out/joint_state must come at 100 Hz)"/>
-  <arg name="camera" default="openni2" doc="openni2 | astra | none: the head camera's driver (namespace camera, registered depth, frames from the URDF: publish_tf false)"/>
+  <arg name="camera" default="openni2" doc="openni2 | astra | realsense | none: the head camera's driver (namespace camera, registered / aligned depth, frames from the URDF: publish_tf false)"/>
   <arg name="arm_mount_error" default="0 0 0 0 0 0" doc="'x y z roll pitch yaw' (m, rad): the measured arm mount minus the xacro's (calibrate_arm_mount's estimate)"/>
   <arg name="camera_mount_error" default="0 0 0 0 0 0" doc="'x y z roll pitch yaw' (m, rad): the measured camera mount minus the xacro's"/>
   <arg name="arm_mount_correction" default="" doc="a calibrate_arm_mount --out YAML whose arm_mount_correction the believed model takes (in front of arm_mount_error); empty = none"/>
   <arg name="visual_feedback" default="true" doc="false = the reference's open-loop baseline"/>
   <arg name="log_dir" default="~/.ros/vs_grasping/episodes" doc="episode logs and plots; empty = none"/>
+  <arg name="rviz" default="false" doc="RViz with the stack's view (config/grasp_stack.rviz)"/>
   <!-- any other camera stops the launch here (KeyError naming it) -->
-  <arg name="camera_is_known" value="$(eval {'openni2': 1, 'astra': 1, 'none': 1}[camera])" doc="a check, not an argument"/>
+  <arg name="camera_is_known" value="$(eval {'openni2': 1, 'astra': 1, 'realsense': 1, 'none': 1}[camera])" doc="a check, not an argument"/>
 
   <param name="/use_sim_time" value="false"/>
   <param name="robot_description"
@@ -64,9 +65,28 @@
     <arg name="depth_registration" value="true"/>
     <arg name="publish_tf" value="false"/>
   </include>
+  <!-- realsense2_camera (D400): colour + depth aligned to it (16UC1, mm) under the stack's topic
+       names; its optical frame is the URDF's camera_rgb_optical_frame under the driver's name -->
+  <group if="$(eval camera == 'realsense')">
+    <remap from="/camera/color/image_raw" to="/camera/rgb/image_raw"/>
+    <remap from="/camera/color/camera_info" to="/camera/rgb/camera_info"/>
+    <remap from="/camera/aligned_depth_to_color/image_raw" to="/camera/depth_registered/image_raw"/>
+    <remap from="/camera/aligned_depth_to_color/camera_info" to="/camera/depth_registered/camera_info"/>
+    <include file="$(find realsense2_camera)/launch/rs_camera.launch">
+      <arg name="camera" value="camera"/>
+      <arg name="align_depth" value="true"/>
+      <arg name="publish_tf" value="false"/>
+      <arg name="color_width" value="640"/>
+      <arg name="color_height" value="480"/>
+      <arg name="color_fps" value="30"/>
+    </include>
+    <node name="realsense_optical_frame" pkg="tf2_ros" type="static_transform_publisher"
+          args="0 0 0 0 0 0 camera_rgb_optical_frame camera_color_optical_frame"/>
+  </group>
 
   <include file="$(find vs_grasping)/launch/grasp_stack.launch">
     <arg name="visual_feedback" value="$(arg visual_feedback)"/>
     <arg name="log_dir" value="$(arg log_dir)"/>
+    <arg name="rviz" value="$(arg rviz)"/>
   </include>
 </launch>

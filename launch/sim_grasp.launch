@@ -10,7 +10,7 @@
 -->
 <launch>
   <arg name="gui" default="false" doc="open the PyBullet window"/>
-  <arg name="rviz" default="false" doc="start RViz"/>
+  <arg name="rviz" default="false" doc="start RViz with the grasp stack's view (config/grasp_stack.rviz)"/>
   <arg name="scenario" default="" doc="scenario YAML whose first trial (+ distractors) is placed at start; empty = empty table"/>
   <arg name="target_tracking" default="false" doc="keep measuring g while the hand approaches"/>
   <arg name="stopping_distance" default="0.005" doc="m, servo success threshold |h - g| (the reference: 0.01; 0.005 keeps objects centred between the fingers)"/>
@@ -28,7 +28,7 @@
 
   <include if="$(eval arm_interface == 'sim')" file="$(find vs_grasping)/launch/sim.launch">
     <arg name="gui" value="$(arg gui)"/>
-    <arg name="rviz" value="$(arg rviz)"/>
+    <arg name="rviz" value="false"/>   <!-- the stack's view below shows the robot too -->
     <arg name="arm_mount_error" value="$(arg arm_mount_error)"/>
     <arg name="camera_mount_error" value="$(arg camera_mount_error)"/>
     <arg name="arm_mount_correction" value="$(arg arm_mount_correction)"/>
@@ -37,7 +37,7 @@
   <group if="$(eval arm_interface == 'kinova')">
     <include file="$(find vs_grasping)/launch/sim_kinova.launch">
       <arg name="gui" value="$(arg gui)"/>
-      <arg name="rviz" value="$(arg rviz)"/>
+      <arg name="rviz" value="false"/>   <!-- the stack's view below shows the robot too -->
       <arg name="arm_mount_error" value="$(arg arm_mount_error)"/>
       <arg name="camera_mount_error" value="$(arg camera_mount_error)"/>
       <arg name="arm_mount_correction" value="$(arg arm_mount_correction)"/>
@@ -55,6 +55,7 @@
     <arg name="use_rotation" value="$(arg use_rotation)"/>
     <arg name="log_dir" value="$(arg log_dir)"/>
     <arg name="output" value="$(arg output)"/>
+    <arg name="rviz" value="$(arg rviz)"/>
   </include>
   <node if="$(eval scenario != '')" name="scene_loader" pkg="vs_grasping" type="scene_loader" output="screen">
     <param name="scenario" value="$(arg scenario)"/>
