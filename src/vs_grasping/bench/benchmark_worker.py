@@ -441,7 +441,7 @@ def parse_args(argv=None):
                     help="sim s per wall s for the simulator (0 = as fast as possible)")
     ap.add_argument("--startup-timeout", type=float, default=300.0,
                     help="s wall for the stack to offer its services")
-    ap.add_argument("--calibration-timeout", type=float, default=900.0,
+    ap.add_argument("--calibration-timeout", type=float, default=1800.0,
                     help="s wall for calibrate_arm_mount on a stack that asks for it")
     args = ap.parse_args(argv)
     args.work_dir = args.work_dir or os.path.join(args.out, "workers", args.name)
