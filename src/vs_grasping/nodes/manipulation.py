@@ -168,10 +168,10 @@ class KinovaManipulation:
         return Outcome(st.code == SimStatus.SUCCESS, st.code, st.message)
 
     def go_to_joints(self, q_goal, preempted=None):
-        # the cubic (peak speed mid-way), not the time-optimal profile: the straight joint path
-        # to 'resting' can brush the table or the object (README 'On a real robot'), and at full
-        # speed from the start it jammed there (1 of 3 smoke grasps, issue 18) where the cubic's
-        # slow start pushes through
+        # the cubic (peak speed mid-way), not the time-optimal profile (2.62 -> 2.25 s from
+        # 'ready'): the straight joint path to 'resting' can brush the table or the object
+        # (README 'On a real robot') and then stops 0.26-0.32 rad short, in about 1 of 3 smoke
+        # grasps with either timing (issue 18); the faster one waits until that path is planned
         traj, why = joint_move(self.kin, self.joint_positions(), q_goal, self.max_velocity)
         if traj is None:
             return Outcome(False, SimStatus.INVALID_REQUEST, why)
