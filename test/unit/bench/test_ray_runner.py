@@ -1,4 +1,4 @@
-"""`benchmark --ray` on a real Ray head (loopback, 2 CPUs, ports 16379+): the same results as a
+"""`benchmark --ray` on a real Ray head (loopback, 2 CPUs, ports 16479+): the same results as a
 local run, events and progress lines, a killed Ray worker's trial rerun, and the file transport
 of a node that does not see the output folder.
 
@@ -23,8 +23,8 @@ import pytest
 from vs_grasping.bench import benchmark_runner, ray_pool
 from vs_grasping.bench.trial import Trial
 
-HEAD_PORT = 16379                  # never Ray's default 6379
-WORKER_PORTS = (16400, 16499)      # Ray's own worker ports (its default range holds 16379)
+HEAD_PORT = 16479                  # never Ray's default 6379 (nor README's example 16379)
+WORKER_PORTS = (16500, 16599)      # Ray's own worker ports (its default range holds 16479)
 BASE_PORT = 11460                  # ROS master ports of the fake workers (none is started)
 HERE = os.path.abspath(__file__)
 
@@ -113,8 +113,8 @@ def _start_head(temp):
             [os.path.join(os.path.dirname(sys.executable), "ray"), "start", "--head", "--block",
              "--port", str(HEAD_PORT), "--num-cpus", "2", "--include-dashboard=false",
              "--node-ip-address", "127.0.0.1", "--min-worker-port", str(WORKER_PORTS[0]),
-             "--max-worker-port", str(WORKER_PORTS[1]), "--node-manager-port", "16381",
-             "--object-manager-port", "16382", "--temp-dir", temp, "--disable-usage-stats"],
+             "--max-worker-port", str(WORKER_PORTS[1]), "--node-manager-port", "16481",
+             "--object-manager-port", "16482", "--temp-dir", temp, "--disable-usage-stats"],
             stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
     t0 = time.monotonic()
     while "Ray runtime started" not in open(log_path).read():
@@ -127,7 +127,7 @@ def _start_head(temp):
 
 @pytest.fixture(scope="module")
 def ray_head():
-    """A Ray head on 127.0.0.1:16379 with 2 CPUs (up to 3 tries); yields its address."""
+    """A Ray head on 127.0.0.1:16479 with 2 CPUs (up to 3 tries); yields its address."""
     temp = tempfile.mkdtemp(prefix="vsray_", dir="/tmp")    # short: Ray's socket paths
     head = None
     try:
@@ -186,7 +186,7 @@ def test_ray_run_of_smoke_equals_a_local_run(ray_head, tmp_path):
     for r in b["trials"]:                # the worker's files are in the folder, as locally
         assert (tmp_path / "ray" / r["ground_truth"]).read_text().startswith("t,x")
     # progress: the slots' start lines, their stacks' events, count / rate / time to finish
-    assert "on Ray (127.0.0.1:16379, 1 node(s), 2 CPUs, 1 CPU(s) per stack)" in out
+    assert "on Ray (127.0.0.1:%d, 1 node(s), 2 CPUs, 1 CPU(s) per stack)" % HEAD_PORT in out
     assert "worker started on node" in out
     assert "] launching the stack" in out and "] stack up in 0.1 s" in out
     assert "3/3 done, success" in out and "finished in" in out
