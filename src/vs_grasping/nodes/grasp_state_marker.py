@@ -2,7 +2,7 @@
 
 Subscribes grasp_manager/state (vs_grasping/GraspState), publishes ~text
 (visualization_msgs/Marker, TEXT_VIEW_FACING, latched) in ~frame_id at ~position (m, default
-above the robot's head) with ~height (m, the letters' size); text from
+above the table in front of the robot) with ~height (m, the letters' size); text from
 executive.state_display.state_text. /diagnostics: "grasp_state_marker: state" (WARN while no
 state has come).
 """
@@ -21,7 +21,7 @@ from vs_grasping.robot.names import BASE_FRAME
 def main():
     rospy.init_node("grasp_state_marker")
     frame = rospy.get_param("~frame_id", BASE_FRAME)
-    position = [float(v) for v in rospy.get_param("~position", [0.4, 0.0, 1.75])]
+    position = [float(v) for v in rospy.get_param("~position", [0.5, 0.1, 1.3])]
     height = float(rospy.get_param("~height", 0.05))
     if len(position) != 3 or not 0.005 <= height <= 1.0:
         rospy.logfatal("grasp_state_marker: ~position must be 3 numbers (m), ~height in "
