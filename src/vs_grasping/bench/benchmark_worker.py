@@ -82,11 +82,38 @@ class Aborted(Exception):
     """The trial cannot be scored (stack died, timeout, simulator refused a request)."""
 
 
+def _stat_fields(pid):
+    """/proc/PID/stat's fields after the name (state, ppid, ...), or None."""
+    try:
+        with open("/proc/%d/stat" % pid) as f:
+            stat = f.read()
+    except OSError:
+        return None
+    return stat[stat.rindex(")") + 2:].split()               # the name may hold spaces
+
+
+def descendants(pid):
+    """(pid, start time) of every process below `pid` (from /proc; empty without /proc)."""
+    children = {}
+    for entry in os.listdir("/proc") if os.path.isdir("/proc") else []:
+        fields = _stat_fields(int(entry)) if entry.isdigit() else None
+        if fields:
+            children.setdefault(int(fields[1]), []).append((int(entry), fields[19]))
+    out, todo = [], [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            out.append(child)
+            todo.append(child[0])
+    return out
+
+
 def stop_process_group(proc, grace=15.0):
     """SIGINT the process group of `proc` (roslaunch shuts its nodes down), SIGKILL after
-    `grace` s."""
+    `grace` s; then SIGKILL whatever of its process tree is left (roslaunch starts each node in
+    a session of its own, and a roslaunch killed while it shuts down leaves its nodes behind)."""
     if proc is None or proc.poll() is not None:
         return
+    tree = descendants(proc.pid)
     try:
         os.killpg(proc.pid, signal.SIGINT)
         proc.wait(grace)
@@ -102,6 +129,13 @@ def stop_process_group(proc, grace=15.0):
         proc.wait(5.0)
     except subprocess.TimeoutExpired:
         pass
+    for pid, started in tree:
+        fields = _stat_fields(pid)
+        if fields and fields[19] == started:          # the same process, not a reused PID
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
 
 
 class Worker:

@@ -20,7 +20,8 @@ import time
 import pytest
 import yaml
 
-from vs_grasping.bench.benchmark_worker import GroundTruth, ServiceFailure, Worker
+from vs_grasping.bench.benchmark_worker import (GroundTruth, ServiceFailure, Worker,
+                                               stop_process_group)
 from vs_grasping.bench.report import summary_markdown, write_heatmap
 from vs_grasping.bench.result_store import ResultStore
 from vs_grasping.bench.scenario import (MIN_GAP, SCENARIO_DIR, footprint_radius, load_scenario,
@@ -674,6 +675,32 @@ def test_worker_calibrates_a_stack_that_asks_and_relaunches_it_corrected(tmp_pat
         assert not w.stack_alive() and w.calibration is None
     finally:
         w.stop_stack()
+
+
+def test_stopping_a_stack_kills_the_nodes_that_left_its_process_group(tmp_path):
+    # roslaunch puts each node in a session of its own; a launcher that ignores SIGINT (as one
+    # busy shutting down does) is killed, and its nodes must not outlive it
+    pid_file = tmp_path / "node.pid"
+    proc = subprocess.Popen(["bash", "-c", "trap '' INT; setsid sleep 300 & echo $! > %s; "
+                             "sleep 300" % pid_file], start_new_session=True)
+    deadline = time.monotonic() + 10.0
+    while not (pid_file.exists() and pid_file.read_text().strip()) and \
+            time.monotonic() < deadline:
+        time.sleep(0.05)
+    node = int(pid_file.read_text())
+    while os.getpgid(node) == os.getpgid(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.05)                                  # until setsid has run
+    assert os.getpgid(node) != os.getpgid(proc.pid)
+    stop_process_group(proc, grace=0.5)
+    assert proc.poll() is not None
+    deadline = time.monotonic() + 5.0
+    while os.path.exists("/proc/%d" % node) and time.monotonic() < deadline:
+        with open("/proc/%d/stat" % node) as f:
+            if f.read().split(")")[-1].split()[0] == "Z":    # a zombie: killed, not reaped
+                break
+        time.sleep(0.05)
+    assert not os.path.exists("/proc/%d" % node) or \
+        open("/proc/%d/stat" % node).read().split(")")[-1].split()[0] == "Z"
 
 
 # ------------------------------------------------------------------------------ runner
