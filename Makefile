@@ -111,13 +111,19 @@ PY38_NEEDS_PYKDL := robot/test_robot.py perception/test_hand_tracker.py percepti
   planning/test_collision.py planning/test_grasp_physics.py planning/test_kinematics.py \
   planning/test_motion_planner.py planning/test_object_shape.py planning/test_pregrasp.py \
   planning/test_pregrasp_pipeline.py sim/test_driver.py sim/test_simulator.py \
-  training/test_randomisation.py test_result_codes.py
+  training/test_randomisation.py test_result_codes.py robot/test_arm_calibration.py \
+  robot/test_model_correction.py planning/test_calibration_poses.py planning/test_arm_motion.py \
+  bench/test_calibration_check.py
 # - octomap-python: no Python 3.8 wheel (its sdist needs a C++14 build and bundled libraries: README)
 PY38_NEEDS_OCTOMAP := mapping/test_octomap_core.py mapping/test_support_surface.py \
   planning/test_motion_planner_sim.py
 # - rospy (nodes/): Debian's rospy is not linked for 3.8; these tests import nodes
 PY38_NEEDS_ROSPY := test_structure.py::test_robot_stack_imports_without_pybullet_or_torch \
   executive/test_grasp_session.py::test_the_shipped_grasp_yaml_fills_both_readers
+# - rospy / rosgraph in the whole file (Debian's are not linked for 3.8)
+PY38_NEEDS_ROSPY_FILES := test_fault_client_watch.py test_ros_logger.py
+# - Ray (benchmark --ray): optional, not in requirements-noetic.txt (Ray 2.61 has no 3.8 wheel)
+PY38_NEEDS_RAY := bench/test_ray_runner.py
 # - the network: make test runs it
 PY38_ELSEWHERE := test_noetic_install.py
 
@@ -139,10 +145,11 @@ py38-test: build py38-venv
 	@echo "== py38: $$($(VENV38)/bin/python3 --version); not run under 3.8:"
 	@echo "   needs PyKDL:          $(PY38_NEEDS_PYKDL)"
 	@echo "   needs octomap-python: $(PY38_NEEDS_OCTOMAP)"
-	@echo "   needs rospy:          $(PY38_NEEDS_ROSPY)"
+	@echo "   needs rospy:          $(PY38_NEEDS_ROSPY) $(PY38_NEEDS_ROSPY_FILES)"
+	@echo "   needs Ray:            $(PY38_NEEDS_RAY)"
 	@echo "   run by make test:     $(PY38_ELSEWHERE)"
 	@cd $(ROOT) && start=$$(date +%s) && PYTHONDONTWRITEBYTECODE=1 $(VENV38)/bin/python3 -m pytest -q -rs test/unit \
-	  $(foreach f,$(PY38_NEEDS_PYKDL) $(PY38_NEEDS_OCTOMAP) $(PY38_ELSEWHERE),--ignore=test/unit/$(f)) \
+	  $(foreach f,$(PY38_NEEDS_PYKDL) $(PY38_NEEDS_OCTOMAP) $(PY38_NEEDS_ROSPY_FILES) $(PY38_NEEDS_RAY) $(PY38_ELSEWHERE),--ignore=test/unit/$(f)) \
 	  $(foreach t,$(PY38_NEEDS_ROSPY),--deselect=test/unit/$(t)); \
 	  rc=$$?; echo "== py38: pytest took $$(( $$(date +%s) - start )) s"; exit $$rc
 
