@@ -107,15 +107,16 @@ def descendants(pid):
     return out
 
 
-def stop_process_group(proc, grace=15.0):
-    """SIGINT the process group of `proc` (roslaunch shuts its nodes down), SIGKILL after
-    `grace` s; then SIGKILL whatever of its process tree is left (roslaunch starts each node in
-    a session of its own, and a roslaunch killed while it shuts down leaves its nodes behind)."""
+def stop_process_group(proc, grace=15.0, first_signal=signal.SIGINT):
+    """`first_signal` (SIGINT: roslaunch shuts its nodes down) to the process group of `proc`,
+    SIGKILL after `grace` s; then SIGKILL whatever of its process tree is left (roslaunch starts
+    each node in a session of its own, and a roslaunch killed while it shuts down leaves its
+    nodes behind)."""
     if proc is None or proc.poll() is not None:
         return
     tree = descendants(proc.pid)
     try:
-        os.killpg(proc.pid, signal.SIGINT)
+        os.killpg(proc.pid, first_signal)
         proc.wait(grace)
     except subprocess.TimeoutExpired:
         pass

@@ -25,7 +25,7 @@ from vs_grasping.bench.benchmark_worker import (GroundTruth, ServiceFailure, Wor
 from vs_grasping.bench.report import summary_markdown, write_heatmap
 from vs_grasping.bench.result_store import ResultStore
 from vs_grasping.bench.scenario import (MIN_GAP, SCENARIO_DIR, footprint_radius, load_scenario,
-                                        parse_scenario, resolve_scenario, robot_distance,
+                                        resolve_scenario, robot_distance,
                                         table_limits, table_spec, trial_seed)
 from vs_grasping.bench.scoring import (ABORTED, ERL_LIFT, RESULT_KEYS, center_height,
                                        center_point, distractor_motion,
@@ -35,22 +35,12 @@ from vs_grasping.bench.scoring import (ABORTED, ERL_LIFT, RESULT_KEYS, center_he
 from vs_grasping import PACKAGE_ROOT
 from vs_grasping.bench.trial import Trial
 from vs_grasping.sim.objects import BENCHMARK_OBJECTS, EVALUATION_ONLY, OBJECTS
+from scenario_cases import ORIGIN, error_of, parse
 
 SCENARIOS = os.path.join(PACKAGE_ROOT, "config", "scenarios")
-ORIGIN = (0.50, -0.10)          # m, base_link xy of the grid origin (SimConfig.grid_origin)
 
 GRID = {"objects": ["water_bottle", "tall_mug", "coffee_cup", "espresso_cup", "orange"],
         "x": [-0.125, 0.0, 0.125], "y": [0.0, 0.10, 0.20]}
-
-
-def parse(data):
-    return parse_scenario(data, "test", origin=ORIGIN)
-
-
-def error_of(data):
-    with pytest.raises(ValueError) as e:
-        parse(data)
-    return str(e.value)
 
 
 def fake_raw(trial, worker="w0"):

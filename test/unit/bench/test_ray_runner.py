@@ -21,6 +21,7 @@ import time
 import pytest
 
 from vs_grasping.bench import benchmark_runner, ray_pool
+from vs_grasping.bench.benchmark_worker import stop_process_group
 from vs_grasping.bench.trial import Trial
 
 HEAD_PORT = 16479                  # never Ray's default 6379 (nor README's example 16379)
@@ -88,19 +89,8 @@ if __name__ == "__main__" and "--fake-worker" in sys.argv:
 
 
 def _stop_group(proc, grace=10.0):
-    if proc.poll() is None:
-        try:
-            os.killpg(proc.pid, signal.SIGTERM)       # ray start --block drains, then exits
-            proc.wait(grace)
-        except subprocess.TimeoutExpired:
-            pass
-        except ProcessLookupError:
-            return
-    try:
-        os.killpg(proc.pid, signal.SIGKILL)           # whatever of the head is left
-    except ProcessLookupError:
-        pass
-    proc.wait(10)
+    # ray start --block drains on SIGTERM, then exits; whatever of the head is left is killed
+    stop_process_group(proc, grace, signal.SIGTERM)
 
 
 def _start_head(temp):

@@ -8,22 +8,12 @@ import pytest
 
 from vs_grasping.bench.report import envelope_lines, summary_markdown, write_envelope_figure
 from vs_grasping.bench.result_store import ResultStore
-from vs_grasping.bench.scenario import SCENARIO_DIR, load_scenario, parse_scenario
+from vs_grasping.bench.scenario import SCENARIO_DIR, load_scenario
 from vs_grasping.bench.scoring import make_result
+from scenario_cases import ORIGIN, error_of, parse
 
-ORIGIN = (0.50, -0.10)
 PLACEMENTS = [{"object": "water_bottle", "position": [-0.125, 0.0]},
               {"object": "orange", "position": [0.125, 0.20]}]
-
-
-def parse(data):
-    return parse_scenario(data, "test", origin=ORIGIN)
-
-
-def error_of(data):
-    with pytest.raises(ValueError) as e:
-        parse(data)
-    return str(e.value)
 
 
 def sweep_group(name, **sweep):
