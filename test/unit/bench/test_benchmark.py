@@ -772,8 +772,9 @@ def test_runner_ctrl_c_keeps_finished_trials_and_waits_for_workers(tmp_path):
                             stderr=subprocess.STDOUT, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     t0 = time.monotonic()
+    # the runner, its worker and two fake trials: seconds, but minutes on a starved machine
     while not (tmp_path / "hanging").exists():
-        assert time.monotonic() - t0 < 60 and proc.poll() is None, proc.communicate()[0]
+        assert time.monotonic() - t0 < 240 and proc.poll() is None, proc.communicate()[0]
         time.sleep(0.1)
     proc.send_signal(signal.SIGINT)
     output = proc.communicate(timeout=60)[0]
