@@ -120,8 +120,8 @@ PY38_NEEDS_OCTOMAP := mapping/test_octomap_core.py mapping/test_support_surface.
 # - rospy (nodes/): Debian's rospy is not linked for 3.8; these tests import nodes
 PY38_NEEDS_ROSPY := test_structure.py::test_robot_stack_imports_without_pybullet_or_torch \
   executive/test_grasp_session.py::test_the_shipped_grasp_yaml_fills_both_readers
-# - rospy / rosgraph in the whole file (Debian's are not linked for 3.8)
-PY38_NEEDS_ROSPY_FILES := test_fault_client_watch.py test_ros_logger.py
+# - rospy / rosgraph / roslaunch in the whole file (Debian's are not linked for 3.8)
+PY38_NEEDS_ROSPY_FILES := test_fault_client_watch.py test_ros_logger.py test_camera_ns_launch.py
 # - Ray (benchmark --ray): optional, not in requirements-noetic.txt (Ray 2.61 has no 3.8 wheel)
 PY38_NEEDS_RAY := bench/test_ray_runner.py
 # - the network: make test runs it

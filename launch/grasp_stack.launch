@@ -18,16 +18,21 @@
   <arg name="log_dir" default="~/.ros/vs_grasping/episodes" doc="episode logs and plots; empty = none"/>
   <arg name="grasp_config" default="$(find vs_grasping)/config/grasp.yaml" doc="grasp_manager parameters"/>
   <arg name="output" default="screen" doc="screen | log, for the perception and servo nodes"/>
+  <arg name="camera_ns" default="camera" doc="namespace of the RGB-D camera's topics (rgb/image_raw, rgb/camera_info, depth_registered/*)"/>
   <arg name="rviz" default="false" doc="RViz with config/grasp_stack.rviz (robot, OctoMap, table plane, g, h, servo target, debug images, state), the debug images on"/>
 
   <include file="$(find vs_grasping)/launch/object_localizer.launch">
     <arg name="target_tracking" value="$(arg target_tracking)"/>
     <arg name="debug_image" value="$(arg rviz)"/>
+    <arg name="camera_ns" value="$(arg camera_ns)"/>
   </include>
   <include file="$(find vs_grasping)/launch/marker_tracker.launch">
     <arg name="debug_image" value="$(arg rviz)"/>
+    <arg name="camera_ns" value="$(arg camera_ns)"/>
   </include>
-  <include file="$(find vs_grasping)/launch/planning.launch"/>
+  <include file="$(find vs_grasping)/launch/planning.launch">
+    <arg name="camera_ns" value="$(arg camera_ns)"/>
+  </include>
   <include file="$(find vs_grasping)/launch/servo.launch">
     <arg name="target_topic" value="grasp_manager/servo_target"/>
     <arg name="servo_gain" value="$(arg servo_gain)"/>

@@ -1,0 +1,33 @@
+"""grasp_stack.launch camera_ns:=NS (issue 15): every node that reads the camera reads it under
+NS (the localizer, the tag tracker, the OctoMap builder, the planner's intrinsics); the default
+keeps `camera`. Expanded by roslaunch's own loader, no master."""
+import sys
+
+import roslaunch.config
+import roslaunch.rlutil
+
+CAMERA_READERS = {"object_localizer", "marker_tracker", "octomap_builder", "pregrasp_planner"}
+
+
+def camera_remaps(monkeypatch, *args):
+    monkeypatch.setattr(sys, "argv", ["test"] + list(args))
+    files = roslaunch.rlutil.resolve_launch_arguments(["vs_grasping", "grasp_stack.launch"])
+    config = roslaunch.config.load_config_default(files, None)
+    return {n.name: dict(n.remap_args) for n in config.nodes
+            if any(a.startswith("camera/") for a, _ in n.remap_args)}
+
+
+def test_every_camera_reader_follows_camera_ns(monkeypatch):
+    remaps = camera_remaps(monkeypatch, "camera_ns:=head_camera")
+    assert set(remaps) == CAMERA_READERS
+    for node, r in remaps.items():
+        for source, target in r.items():
+            if source.startswith("camera/"):
+                assert target == "head_camera/" + source[len("camera/"):], (node, source)
+    assert remaps["object_localizer"]["camera/depth_registered/image_raw"] == \
+        "head_camera/depth_registered/image_raw"
+
+
+def test_the_default_is_the_camera_namespace(monkeypatch):
+    for r in camera_remaps(monkeypatch).values():
+        assert all(a == b for a, b in r.items() if a.startswith("camera/"))
