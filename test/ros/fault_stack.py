@@ -1,4 +1,4 @@
-"""What the fault rostests (rt_fault_manager.py, rt_fault_tracker.py) share: the simulated
+"""What the fault rostests (rt_fault_manager.py, rt_fault_tracker.py, rt_fault_servo.py) share: the simulated
 stack's services and /grasp action, the grasp state and the arm's joint speeds recorded with
 their stamps, a wait on sim time and a fresh bottle on the table."""
 import threading

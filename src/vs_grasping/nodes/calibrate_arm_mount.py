@@ -68,9 +68,7 @@ def main(argv=None):
     from vs_grasping.robot import arm_calibration as cal
     from vs_grasping.robot.camera import CameraIntrinsics
     from vs_grasping.robot.chain import fixed_transform
-    import xml.etree.ElementTree as ElementTree
-
-    from vs_grasping.robot.names import (ARM_CORRECTION_FRAME, ARM_ROOT_FRAME, BASE_FRAME,
+    from vs_grasping.robot.names import (ARM_ROOT_FRAME, BASE_FRAME,
                                          CAMERA_OPTICAL_FRAME, HAND_FRAME, HEAD_JOINT)
     from vs_grasping.robot.poses import load_named_poses
 
@@ -150,11 +148,7 @@ def main(argv=None):
         result.update({"arm_mount_error_estimate": [round(float(v), 5) for v in error],
                        "residual_mm_median": float(np.median(res.residual_mm)),
                        "residual_mm_max": float(np.max(res.residual_mm))})
-        current = np.zeros(6)                # the correction this model was loaded with
-        if ARM_CORRECTION_FRAME in {link.get("name") for link in
-                                    ElementTree.fromstring(urdf).findall("link")}:
-            current = cal.pose6_from_matrix(fixed_transform(urdf, BASE_FRAME,
-                                                            ARM_CORRECTION_FRAME))
+        current = cal.model_correction(urdf)     # the correction this model was loaded with
         correction = cal.mount_correction(error, current)
         result["arm_mount_correction_before"] = [round(float(v), 5) for v in current]
         result["arm_mount_correction"] = [round(float(v), 5) for v in correction]

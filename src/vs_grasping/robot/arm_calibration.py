@@ -222,6 +222,19 @@ def solve_arm_calibration(arm_T_tag_link: Sequence, camera_T_tag: Sequence,
                           used, rejected)
 
 
+def model_correction(urdf_xml) -> np.ndarray:
+    """[x, y, z, roll, pitch, yaw]: the arm_mount_correction a model was loaded with (its
+    arm_mount_correction link, urdf/mbot_kinova.urdf.xacro), zeros without one."""
+    import xml.etree.ElementTree as ElementTree
+
+    from vs_grasping.robot.chain import fixed_transform       # deferred: KDL
+    from vs_grasping.robot.names import ARM_CORRECTION_FRAME, BASE_FRAME
+    links = {link.get("name") for link in ElementTree.fromstring(urdf_xml).findall("link")}
+    if ARM_CORRECTION_FRAME not in links:
+        return np.zeros(6)
+    return pose6_from_matrix(fixed_transform(urdf_xml, BASE_FRAME, ARM_CORRECTION_FRAME))
+
+
 def mount_correction(error, current=(0.0,) * 6):
     """[x, y, z, roll, pitch, yaw]: the arm_mount_correction (urdf/mbot_kinova.urdf.xacro: in
     base_link axes in front of the arm mount) that puts the believed arm root on the measured

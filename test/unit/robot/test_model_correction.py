@@ -59,6 +59,10 @@ def links(urdf):
 def test_no_correction_keeps_the_true_robots_tree():
     assert ARM_CORRECTION_FRAME not in links(TRUE_URDF)
     assert ARM_CORRECTION_FRAME in links(load_robot_urdf(arm_mount_correction="0 0 0 0 0 0"))
+    np.testing.assert_allclose(cal.model_correction(TRUE_URDF), np.zeros(6))
+    c = [0.01, -0.02, 0.03, 0.01, 0.02, -0.05]
+    np.testing.assert_allclose(cal.model_correction(load_robot_urdf(arm_mount_correction=c)), c,
+                               atol=1e-9)
 
 
 def test_yaml_reader_and_command(tmp_path, capsys):
