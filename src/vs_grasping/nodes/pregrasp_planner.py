@@ -16,6 +16,8 @@ Interfaces (relative names, remappable):
           tag visibility was checked with before the arm moves
           camera/rgb/camera_info (once, at start: the intrinsics of the tag visibility check)
   tf      target frame -> base_link
+  A request with correct_arm plans for the arm moved by its arm_correction (the grasp
+  pipeline's online correction: the model rebuilt with it, kept while requests bring the same).
   /diagnostics  "pregrasp_planner: requests" (active or idle, the last reply's code: a failure
           WARN, planning time against ~diagnostics/latency_* x 100), "pregrasp_planner: inputs"
           (/joint_states age and rate), "clock"
@@ -43,7 +45,7 @@ from vs_grasping.nodes.client_watch import ClientWatch, watched_preempt
 from vs_grasping.nodes.diagnostics_ros import NodeDiagnostics, read_diagnostics_params
 from vs_grasping.nodes.manipulation import KinovaManipulation
 from vs_grasping.nodes.ros_io import (RosLogger, intrinsics_from_camera_info, matrix_to_pose,
-                                      read_params, support_surface_from_msg,
+                                      pose_to_matrix, read_params, support_surface_from_msg,
                                       transform_to_matrix)
 from vs_grasping.planning.collision import ArmCollisionChecker
 from vs_grasping.planning.kinematics import ArmKinematics
@@ -52,6 +54,7 @@ from vs_grasping.planning.params import PregraspPlannerParams
 from vs_grasping.planning.pregrasp import PregraspSelector
 from vs_grasping.planning.pregrasp_pipeline import (MapSnapshot, MapUnavailable,
                                                     PregraspPipeline, PregraspRequest, SceneMap)
+from vs_grasping.robot.arm_calibration import urdf_with_arm_correction
 from vs_grasping.robot.camera import CameraIntrinsics
 from vs_grasping.robot.names import BASE_FRAME, HAND_FRAME
 from vs_grasping.robot.poses import load_named_poses
@@ -105,13 +108,19 @@ class PregraspPlannerNode:
         self._diagnostics(read_diagnostics_params())
         log = RosLogger(NAME)
         urdf = rospy.get_param("robot_description")
-        kin = ArmKinematics(urdf, root=BASE_FRAME, tip=HAND_FRAME)
-        checker = ArmCollisionChecker(urdf, self.params.collision)
         intrinsics = self._camera_intrinsics()
         seeds = [load_named_poses()["ready"]] if self.params.execution.ready_seed else []
-        selector = PregraspSelector(urdf, intrinsics, self.params.pregrasp, checker,
-                                    seeds=seeds, logger=log)
-        planner = JointSpacePlanner(kin, checker, self.params.planner, logger=log)
+
+        def models(model_urdf):
+            """(selector, checker, planner) over one model (the believed one, or it with an
+            online arm correction: rebuilt in about 0.1 s)."""
+            kin = ArmKinematics(model_urdf, root=BASE_FRAME, tip=HAND_FRAME)
+            checker = ArmCollisionChecker(model_urdf, self.params.collision)
+            selector = PregraspSelector(model_urdf, intrinsics, self.params.pregrasp, checker,
+                                        seeds=seeds, logger=log)
+            return selector, checker, JointSpacePlanner(kin, checker, self.params.planner,
+                                                        logger=log)
+        selector, checker, planner = models(urdf)
         self.tf_buffer = tf2_ros.Buffer()
         self.tf_listener = tf2_ros.TransformListener(self.tf_buffer)
         head_pub = rospy.Publisher("head/pan_command", Float64, queue_size=1, latch=True)
@@ -124,7 +133,8 @@ class PregraspPlannerNode:
             else None, logger=log,
             surface_source=SupportSurfaceService(self.params.pregrasp.surface_service,
                                                  self.params.pregrasp.surface_timeout)
-            if self.params.pregrasp.surface_service else None)
+            if self.params.pregrasp.surface_service else None,
+            corrected_models=lambda c: models(urdf_with_arm_correction(urdf, c)))
         rospy.Service("~plan", PlanPregrasp, self.on_plan)
         self.action = actionlib.SimpleActionServer("~plan_and_execute",
                                                    PlanAndExecutePregraspAction,
@@ -186,7 +196,9 @@ class PregraspPlannerNode:
                                object_class=msg.object_class, half_depth=msg.half_depth,
                                exclusion_radius=msg.exclusion_radius,
                                exclude_approaches=list(msg.exclude_approaches),
-                               execute=msg.execute)
+                               execute=msg.execute,
+                               arm_correction=pose_to_matrix(msg.arm_correction)
+                               if msg.correct_arm else None)
 
     @staticmethod
     def _pose(m):

@@ -27,6 +27,10 @@ use fakes):
   aim_head   callable(pan rad) or None: the head is turned to the pan the tag visibility was
              checked with before the arm moves
   sleep      callable(seconds) of the robot's clock
+  corrected_models  callable(C) -> (selector, checker, planner) over the model with the arm
+             moved by C (4x4, base_link; real = C x model), or None: a request that carries an
+             arm correction (the grasp pipeline's online correction from the wrist tags) is then
+             refused. The last corrected set is kept while requests bring the same C.
 Frames and units: base_link, m, rad, s.
 """
 import logging
@@ -55,6 +59,7 @@ class PregraspRequest:
     exclusion_radius: float = 0.0         # m; <= 0: the parameters'
     exclude_approaches: Sequence[float] = ()   # rad, flat (yaw, pitch, roll) triplets
     execute: bool = False
+    arm_correction: Optional[np.ndarray] = None   # 4x4 base_link, real arm = C x model; None
 
 
 @dataclass
@@ -114,8 +119,13 @@ class PregraspPipeline:
     checker: its ArmCollisionChecker, planner: JointSpacePlanner (all over the believed model)."""
 
     def __init__(self, params, selector, checker, planner, arm, scene_map, sleep,
-                 frames=_no_frames, aim_head=None, logger=None, surface_source=None):
-        self.params, self.selector, self.checker, self.planner = params, selector, checker, planner
+                 frames=_no_frames, aim_head=None, logger=None, surface_source=None,
+                 corrected_models=None):
+        self.params = params
+        self.models = (selector, checker, planner)          # the believed model's
+        self.selector, self.checker, self.planner = self.models   # the request's (run())
+        self.corrected_models = corrected_models
+        self._corrected = (None, None)                      # (C, its models): the last one
         self.surface_source = surface_source
         self.arm, self.scene_map, self.sleep = arm, scene_map, sleep
         self.frames, self.aim_head = frames, aim_head
@@ -133,11 +143,39 @@ class PregraspPipeline:
         finally:
             self._busy.release()
 
+    def models_for(self, correction):
+        """(selector, checker, planner) for an arm correction C (None: the believed model's);
+        raises ValueError when no corrected models can be had."""
+        if correction is None:
+            return self.models
+        c = np.asarray(correction, float)
+        if c.shape != (4, 4) or not np.all(np.isfinite(c)) or \
+                not np.allclose(c[:3, :3] @ c[:3, :3].T, np.eye(3), atol=1e-6):
+            raise ValueError("arm correction is not a rigid transform (a unit quaternion and "
+                             "a finite position)")
+        if self.corrected_models is None:
+            raise ValueError("this planner cannot apply arm corrections")
+        last, models = self._corrected
+        if last is None or np.abs(last - c).max() > 1e-9:
+            models = self.corrected_models(c)
+            self._corrected = (c.copy(), models)
+        return models
+
     def run(self, req: PregraspRequest, feedback=None, preempted=lambda: False):
         """Serve one request; returns a PregraspReply (status code + message always set).
         feedback(state, message) is called at each stage; preempted() is polled between them
         and while the arm moves (the arm is stopped, the reply PREEMPTED)."""
         out = PregraspReply()
+        try:
+            self.selector, self.checker, self.planner = self.models_for(req.arm_correction)
+        except ValueError as e:
+            out.code, out.message = PlanningStatus.INVALID_REQUEST, str(e)
+            self.log.warning("%s", out.message)
+            return out
+        # the arm's own Cartesian moves go through the believed model: a base_link direction
+        # of the corrected world is turned into the model's
+        to_model = np.eye(3) if req.arm_correction is None else \
+            np.asarray(req.arm_correction, float)[:3, :3].T
 
         def fail(code, message):
             out.code, out.message = code, message
@@ -252,7 +290,8 @@ class PregraspPipeline:
         self.sleep(SETTLE_AFTER_MOVE)
         arrival = plan.trajectory.goal
         if outcome.success and approach is not None:
-            outcome = self.arm.move_eef_relative(*approach, preempted=preempted)
+            outcome = self.arm.move_eef_relative(*(to_model @ np.asarray(approach, float)),
+                                                 preempted=preempted)
             if preempted():
                 return fail(PlanningStatus.PREEMPTED, "preempted while moving; the arm was "
                             "stopped")

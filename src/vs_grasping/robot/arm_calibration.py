@@ -235,6 +235,54 @@ def model_correction(urdf_xml) -> np.ndarray:
     return pose6_from_matrix(fixed_transform(urdf_xml, BASE_FRAME, ARM_CORRECTION_FRAME))
 
 
+def online_correction(observed_base_T_hand, model_base_T_hand) -> np.ndarray:
+    """4x4 C in base_link with real = C x model for the whole arm: the hand the wrist tags show
+    (through the believed camera) against the arm model's at the same joints. A mount error
+    moves the arm's root, so one C holds at every joint configuration; a camera mount error
+    folds in too, which is what planning against that camera's map needs."""
+    return np.asarray(observed_base_T_hand, float) @ _inverse(np.asarray(model_base_T_hand,
+                                                                          float))
+
+
+def correction_size(correction):
+    """(m, rad): how far a correction C moves the hand's reference point (its translation) and
+    by what angle it turns."""
+    c = np.asarray(correction, float)
+    return (float(np.linalg.norm(c[:3, 3])),
+            float(np.linalg.norm(Rotation.from_matrix(c[:3, :3]).as_rotvec())))
+
+
+def urdf_with_arm_correction(urdf_xml, correction) -> str:
+    """The URDF with the arm moved by C (4x4, base_link axes; real = C x model): the first joint
+    of the fixed chain base_link -> ... -> arm root gets C in front of its origin (the chain
+    must hang from base_link through fixed joints). Raises ValueError when it does not."""
+    import xml.etree.ElementTree as ElementTree
+
+    from vs_grasping.robot.names import ARM_ROOT_FRAME, BASE_FRAME
+    root = ElementTree.fromstring(urdf_xml.encode() if isinstance(urdf_xml, str) else urdf_xml)
+    by_child = {j.find("child").get("link"): j for j in root.findall("joint")}
+    link, joint = ARM_ROOT_FRAME, None
+    while link != BASE_FRAME:
+        joint = by_child.get(link)
+        if joint is None:
+            raise ValueError("the arm root %s does not hang from %s" % (ARM_ROOT_FRAME,
+                                                                       BASE_FRAME))
+        if joint.get("type") != "fixed":
+            raise ValueError("joint %s between %s and the arm root is not fixed: the arm "
+                             "cannot be corrected in front of it" % (joint.get("name"),
+                                                                     BASE_FRAME))
+        link = joint.find("parent").get("link")
+    origin = joint.find("origin")
+    if origin is None:
+        origin = ElementTree.SubElement(joint, "origin")
+    current = [float(v) for v in (origin.get("xyz", "0 0 0").split() +
+                                  origin.get("rpy", "0 0 0").split())]
+    pose = pose6_from_matrix(np.asarray(correction, float) @ matrix_from_pose6(current))
+    origin.set("xyz", " ".join(repr(float(v)) for v in pose[:3]))
+    origin.set("rpy", " ".join(repr(float(v)) for v in pose[3:]))
+    return ElementTree.tostring(root, encoding="unicode")
+
+
 def mount_correction(error, current=(0.0,) * 6):
     """[x, y, z, roll, pitch, yaw]: the arm_mount_correction (urdf/mbot_kinova.urdf.xacro: in
     base_link axes in front of the arm mount) that puts the believed arm root on the measured

@@ -297,3 +297,48 @@ def test_without_a_surface_the_prior_table_height_is_used_with_a_warning(port):
     assert selector.surfaces[0].height_at(G[:2]) == pytest.approx(prior)
     warned = [line for line in pipe.log.lines if "prior table height" in line]
     assert len(warned) == 1 and ("%.3f" % prior) in warned[0]
+
+
+def test_an_arm_correction_plans_with_the_corrected_models_and_turns_the_approach():
+    """A request with the grasp pipeline's online correction C: choice, collision check and
+    plan come from the models rebuilt for C (built once while C stays), and the last straight
+    centimetres are commanded in the model's axes (C's rotation taken out)."""
+    built = []
+
+    def corrected(c):
+        built.append(np.array(c))
+        return FakeSelector(), FakeChecker(), FakePlanner()
+    arm, believed = FakeArm(), FakeSelector()
+    pipe = pipeline(arm=arm, selector=believed)
+    pipe.corrected_models = corrected
+    yaw = np.radians(90.0)
+    c = np.eye(4)
+    c[:3, :3] = [[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]]
+    c[:3, 3] = [0.0, 0.05, 0.0]
+    r = pipe.run(request(arm_correction=c))
+    assert r.code == PlanningStatus.SUCCESS, r.message
+    assert len(built) == 1 and believed.asked == []        # the believed model was not asked
+    assert pipe.selector.asked and pipe.planner.goals
+    moved = [v for k, v in arm.calls if k == "move_eef_relative"][0]
+    np.testing.assert_allclose(moved, c[:3, :3].T @ np.array(BACK), atol=1e-12)
+    arm.q = Q_START.copy()
+    assert pipe.run(request(arm_correction=c.copy())).code == PlanningStatus.SUCCESS
+    assert len(built) == 1                                  # the same C: the same models
+    arm.q = Q_START.copy()
+    assert pipe.run(request()).code == PlanningStatus.SUCCESS
+    assert believed.asked                                   # no correction: the believed model
+    assert [v for k, v in arm.calls if k == "move_eef_relative"][-1] == BACK
+
+
+def test_an_arm_correction_that_cannot_be_applied_is_refused_before_anything_moves():
+    arm = FakeArm()
+    pipe = pipeline(arm=arm)                                # no corrected_models port
+    r = pipe.run(request(arm_correction=np.eye(4)))
+    assert r.code == PlanningStatus.INVALID_REQUEST and "cannot apply" in r.message
+    pipe.corrected_models = lambda c: (FakeSelector(), FakeChecker(), FakePlanner())
+    skewed = np.eye(4)
+    skewed[0, 0] = 2.0                                      # not a rotation
+    for bad in (skewed, np.full((4, 4), np.nan), np.eye(3)):
+        r = pipe.run(request(arm_correction=bad))
+        assert r.code == PlanningStatus.INVALID_REQUEST and "rigid" in r.message, r.message
+    assert arm.calls == []

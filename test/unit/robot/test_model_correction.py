@@ -88,3 +88,47 @@ def test_yaml_reader_and_command(tmp_path, capsys):
     assert main(["arm_mount_correction:=%s" % (tmp_path / "missing.yaml")]) == 2
     assert "missing.yaml" in capsys.readouterr().err
     assert main(["no_separator"]) == 2
+
+
+# ---------------------------------------------------------------- the online correction
+@pytest.mark.parametrize("error,correction", [
+    ([0.10, 0.0, 0.0, 0.0, 0.0, 0.0], ""),
+    ([0.0, 0.05, 0.05, 0.08, 0.0, -0.17], ""),
+    ([0.02, -0.03, 0.01, 0.0, 0.03, 0.05], "0.01 0 0 0 0 0.02")])
+def test_one_seen_hand_pose_corrects_the_whole_arm(error, correction):
+    """The tags' hand against the model's at one configuration gives C; the model rebuilt with
+    C puts the hand where the true arm has it at every other configuration too."""
+    from vs_grasping.planning.kinematics import ArmKinematics
+    from vs_grasping.robot.names import HAND_FRAME
+    believed = load_robot_urdf(arm_mount_error=error, arm_mount_correction=correction)
+    true_arm = ArmKinematics(TRUE_URDF, root=BASE_FRAME, tip=HAND_FRAME)
+    model = ArmKinematics(believed, root=BASE_FRAME, tip=HAND_FRAME)
+    seen_at = np.array([-1.0, 3.6, 1.2, -2.0, 1.4, 0.5])
+    c = cal.online_correction(true_arm.fk(seen_at), model.fk(seen_at))
+    shift, angle = cal.correction_size(c)
+    assert shift > 0.01 or angle > 0.01
+    corrected = ArmKinematics(cal.urdf_with_arm_correction(believed, c), root=BASE_FRAME,
+                              tip=HAND_FRAME)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q = true_arm.random_q(rng)
+        np.testing.assert_allclose(corrected.fk(q), true_arm.fk(q), atol=1e-9)
+        assert np.abs(model.fk(q)[:3, 3] - true_arm.fk(q)[:3, 3]).max() > 0.005
+    # the calibration file's link is kept: the correction goes in front of it
+    assert (ARM_CORRECTION_FRAME in links(cal.urdf_with_arm_correction(believed, c))) == \
+        bool(correction)
+
+
+def test_a_correction_needs_a_fixed_chain_from_base_link():
+    c = cal.matrix_from_pose6([0.0, 0.05, 0.0, 0.0, 0.0, 0.0])
+    moving = TRUE_URDF.replace('name="arm_mount_error_joint" type="fixed"',
+                               'name="arm_mount_error_joint" type="prismatic"')
+    assert moving != TRUE_URDF
+    with pytest.raises(ValueError, match="not fixed"):
+        cal.urdf_with_arm_correction(moving, c)
+    orphan = TRUE_URDF.replace('<parent link="base_link"/>\n    <child link="arm_mount"/>',
+                               '<parent link="nowhere"/>\n    <child link="arm_mount"/>')
+    assert orphan != TRUE_URDF
+    with pytest.raises(ValueError, match="does not hang from"):
+        cal.urdf_with_arm_correction(orphan, c)
+    assert cal.correction_size(np.eye(4)) == (0.0, 0.0)
