@@ -41,13 +41,19 @@ empty_closure: 95.0             # finger closure 0..100: every finger at or beyo
 retreat: 0.10                   # m, retreat along the approach after releasing, before going to rest
 rest_clearance: 0.08            # m, hand raised straight up before the joint-space move to rest (clears the table and the object)
 resting_pose: resting           # named pose of config/arm_poses.yaml at the end
-calibration_warning: 0.02       # m, at the pregrasp the wrist tags put the hand this far from the arm model's hand (through the believed camera): warn that the arm or camera mount moved since calibration (the servo cancels it; planning and the open-loop baseline do not)
+calibration_warning: 0.02       # m, at the pregrasp the wrist tags put the hand this far from the arm model's hand (through the believed camera): warn that the arm or camera mount moved since calibration (the servo cancels it; without online_correction planning does not)
+online_correction: true         # visual servoing only: at CHECK_TAGS the tags' hand pose against the model's gives the arm's correction, used for the rest of the episode (the planner's next candidates: visibility and collisions; the head's re-aim; lift, back-off and retreat directions). The open-loop baseline never uses it
+max_correction: 0.15            # m, a measured correction that moves the arm more is not applied (warned: a flipped tag pose, not a mount)
+max_correction_angle: 0.35      # rad, nor one that turns it more (0.35 rad = 20 deg)
+correction_frames: 3            # tag poses averaged for the correction (the arm stands still at the pregrasp)
+tag_view_pose: tag_view         # named pose (config/arm_poses.yaml) where the wrist tags stay in view with the arm up to ~10 cm off: when no pregrasp showed the tags and no correction is known, the hand goes there once (SHOW_TAGS) to measure it; "" = never
 
 # --- per-state timeouts, s (a state past its timeout ends the request with its failure code)
 state_timeouts:
   SWEEP_HEAD: 30.0
   TURN_HEAD_TO_OBJECT: 15.0
   RESWEEP: 120.0                # the arm to rest, then the whole sweep again
+  SHOW_TAGS: 90.0               # raise, the move to the tag_view pose, the looks at the hand
   MOVE_TO_PREGRASP: 90.0
   CHECK_TAGS: 20.0
   VISUAL_SERVO: 60.0

@@ -155,17 +155,26 @@ def code_report(name: str, code: Optional[int], code_name: str, message: str,
     return Report(level, text, {name: "%s (%d)" % (code_name, code)})
 
 
-def calibration_report(hand_model_error: float, warning: float) -> Report:
+def calibration_report(hand_model_error: float, warning: float, correction=None) -> Report:
     """The last calibration check (m between the wrist tags' hand and the arm model's at a
-    pregrasp; NaN: none yet, OK): at or above `warning` m WARN (the mounts moved)."""
+    pregrasp; NaN: none yet, OK): at or above `warning` m WARN (the mounts moved). correction:
+    the grasp pipeline's last online correction ({"applied": bool, "pose": x y z roll pitch yaw
+    m, rad}) or None, shown as values."""
+    values = {}
+    if correction:
+        values["online correction (x y z m, roll pitch yaw rad)"] = " ".join(
+            "%.4f" % v for v in correction["pose"])
+        values["online correction applied"] = str(bool(correction["applied"]))
     if not math.isfinite(hand_model_error):
-        return Report(OK, "calibration: not checked yet", {"hand model error (m)": "none"})
+        return Report(OK, "calibration: not checked yet", dict(values, **{
+            "hand model error (m)": "none"}))
     drifted = hand_model_error >= warning
     return Report(WARN if drifted else OK, "calibration: the wrist tags put the hand %.1f mm "
                   "from the arm model's%s" % (1000 * hand_model_error,
-                                              " (drifted: measure the arm and camera mounts)"
+                                              " (drifted: measure the arm and camera mounts, "
+                                              "rosrun vs_grasping calibrate_arm_mount --execute)"
                                               if drifted else ""),
-                  {"hand model error (m)": fmt(hand_model_error)})
+                  dict(values, **{"hand model error (m)": fmt(hand_model_error)}))
 
 
 def merge(reports: Sequence[Report]) -> Report:

@@ -4,17 +4,20 @@
 GraspRobotCore implements the grasp_states.GraspRobot calls that are bookkeeping and waiting:
 the object class the localizer looks for, the detections of g (base_link) since a time, the
 last wrist-tag sighting, the servo goal (g + offset, from the live g or a held one), the head
-turn, the measured |h - g| and the hand motions through the arm port. A transport subclass
-feeds it (add_detection, hand_seen, live_goal_offset) and supplies the primitives:
+turn, the measured |h - g|, the online arm correction and the hand motions through the arm
+port. A transport subclass feeds it (add_detection, hand_seen, live_goal_offset) and supplies
+the primitives:
   _command_head(pan rad), _announce_class(name) (the localizer's target class, "" = none),
   head_pan (property: last reported pan rad or None), _camera_from_base() (4x4 of base_link in
-  the camera optical frame, or None when unknown), believed_hand_position() (m, base_link),
+  the camera optical frame, or None when unknown), model_hand_pose() (4x4 of the hand in
+  base_link by the arm model's forward kinematics; raises when unknown),
 and the calls that are the collaborators' own (known_classes, start/stop_mapping,
 move_to_pregrasp, visual_servo, stop_arm).
 arm: the manipulation port (nodes.manipulation.KinovaManipulation): move_eef_relative,
 set_fingers, go_to_pose, each taking preempted= and returning .success, .message, .positions.
 Times are the injected clock's (s; ROS time in the node), the same as the states' ctx.now().
 """
+import collections
 import logging
 import math
 import threading
@@ -23,6 +26,7 @@ import numpy as np
 
 from vs_grasping.executive.grasp_states import GraspRobot, MotionOutcome, Observation
 from vs_grasping.executive.state_machine import Preempted
+from vs_grasping.robot.arm_calibration import average_pose, online_correction
 
 POLL = 0.02            # s, wait slice while polling an action or a topic
 HEAD_TIMEOUT = 5.0     # s, the head's turn is waited for this long at most
@@ -40,6 +44,8 @@ class GraspRobotCore(GraspRobot):
         self.offset = None                  # base_link, m: servo goal = g + offset
         self.last_target_cam = None         # g, camera frame (last received)
         self.last_hand_cam = None           # h, camera frame (last OK)
+        self.hand_poses = collections.deque(maxlen=30)   # (arrival s, 4x4 camera frame)
+        self.arm_correction = None          # 4x4 base_link, real arm = C x model; None
         self.held_target = None             # base_link, m: g held for the servo (tracking off)
 
     # ------------------------------------------------------------------ measurements in
@@ -52,11 +58,16 @@ class GraspRobotCore(GraspRobot):
         with self.lock:
             self.detections.append((self.clock(), np.asarray(point, float)))
 
-    def hand_seen(self, position_cam):
-        """An OK wrist-tag measurement: h in the camera frame (m), arrived now."""
+    def hand_seen(self, position_cam, rotation_cam=None):
+        """An OK wrist-tag measurement: h in the camera frame (m), arrived now; with the hand's
+        rotation (3x3, camera frame) also a pose for the online correction."""
         with self.lock:
             self.hand_seen_at = self.clock()
             self.last_hand_cam = np.asarray(position_cam, float)
+            if rotation_cam is not None:
+                pose = np.eye(4)
+                pose[:3, :3], pose[:3, 3] = rotation_cam, position_cam
+                self.hand_poses.append((self.hand_seen_at, pose))
 
     def live_goal_offset(self, g_cam):
         """The localizer's live g (camera frame) arrived: the offset (base_link) to add for the
@@ -123,7 +134,38 @@ class GraspRobotCore(GraspRobot):
         if h_cam is None or t is None:
             return math.nan
         h_base = t[:3, :3].T @ (h_cam - t[:3, 3])
-        return float(np.linalg.norm(h_base - np.asarray(self.believed_hand_position(), float)))
+        return float(np.linalg.norm(h_base - self.model_hand_pose()[:3, 3]))
+
+    def measure_arm_correction(self, ctx, frames, timeout):
+        """C from the tag poses that arrive within `timeout` s (up to `frames`, averaged; the
+        last one seen before when none arrives) against the model's hand now: the arm must
+        stand still meanwhile. None without a pose or the camera transform."""
+        t0 = ctx.now()
+
+        def since():
+            with self.lock:
+                return [p for (ts, p) in self.hand_poses if ts >= t0]
+        while len(since()) < frames and ctx.now() - t0 < timeout:
+            ctx.sleep(POLL)
+        poses = since()
+        if not poses:
+            with self.lock:
+                poses = [self.hand_poses[-1][1]] if self.hand_poses else []
+        t = self._camera_from_base()
+        if not poses or t is None:
+            return None
+        observed = np.linalg.inv(t) @ average_pose(poses)
+        return online_correction(observed, self.model_hand_pose())
+
+    def set_arm_correction(self, correction):
+        with self.lock:
+            self.arm_correction = None if correction is None else np.asarray(correction, float)
+
+    def believed_hand_position(self):
+        """m, base_link: the model's hand, moved by the online correction in force."""
+        pose = self.model_hand_pose()
+        c = self.arm_correction
+        return pose[:3, 3] if c is None else c[:3, :3] @ pose[:3, 3] + c[:3, 3]
 
     def detections_since(self, t):
         with self.lock:
@@ -183,8 +225,13 @@ class GraspRobotCore(GraspRobot):
         return self.move_hand_relative(np.asarray(position) - now, ctx)
 
     def move_hand_relative(self, offset, ctx):
-        out = self.arm.move_eef_relative(*np.asarray(offset, float),
-                                         preempted=ctx.preempt_requested)
+        """A base_link offset of the (corrected) hand; the arm port moves the model's, so a
+        correction's rotation is taken out first."""
+        offset = np.asarray(offset, float)
+        c = self.arm_correction
+        if c is not None:
+            offset = c[:3, :3].T @ offset
+        out = self.arm.move_eef_relative(*offset, preempted=ctx.preempt_requested)
         return self._outcome(out, ctx)
 
     def set_fingers(self, closure, ctx):

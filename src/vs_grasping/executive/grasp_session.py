@@ -77,6 +77,8 @@ class GraspSession:
         self.userdata = None
         self.state_name = ""
         self.hand_model_error = math.nan    # m, the last calibration check's (CHECK_TAGS)
+        self.arm_correction = None          # the last online correction measured (CHECK_TAGS):
+                                            # {"applied": bool, "pose": [x y z roll pitch yaw]}
         self.feedback = None
 
     # ------------------------------------------------------------------ requests
@@ -161,6 +163,17 @@ class GraspSession:
                 self.hand_model_error = error
                 self.episode.event(self.clock(), "calibration", "HAND_MODEL_ERROR",
                                    "wrist tags' hand %.1f mm from the arm model's" % (1000 * error))
+            correction = ud_dict.get("arm_correction")
+            measured = (from_state, outcome) in (("CHECK_TAGS", "visible"), ("SHOW_TAGS", "shown"))
+            if measured and correction:
+                pose = correction["pose"]
+                self.arm_correction = correction
+                self.episode.event(self.clock(), "calibration", "ARM_CORRECTION",
+                                   "online arm correction %s: x y z %s mm, roll pitch yaw %s deg"
+                                   % ("applied" if correction["applied"] else
+                                      "NOT applied (beyond the limits)",
+                                      " ".join("%.1f" % (1000 * v) for v in pose[:3]),
+                                      " ".join("%.2f" % math.degrees(v) for v in pose[3:])))
         self.publish_state(True, ud_dict.get("object_class", ""), to_state or "",
                            from_state or "", outcome or "", message,
                            len(ud_dict.get("recoveries", [])))

@@ -8,6 +8,8 @@ Recoveries (each logged in userdata 'recoveries' and counted in the result):
   - wrist tags not seen at the pregrasp, or lost while servoing: re-aim the head (CHECK_TAGS
     tries the pans in `reaim_offsets` around the believed hand), then the next pregrasp
     candidate (BACK_OFF -> MOVE_TO_PREGRASP with the tried approaches excluded);
+  - tags not in view at any pan and no online correction yet: SHOW_TAGS moves the hand to
+    `tag_view_pose` to measure one, then the candidates are planned for the corrected arm;
   - the servo stuck at a joint limit / singularity, or out of time: the next candidate;
   - a path or its execution failing: the next candidate;
   - the grasp not verified (fingers closed on nothing, object dropped in the lift): open, back
@@ -24,6 +26,12 @@ nearest steady one when that was seen fewer than `min_object_detections` times) 
 re-measurements keep only detections of that object.
 When a recovery runs out of candidates the result carries the code of the failure that started
 it (e.g. MARKER_LOST), not NO_PREGRASP.
+Online correction (visual servoing only): when CHECK_TAGS sees the tags, their hand pose against
+the arm model's gives C (real arm = C x model, base_link); within `max_correction` /
+`max_correction_angle` it holds for the rest of the episode: the planner plans the next
+candidates for the corrected arm (visibility and collisions), the head re-aims at the corrected
+hand, and Cartesian moves (lift, back-off, retreat) are turned into the model's. It is measured
+again at every CHECK_TAGS and dropped at the next request.
 
 The robot is reached only through the injected `robot` object (see `GraspRobot` for the calls
 and their units); the ROS implementation is vs_grasping.nodes.grasp_robot.RosGraspRobot, the
@@ -39,6 +47,7 @@ from vs_grasping.executive.state_machine import Preempted, State, StateMachine
 from vs_grasping.msg import PlanningStatus, ServoStatus
 from vs_grasping.diagnostics import constant_names
 from vs_grasping.params import fill_dataclass
+from vs_grasping.robot.arm_calibration import correction_size, pose6_from_matrix
 from vs_grasping.srv import GraspObjectResponse
 
 # Result codes: the generated classes' constants are the one source (srv/GraspObject.srv here;
@@ -85,6 +94,7 @@ class StateTimeouts:
     OPEN_FOR_RETRY: float = 20.0
     RETRY_BACK_OFF: float = 60.0
     RESWEEP: float = 120.0                # the arm to rest, then the sweep
+    SHOW_TAGS: float = 90.0               # raise, the move to tag_view, the looks
 
     def get(self, state_name, default=None):
         return getattr(self, state_name) if state_name in self.names() else default
@@ -146,6 +156,16 @@ class GraspConfig:
     resting_pose: str = "resting"         # named arm pose at the end
     calibration_warning: float = 0.02     # m, the tags' hand this far from the arm model's at
                                           # the pregrasp: warn that the calibration drifted
+    online_correction: bool = True        # with visual_feedback: once the tags are seen, the
+                                          # arm's believed pose is corrected by their hand for
+                                          # the rest of the episode (the planner's next
+                                          # candidates, head aim, Cartesian moves)
+    max_correction: float = 0.15          # m, a larger measured correction is not applied
+    max_correction_angle: float = 0.35    # rad, nor one that turns the arm by more
+    correction_frames: int = 3            # tag poses averaged for the correction (arm still)
+    tag_view_pose: str = "tag_view"       # named arm pose where the tags stay in view for large
+                                          # arm errors: shown there once per request when no
+                                          # pregrasp showed them ("" = never)
     state_timeouts: StateTimeouts = field(default_factory=StateTimeouts)   # s per state
 
     def validate(self):
@@ -180,6 +200,9 @@ class GraspConfig:
         check("rest_clearance", 0.0 <= self.rest_clearance <= 0.3, "in [0, 0.3] m")
         check("calibration_warning", 0.001 <= self.calibration_warning <= 1.0,
               "in [0.001, 1] m")
+        check("max_correction", 0.0 < self.max_correction <= 0.5, "in (0, 0.5] m")
+        check("max_correction_angle", 0.0 < self.max_correction_angle <= 1.0, "in (0, 1] rad")
+        check("correction_frames", 1 <= int(self.correction_frames) <= 30, "in [1, 30]")
         if isinstance(self.state_timeouts, dict):       # GraspConfig(state_timeouts={...})
             self.state_timeouts = fill_dataclass(StateTimeouts, self.state_timeouts,
                                                  "state_timeouts")
@@ -287,8 +310,16 @@ class GraspRobot:
     def move_to_pregrasp(self, target, object_class, exclude, ctx, feedback):
         raise NotImplementedError                                # -> PregraspOutcome
     def wait_for_hand(self, ctx, timeout): raise NotImplementedError   # bool: tags seen
-    def believed_hand_position(self): raise NotImplementedError        # base_link, m
+    def believed_hand_position(self): raise NotImplementedError   # base_link m, corrected
     def hand_model_error(self): raise NotImplementedError   # m, last seen h to the model's, NaN
+    def measure_arm_correction(self, ctx, frames, timeout):
+        """4x4 C (base_link, real arm = C x model) from the tags' hand pose (up to `frames`
+        poses within `timeout` s, the arm standing) against the model's; None without one."""
+        raise NotImplementedError
+    def set_arm_correction(self, correction):
+        """C (4x4) in force for believed_hand_position, move_hand_to, move_hand_relative and
+        move_to_pregrasp until replaced; None: the model as it is."""
+        raise NotImplementedError
     def set_servo_goal_offset(self, offset): raise NotImplementedError # base_link m or None
     def hold_target(self, point): raise NotImplementedError      # base_link m, None = live g
     def visual_servo(self, ctx, stopping_distance, timeout, desired_orientation, feedback):
@@ -315,7 +346,9 @@ def new_userdata(object_class):
             "recoveries": [], "reaims": 0, "regrasps": 0, "pending_code": None,
             "look_again": False, "resweeps": 0, "grasp_failure": "", "objects_seen": 0,
             "final_error": float("nan"), "servo_time": 0.0, "code": ABORTED, "message": "",
-            "servo_error": float("nan"), "substate": "", "hand_model_error": float("nan")}
+            "servo_error": float("nan"), "substate": "", "hand_model_error": float("nan"),
+            "arm_correction": None, "corrected": False, "tags_unseen": False,
+            "tags_shown": False}
 
 
 _COMMON = ("preempted", "aborted")
@@ -357,6 +390,7 @@ class StartLocalizer(GraspState):
             self.fail(ud, UNKNOWN_CLASS, "unknown object class '%s' (the detector knows: %s)"
                       % (shown_name(ud["object_class"]), ", ".join(known)))
             return "unknown_class"
+        self.robot.set_arm_correction(None)      # a correction holds for one episode
         self.robot.start_localizer(ud["object_class"])
         return "started"
 
@@ -526,22 +560,90 @@ class CheckTags(GraspState):
                 ud["head_pan"] = pan
                 return self.visible(ud, ctx)
         self.recover(ud, ctx, "wrist tags not in view", "next pregrasp candidate", MARKER_LOST)
+        ud["tags_unseen"] = True
         return "next_candidate"
 
     def visible(self, ud, ctx):
         """Calibration drift: with the arm still at the pregrasp, the tags' hand against the arm
         model's (the servo cancels the difference; planning, the head's aim and the open-loop
         baseline do not)."""
+        ud["tags_unseen"] = False
         error = self.robot.hand_model_error()
         ud["hand_model_error"] = error
         if math.isfinite(error):
             (ctx.log.warning if error > self.cfg.calibration_warning else ctx.log.info)(
                 "wrist tags put the hand %.1f mm from the arm model's hand%s", 1000 * error,
                 "" if error <= self.cfg.calibration_warning else
-                " (> %.0f mm: the arm or camera mount has moved since calibration; measure it "
-                "and correct arm_mount_error / camera_mount_error)"
+                " (> %.0f mm: the arm or camera mount has moved since calibration; measure "
+                "it: rosrun vs_grasping calibrate_arm_mount --execute --out FILE, then launch "
+                "with arm_mount_correction:=FILE)"
                 % (1000 * self.cfg.calibration_warning))
+        if self.cfg.visual_feedback and self.cfg.online_correction:
+            correct_arm(self.robot, self.cfg, ud, ctx)
         return "visible"
+
+
+def correct_arm(robot, cfg, ud, ctx):
+    """The online correction: where the tags put the hand, against the model, applied to the
+    rest of the episode when within the limits (a larger one is a flipped tag pose or a wrong
+    hand, not a mount error). True when applied. The open-loop baseline never comes here."""
+    c = robot.measure_arm_correction(ctx, cfg.correction_frames, cfg.tag_timeout)
+    ud["arm_correction"] = None               # this check's measurement (the log's)
+    if c is None:
+        ctx.log.warning("no tag pose for the online arm correction; the last one (if any) "
+                        "stays in force")
+        return False
+    shift, angle = correction_size(c)
+    text = "%.1f mm, %.2f deg" % (1000 * shift, math.degrees(angle))
+    if shift > cfg.max_correction or angle > cfg.max_correction_angle:
+        ctx.log.warning("online arm correction of %s not applied: beyond max_correction "
+                        "%.0f mm / max_correction_angle %.1f deg", text,
+                        1000 * cfg.max_correction, math.degrees(cfg.max_correction_angle))
+        ud["arm_correction"] = {"applied": False, "pose": pose6_from_matrix(c)}
+        return False
+    robot.set_arm_correction(c)
+    ud["arm_correction"] = {"applied": True, "pose": pose6_from_matrix(c)}
+    ud["corrected"] = True
+    ctx.log.info("online arm correction %s applied for the rest of the episode (x y z roll "
+                 "pitch yaw: %s)", text, " ".join("%.4f" % v for v in pose6_from_matrix(c)))
+    return True
+
+
+class ShowTags(GraspState):
+    """The wrist tags were not in view at a pregrasp and no correction is known yet (a large
+    mount error put the real hand outside the planned view): raise the hand, move it to
+    `tag_view_pose` (a named pose whose tags stay in view for arm errors up to about 10 cm),
+    look at it (the head's pan towards it, then the re-aim offsets) and measure the online
+    correction; the candidates tried for the uncorrected arm are then open again, planned for
+    the corrected one. Once per request, visual servoing with online_correction only; otherwise,
+    or when a move fails, it passes straight on."""
+    name, outcomes = "SHOW_TAGS", ("shown", "skipped")
+
+    def execute(self, ud, ctx):
+        c = self.cfg
+        if not (ud["tags_unseen"] and not ud["corrected"] and not ud["tags_shown"] and
+                c.visual_feedback and c.online_correction and c.tag_view_pose):
+            return "skipped"
+        ud["tags_shown"], ud["arm_correction"] = True, None
+        up = self.robot.move_hand_relative(np.array([0.0, 0.0, c.rest_clearance]), ctx)
+        moved = self.robot.go_to_named_pose(c.tag_view_pose, ctx) if up.success else up
+        if not moved.success:
+            self.recover(ud, ctx, "showing the tags: %s" % moved.message,
+                         "next pregrasp candidate")
+            return "skipped"
+        base = self.robot.head_pan_towards(self.robot.believed_hand_position(), 0.0)
+        for pan in [base] + [base + o for o in c.reaim_offsets]:
+            self.robot.turn_head(pan, ctx)
+            if self.robot.wait_for_hand(ctx, c.tag_timeout):
+                if correct_arm(self.robot, c, ud, ctx):
+                    self.recover(ud, ctx, "wrist tags not in view at the pregrasp",
+                                 "shown at %s: arm corrected, candidates open again"
+                                 % c.tag_view_pose)
+                    ud["excluded"] = []
+                return "shown"
+        self.recover(ud, ctx, "wrist tags not in view at %s either" % c.tag_view_pose,
+                     "next pregrasp candidate")
+        return "shown"
 
 
 class VisualServo(GraspState):
@@ -763,7 +865,9 @@ def build_grasp_machine(robot: GraspRobot, config: GraspConfig, clock, sleep, lo
     sm.add("CHECK_TAGS", CheckTags(robot, c),
            dict(common, visible=approach, next_candidate="BACK_OFF"))
     sm.add("BACK_OFF", BackOff(robot, c, "BACK_OFF", c.back_off),
-           dict(common, done="MOVE_TO_PREGRASP"))
+           dict(common, done="SHOW_TAGS"))
+    sm.add("SHOW_TAGS", ShowTags(robot, c),
+           dict(common, shown="MOVE_TO_PREGRASP", skipped="MOVE_TO_PREGRASP"))
     sm.add("VISUAL_SERVO", VisualServo(robot, c),
            dict(common, reached="CLOSE_GRIPPER", marker_lost="CHECK_TAGS",
                 next_candidate="BACK_OFF", servo_timeout="servo_timeout",

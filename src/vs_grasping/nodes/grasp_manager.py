@@ -12,7 +12,8 @@ Interfaces (relative names, remappable):
   topic   ~servo_target  geometry_msgs/PointStamped      the servo's goal (camera frame)
   topic   /diagnostics   "grasp_manager: grasp" (state, last outcome; a failed request WARN),
                          "grasp_manager: calibration" (the wrist tags' hand against the arm
-                         model's at the last pregrasp; WARN from ~calibration_warning m),
+                         model's at the last pregrasp; WARN from ~calibration_warning m;
+                         the last online arm correction as values),
                          "grasp_manager: inputs" (/joint_states and servo_status ages and rates,
                          ~diagnostics/joint_state_age_*), "grasp_manager: clock"
 Parameters (private, read once, validated): the pipeline keys of config/grasp.yaml (see
@@ -77,7 +78,8 @@ class GraspManagerNode:
                                     log_dir=node.log_dir, logger=RosLogger("grasp_manager"))
         self.session.check_log_dir()       # an unwritable ~log_dir: one clear error at start
         self.diag.add("calibration", lambda: diag.calibration_report(
-            self.session.hand_model_error, self.config.calibration_warning))
+            self.session.hand_model_error, self.config.calibration_warning,
+            self.session.arm_correction))
         self._publish_state(False, "", "", "", "", "idle", 0)
         rospy.Subscriber("servo_status", ServoStatus, self._on_servo, queue_size=1)
         rospy.Service("grasp_object", GraspObject, self.on_service)

@@ -9,7 +9,8 @@ in executive.grasp_robot_core.GraspRobotCore. Relative names:
   the hand is already near and may see the fingers), published at 15 Hz,
   octomap_builder/clear, octomap_builder/enable (services), head/pan_command (Float64, out),
   /joint_states, marker_tracker/status (in), pregrasp_planner/plan_and_execute and visual_servo
-  (actions), arm/joint_velocity_command (zero on stop), the arm and fingers via KinovaManipulation.
+  (actions; the planner's goals carry the online arm correction when one is in force),
+  arm/joint_velocity_command (zero on stop), the arm and fingers via KinovaManipulation.
 tf (believed model, robot_state_publisher): base_link <-> camera_rgb_optical_frame, hand_tool.
 """
 import math
@@ -118,8 +119,8 @@ class RosGraspRobot(GraspRobotCore):
 
     def _on_hand(self, msg):
         if msg.code == HandTracking.OK:
-            p = msg.pose.position
-            self.hand_seen([p.x, p.y, p.z])
+            pose = pose_to_matrix(msg.pose)
+            self.hand_seen(pose[:3, 3], pose[:3, :3])
 
     # ------------------------------------------------------------------ GraspRobotCore's
     @property
@@ -157,6 +158,9 @@ class RosGraspRobot(GraspRobotCore):
         goal.target.header.frame_id = BASE_FRAME
         goal.target.header.stamp = rospy.Time.now()
         goal.target.point.x, goal.target.point.y, goal.target.point.z = map(float, target)
+        correction = self.arm_correction
+        if correction is not None:           # plan for the arm where the tags showed it
+            goal.correct_arm, goal.arm_correction = True, matrix_to_pose(correction)
         self.planner.send_goal(goal, feedback_cb=lambda f: feedback(f.state, f.message))
         why = self._wait(self.planner, ctx, self.action_timeout)
         r = None if why else self.planner.get_result()
@@ -169,8 +173,8 @@ class RosGraspRobot(GraspRobotCore):
         return PregraspOutcome(r.status.code, r.status.message, tuple(r.approach), grasp,
                                r.head_pan)
 
-    def believed_hand_position(self):
-        return self._transform(BASE_FRAME, HAND_FRAME, timeout=1.0)[:3, 3]
+    def model_hand_pose(self):
+        return self._transform(BASE_FRAME, HAND_FRAME, timeout=1.0)
 
     def visual_servo(self, ctx, stopping_distance, timeout, desired_orientation, feedback):
         # the goal point may just have changed (two-stage approach): let servo_node receive the

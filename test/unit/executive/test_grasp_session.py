@@ -46,6 +46,25 @@ def test_a_grasp_is_served_logged_and_cleaned_up(tmp_path):
     assert s.episode is None and s.feedback is None and s.try_begin()   # the slot is free
 
 
+def test_the_online_correction_goes_into_the_episode_log_and_the_diagnostics(tmp_path):
+    from vs_grasping import diagnostics
+    clock = FakeClock()
+    robot = FakeRobot(clock)
+    robot.measured_correction = np.eye(4)
+    robot.measured_correction[:3, 3] = [0.0, 0.08, 0.0]
+    s = session(robot, clock, log_dir=str(tmp_path))
+    r = s.run("bottle")
+    assert r["code"] == SUCCESS, r["message"]
+    events = EpisodeLog.read_events(r["log"][:-len(".csv")] + "_events.csv")
+    corrections = [e["message"] for e in events if e["kind"] == "calibration" and
+                   e["name"] == "ARM_CORRECTION"]
+    assert corrections == ["online arm correction applied: x y z 0.0 80.0 0.0 mm, roll pitch "
+                           "yaw 0.00 0.00 0.00 deg"], events
+    report = diagnostics.calibration_report(s.hand_model_error, 0.02, s.arm_correction)
+    assert report.values["online correction applied"] == "True"
+    assert report.values["online correction (x y z m, roll pitch yaw rad)"].split()[1] == "0.0800"
+
+
 def test_unknown_class_and_busy_answer_at_once():
     clock = FakeClock()
     s = session(FakeRobot(clock), clock)
@@ -131,7 +150,7 @@ def test_core_detections_goals_and_the_measured_error():
     core.hand_seen(goal + [0.0, 0.0, 0.004])
     assert core.measured_error() == pytest.approx(0.004)
     # the tags' hand (camera 1 m above base_link, looking down) against the model's
-    core.believed_hand_position = lambda: np.array([0.0, 0.0, 0.0])
+    core.model_hand_pose = lambda: np.eye(4)
     h_base = core.t_cam[:3, :3].T @ (goal + [0.0, 0.0, 0.004] - core.t_cam[:3, 3])
     assert core.hand_model_error() == pytest.approx(np.linalg.norm(h_base))
     assert core.wait_for_hand(ctx, 0.5) is True
@@ -157,6 +176,49 @@ def test_core_motions_go_through_the_arm_port():
     ctx = ExecutionContext("TEST", clock=clock.now, sleep=clock.sleep)
     out = core.set_fingers(100.0, ctx)
     assert out.success and out.positions == (100.0, 100.0, 100.0) and calls
+
+
+def test_core_online_correction_from_the_tag_poses_and_the_moves_it_turns():
+    """C from the tags' hand pose (camera frame, averaged) against the model's; in force, the
+    hand is the corrected one and base_link moves are turned into the model's axes."""
+    from vs_grasping.robot.arm_calibration import matrix_from_pose6
+    clock = FakeClock()
+    core = Core(clock)
+    ctx = ExecutionContext("TEST", clock=clock.now, sleep=clock.sleep)
+    model = matrix_from_pose6([0.5, -0.1, 0.8, 0.1, 1.2, -0.3])      # the model's hand
+    core.model_hand_pose = lambda: model.copy()
+    truth = matrix_from_pose6([0.04, 0.02, -0.01, 0.0, 0.0, 0.2])    # real arm = truth x model
+    assert core.measure_arm_correction(ctx, frames=3, timeout=0.2) is None   # no pose yet
+    seen_cam = core.t_cam @ truth @ model                            # the real hand, camera
+    for _ in range(3):
+        core.hand_seen(seen_cam[:3, 3], seen_cam[:3, :3])
+    core.hand_seen([0.0, 0.0, 0.5])                 # a position without rotation: no pose
+    np.testing.assert_allclose(core.measure_arm_correction(ctx, frames=3, timeout=0.2), truth,
+                               atol=1e-9)           # the earlier poses, none arriving meanwhile
+    t0 = clock.now()
+    core.hand_seen(seen_cam[:3, 3], seen_cam[:3, :3])
+    clock.t = t0                                    # arrives as the measurement starts
+    np.testing.assert_allclose(core.measure_arm_correction(ctx, frames=1, timeout=0.2), truth,
+                               atol=1e-9)
+    moves = []
+
+    class Arm:
+        def move_eef_relative(self, x, y, z, preempted=None):
+            moves.append(np.array([x, y, z]))
+            return MotionOutcome(True, "ok")
+    core.arm = Arm()
+    np.testing.assert_allclose(core.believed_hand_position(), model[:3, 3])
+    core.set_arm_correction(truth)
+    np.testing.assert_allclose(core.believed_hand_position(), (truth @ model)[:3, 3], atol=1e-12)
+    assert core.move_hand_relative([0.0, 0.0, 0.05], ctx).success
+    np.testing.assert_allclose(truth[:3, :3] @ moves[-1], [0.0, 0.0, 0.05], atol=1e-12)
+    goal = np.array([0.6, 0.0, 0.85])
+    core.move_hand_to(goal, ctx)                    # the real hand ends at the goal
+    np.testing.assert_allclose(truth[:3, :3] @ (model[:3, 3] + moves[-1]) + truth[:3, 3], goal,
+                               atol=1e-12)
+    core.set_arm_correction(None)
+    core.move_hand_relative([0.0, 0.0, 0.05], ctx)
+    np.testing.assert_allclose(moves[-1], [0.0, 0.0, 0.05])
 
 
 def test_the_shipped_grasp_yaml_fills_both_readers(pytestconfig):

@@ -13,6 +13,7 @@ from vs_grasping.executive.grasp_states import (GraspConfig, GraspRobot, MotionO
 from vs_grasping.executive.state_machine import Preempted
 from vs_grasping.msg import PlanningStatus, ServoStatus
 from vs_grasping.params import fill_dataclass
+from vs_grasping.robot.arm_calibration import matrix_from_pose6
 
 G = np.array([0.60, -0.10, 0.82])               # m, base_link: the object point
 
@@ -53,6 +54,8 @@ class FakeRobot(GraspRobot):
         self.others = []                          # [(point, pans seen at)]: others of the class
         self.after_close = []                     # callables, one per closing of the fingers
         self.model_error = 0.003                  # m, the tags' hand to the arm model's
+        self.measured_correction = None           # 4x4 the tags show at CHECK_TAGS, or None
+        self.correction = None                    # 4x4 in force
 
     def move_object(self, point, seen_at):
         """The object is now at `point`, detected at the pans `seen_at` (() = gone)."""
@@ -135,6 +138,14 @@ class FakeRobot(GraspRobot):
 
     def hand_model_error(self):
         return self.model_error
+
+    def measure_arm_correction(self, ctx, frames, timeout):
+        self.calls.append(("measure_arm_correction", frames))
+        return self.measured_correction
+
+    def set_arm_correction(self, correction):
+        self.calls.append(("set_arm_correction", correction is not None))
+        self.correction = correction
 
     def set_servo_goal_offset(self, offset):
         self.offset = offset
@@ -284,8 +295,42 @@ def test_tags_never_visible_tries_each_candidate_then_marker_lost(clock):
     excludes = [c[1] for c in robot.calls if c[0] == "move_to_pregrasp"]
     assert [len(e) for e in excludes] == [0, 1, 2]    # each retry excludes the tried approaches
     assert sum("re-aim" in r for r in ud["recoveries"]) == 2
-    assert sum("next pregrasp candidate" in r for r in ud["recoveries"]) == 3
+    # each candidate, and the hand shown once at the tag_view pose (no correction came of it)
+    assert sum("next pregrasp candidate" in r for r in ud["recoveries"]) == 4
+    assert ("go_to_named_pose", "tag_view") in robot.calls
     assert "visual_servo" not in robot.names()
+    robot = FakeRobot(clock, hand_visible=(False,))
+    code, message, ud, states = run(robot, clock, max_candidates=3, max_reaims=2,
+                                    tag_view_pose="")
+    assert code == gs.MARKER_LOST and "go_to_named_pose" not in robot.names()
+    assert sum("next pregrasp candidate" in r for r in ud["recoveries"]) == 3
+
+
+def test_tags_out_of_view_are_shown_at_the_tag_view_pose_and_the_arm_corrected(clock):
+    """A large mount error: no pregrasp shows the tags. The hand goes to tag_view, the tags
+    seen there give the correction, and the candidates are planned again for the corrected
+    arm (the tried one is open again); once only."""
+    c = np.eye(4)
+    c[:3, 3] = [-0.10, 0.0, 0.0]
+    robot = FakeRobot(clock, hand_visible=(False, False, False, False, True))
+    robot.measured_correction = c
+    code, message, ud, states = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    names = robot.names()
+    show = names.index("go_to_named_pose")
+    assert robot.calls[show] == ("go_to_named_pose", "tag_view")
+    assert robot.calls[show - 1][0] == "move_hand_relative"      # raised first
+    assert robot.calls[show - 1][1][2] == pytest.approx(GraspConfig().rest_clearance)
+    assert names.index("set_arm_correction", 1) > show and robot.correction is c
+    excludes = [x[1] for x in robot.calls if x[0] == "move_to_pregrasp"]
+    assert [len(e) for e in excludes] == [0, 0]                 # open again after the correction
+    assert states.count("SHOW_TAGS") == 1 and "arm corrected" in ud["recoveries"][-1]
+    assert ud["tags_shown"] and ud["corrected"]
+    # tags seen at the pregrasp, or the open-loop baseline: SHOW_TAGS passes straight on
+    for config in ({}, {"visual_feedback": False}):
+        robot = FakeRobot(clock, servo=("KINEMATIC_LIMIT", "SUCCESS"))
+        code, message, ud, states = run(robot, clock, **config)
+        assert "go_to_named_pose" not in robot.names()[:-1], config   # only the rest at the end
 
 
 def test_servo_at_a_kinematic_limit_backs_off_and_takes_the_next_candidate(clock):
@@ -416,6 +461,52 @@ def test_the_hand_model_error_is_measured_at_the_tags_and_a_drift_warned(clock, 
     assert code == gs.SUCCESS and "arm model's hand" not in caplog.text
     with pytest.raises(ValueError, match="calibration_warning"):
         GraspConfig(calibration_warning=0.0).validate()
+
+
+def test_the_online_correction_is_applied_within_its_limits_for_the_episode(clock, caplog):
+    c = np.eye(4)
+    c[:3, 3] = [0.10, 0.0, 0.0]                  # the arm 10 cm further forward than modelled
+    robot = FakeRobot(clock)
+    robot.measured_correction = c
+    with caplog.at_level("INFO"):
+        code, message, ud, _ = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    names = robot.names()
+    # dropped at the start of the request, measured and applied at CHECK_TAGS, before the servo
+    assert robot.calls[0] == ("set_arm_correction", False)
+    assert names.index("measure_arm_correction") < names.index("visual_servo")
+    assert ("set_arm_correction", True) in robot.calls and robot.correction is c
+    assert ud["arm_correction"]["applied"] is True
+    np.testing.assert_allclose(ud["arm_correction"]["pose"], [0.10, 0, 0, 0, 0, 0], atol=1e-12)
+    assert "online arm correction 100.0 mm, 0.00 deg applied" in caplog.text
+    # a correction beyond the limits (a flipped tag pose) is reported, not applied
+    for limit, big in (("max_correction", [0.30, 0.0, 0.0, 0.0, 0.0, 0.0]),
+                       ("max_correction_angle", [0.0, 0.0, 0.0, 0.0, 0.0, 0.6])):
+        robot = FakeRobot(clock)
+        robot.measured_correction = matrix_from_pose6(big)
+        caplog.clear()
+        with caplog.at_level("INFO"):
+            code, message, ud, _ = run(robot, clock)
+        assert code == gs.SUCCESS, message
+        assert robot.correction is None and ud["arm_correction"]["applied"] is False
+        assert "not applied: beyond" in caplog.text and limit in caplog.text
+    # no tag pose: nothing applied, said so
+    robot = FakeRobot(clock)
+    caplog.clear()
+    with caplog.at_level("INFO"):
+        code, _, ud, _ = run(robot, clock)
+    assert code == gs.SUCCESS and robot.correction is None and ud["arm_correction"] is None
+    assert "no tag pose for the online arm correction" in caplog.text
+    # the open-loop baseline and online_correction: false never measure one
+    for config in ({"visual_feedback": False}, {"online_correction": False}):
+        robot = FakeRobot(clock)
+        robot.measured_correction = c
+        code, message, ud, _ = run(robot, clock, **config)
+        assert "measure_arm_correction" not in robot.names() and robot.correction is None
+    for bad in ({"max_correction": 0.0}, {"max_correction_angle": 2.0},
+                {"correction_frames": 0}):
+        with pytest.raises(ValueError, match=list(bad)[0]):
+            GraspConfig(**bad).validate()
 
 
 def test_group_objects_and_nearest():
