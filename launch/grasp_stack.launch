@@ -15,6 +15,7 @@
   <arg name="servo_gain" default="" doc="servo gain k, 1/s; empty = config/servo.yaml's"/>
   <arg name="visual_feedback" default="true" doc="false = the reference's open-loop baseline (no servo)"/>
   <arg name="use_rotation" default="true" doc="servo the hand orientation too (6-DoF PBVS)"/>
+  <arg name="online_correction" default="true" doc="with visual_feedback: correct the arm's believed pose from the wrist tags for the rest of each episode (config/grasp.yaml online_correction)"/>
   <arg name="log_dir" default="~/.ros/vs_grasping/episodes" doc="episode logs and plots; empty = none"/>
   <arg name="grasp_config" default="$(find vs_grasping)/config/grasp.yaml" doc="grasp_manager parameters"/>
   <arg name="output" default="screen" doc="screen | log, for the perception and servo nodes"/>
@@ -47,6 +48,7 @@
     <rosparam command="load" file="$(arg grasp_config)"/>
     <param name="visual_feedback" value="$(arg visual_feedback)"/>
     <param name="use_rotation" value="$(arg use_rotation)"/>
+    <param name="online_correction" value="$(arg online_correction)"/>
     <param name="target_tracking" value="$(arg target_tracking)"/>
     <param name="stopping_distance" value="$(arg stopping_distance)"/>
     <param name="log_dir" value="$(arg log_dir)"/>

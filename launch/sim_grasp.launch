@@ -20,6 +20,7 @@
   <arg name="arm_mount_correction" default="" doc="a calibrate_arm_mount --out YAML whose arm_mount_correction the believed model takes (in front of arm_mount_error); empty = none"/>
   <arg name="visual_feedback" default="true" doc="false = the reference's open-loop baseline"/>
   <arg name="use_rotation" default="true" doc="servo the hand orientation too"/>
+  <arg name="online_correction" default="true" doc="with visual_feedback: the online arm correction from the wrist tags"/>
   <arg name="real_time_factor" default="1.0" doc="sim time per wall time; 0 = as fast as possible"/>
   <arg name="log_dir" default="~/.ros/vs_grasping/episodes" doc="episode logs and plots; empty = none"/>
   <arg name="output" default="screen" doc="screen | log, for the perception and servo nodes"/>
@@ -53,6 +54,7 @@
     <arg name="servo_gain" value="$(arg servo_gain)"/>
     <arg name="visual_feedback" value="$(arg visual_feedback)"/>
     <arg name="use_rotation" value="$(arg use_rotation)"/>
+    <arg name="online_correction" value="$(arg online_correction)"/>
     <arg name="log_dir" value="$(arg log_dir)"/>
     <arg name="output" value="$(arg output)"/>
     <arg name="rviz" value="$(arg rviz)"/>

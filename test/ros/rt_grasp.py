@@ -5,7 +5,7 @@ driven only through /grasp_object and /grasp, scored from simulator ground truth
 
 `--cases a,b,...` (the .test file's args) selects the test cases one launch runs; only those
 are loaded (no skipped tests): unknown_class, not_detected, bottle_and_busy, orange, cancel,
-bottle, open_loop_miss.
+bottle, bottle_corrected, open_loop_miss.
 """
 import sys
 import math
@@ -19,10 +19,13 @@ import rospy
 import rostest
 import actionlib
 from actionlib_msgs.msg import GoalStatus
+from diagnostic_msgs.msg import DiagnosticArray
+import tf2_ros
 from sensor_msgs.msg import JointState
 
 from vs_grasping.msg import GraspObjectAction, GraspObjectGoal, GraspState
-from vs_grasping.nodes.ros_io import pose_to_matrix
+from vs_grasping.nodes.ros_io import pose_to_matrix, transform_to_matrix
+from vs_grasping.robot.arm_calibration import matrix_from_pose6, online_correction
 from vs_grasping.sim.objects import OBJECTS
 from vs_grasping.srv import (GetGroundTruth, GraspObject, GraspObjectResponse as R, ResetSim,
                              SpawnObject)
@@ -49,6 +52,16 @@ class GraspCases(unittest.TestCase):
         rospy.Subscriber("grasp_manager/state", GraspState, cls._on_state, queue_size=50)
         cls.joint_speed = math.nan
         rospy.Subscriber("/joint_states", JointState, cls._on_joints, queue_size=1)
+        cls.calibration = {}              # the last "grasp_manager: calibration" values
+        rospy.Subscriber("/diagnostics", DiagnosticArray, cls._on_diag, queue_size=20)
+        cls.tf = tf2_ros.Buffer()
+        cls.tf_listener = tf2_ros.TransformListener(cls.tf)
+
+    @classmethod
+    def _on_diag(cls, msg):
+        for s in msg.status:
+            if s.name == "grasp_manager: calibration":
+                cls.calibration = {v.key: v.value for v in s.values}
 
     @classmethod
     def _on_state(cls, msg):
@@ -220,6 +233,32 @@ class GraspCases(unittest.TestCase):
         # and the stack takes the next request
         reply = self.grasp(object_class="banana")
         self.assertEqual(reply.code, R.UNKNOWN_CLASS)
+
+    def test_bottle_corrected(self):
+        """With the arm mount off, CHECK_TAGS measures the online correction: the one
+        /diagnostics reports is the true one (the true hand against the model's at the same
+        joints, read at rest) within 1 cm and 1 deg, and it was applied."""
+        self.assert_grasped("water_bottle", "bottle", 0.0, 0.10)
+        deadline = rospy.get_time() + 10.0
+        key = "online correction (x y z m, roll pitch yaw rad)"
+        while key not in self.calibration and rospy.get_time() < deadline:
+            rospy.sleep(0.1)
+        self.assertIn(key, self.calibration, "no online correction on /diagnostics: %s"
+                      % self.calibration)
+        self.assertEqual(self.calibration["online correction applied"], "True")
+        reported = matrix_from_pose6([float(v) for v in self.calibration[key].split()])
+        rospy.sleep(1.0)                  # at rest: the truth and tf see the same joints
+        model = transform_to_matrix(self.tf.lookup_transform("base_link", "hand_tool",
+                                                             rospy.Time(0), rospy.Duration(2)))
+        truth = online_correction(pose_to_matrix(self.truth(names=[]).hand_tool_pose), model)
+        self.assertGreater(np.linalg.norm(truth[:3, 3]), 0.05)       # the injected error shows
+        diff = np.linalg.inv(truth) @ reported
+        angle = math.degrees(math.acos(np.clip((np.trace(diff[:3, :3]) - 1) / 2, -1, 1)))
+        rospy.loginfo("online correction %s; true %s: %.1f mm, %.2f deg apart",
+                      np.round(reported[:3, 3], 4), np.round(truth[:3, 3], 4),
+                      1000 * np.linalg.norm(reported[:3, 3] - truth[:3, 3]), angle)
+        self.assertLess(np.linalg.norm(reported[:3, 3] - truth[:3, 3]), 0.01)
+        self.assertLess(angle, 1.0)
 
     def test_open_loop_miss(self):
         """visual_feedback:=false with the arm mount 8 cm off: the hand misses the object."""

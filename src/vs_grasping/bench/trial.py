@@ -20,6 +20,8 @@ class StackConfig:
     servo_gain: str = ""                                # "" = default, else 1/s as text
     calibrate: bool = False     # the worker runs calibrate_arm_mount first, then relaunches
                                 # the stack with its correction (launch_args leaves it out)
+    online_correction: bool = True   # the grasp pipeline's online arm correction (visual
+                                     # servoing only); false to measure without it
 
     def launch_args(self) -> List[str]:
         """`name:=value` arguments for sim_grasp.launch."""
@@ -31,6 +33,8 @@ class StackConfig:
                 "stopping_distance:=%g" % self.stopping_distance]
         if self.servo_gain != "":
             args.append("servo_gain:=%s" % self.servo_gain)
+        if not self.online_correction:
+            args.append("online_correction:=false")
         return args
 
 
@@ -93,4 +97,6 @@ class Trial:
         d.pop("trial_timeout")
         if not d["stack"]["calibrate"]:
             d["stack"].pop("calibrate")      # keys of results from before the field stay valid
+        if d["stack"]["online_correction"]:
+            d["stack"].pop("online_correction")   # the same, for the default
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]

@@ -223,10 +223,24 @@ def test_calibrate_is_a_stack_field_that_keeps_old_keys():
     d = plain.to_dict()
     d.pop("trial_timeout")
     d["stack"].pop("calibrate")
+    d["stack"].pop("online_correction")
     assert plain.key() == hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
     assert cal.key() != plain.key()
     with pytest.raises(ValueError, match="calibrate: expected true or false"):
         parse({"calibrate": "maybe", "trials": [{"object": "orange", "position": [0, 0.1]}]})
+
+
+def test_online_correction_is_a_stack_field_off_only_when_asked():
+    s = parse({"groups": [{"name": "off", "online_correction": False, "trials": [
+        {"object": "orange", "position": [0, 0.1]}]},
+        {"name": "on", "trials": [{"object": "orange", "position": [0, 0.1]}]}]})
+    off, on = s.trials
+    assert on.stack.online_correction and not off.stack.online_correction
+    assert "online_correction:=false" in off.stack.launch_args()
+    assert not any("online_correction" in a for a in on.stack.launch_args())
+    assert off.key() != on.key() and Trial.from_dict(json.loads(json.dumps(off.to_dict()))) == off
+    with pytest.raises(ValueError, match="online_correction: expected true or false"):
+        parse({"online_correction": 3, "trials": [{"object": "orange", "position": [0, 0.1]}]})
 
 
 def test_household_and_camera_error_scenarios_load():
