@@ -113,7 +113,7 @@ PY38_NEEDS_PYKDL := robot/test_robot.py perception/test_hand_tracker.py percepti
   planning/test_pregrasp_pipeline.py sim/test_driver.py sim/test_simulator.py \
   training/test_randomisation.py test_result_codes.py robot/test_arm_calibration.py \
   robot/test_model_correction.py planning/test_calibration_poses.py planning/test_arm_motion.py \
-  bench/test_calibration_check.py
+  bench/test_calibration_check.py planning/test_tag_view_pose.py
 # - octomap-python: no Python 3.8 wheel (its sdist needs a C++14 build and bundled libraries: README)
 PY38_NEEDS_OCTOMAP := mapping/test_octomap_core.py mapping/test_support_surface.py \
   planning/test_motion_planner_sim.py
