@@ -45,6 +45,8 @@ calibration_warning: 0.02       # m, at the pregrasp the wrist tags put the hand
 online_correction: true         # visual servoing only: at CHECK_TAGS the tags' hand pose against the model's gives the arm's correction, used for the rest of the episode (the planner's next candidates: visibility and collisions; the head's re-aim; lift, back-off and retreat directions). The open-loop baseline never uses it
 max_correction: 0.15            # m, a measured correction that moves the arm more is not applied (warned: a flipped tag pose, not a mount)
 max_correction_angle: 0.35      # rad, nor one that turns it more (0.35 rad = 20 deg)
+min_correction: 0.005           # m, a correction that moves the hand less than this...
+min_correction_angle: 0.0175    # rad, ...and turns it less than this (1 deg) is the tags' noise: the model is kept as it is
 correction_frames: 3            # tag poses averaged for the correction (the arm stands still at the pregrasp)
 tag_view_pose: tag_view         # named pose (config/arm_poses.yaml) where the wrist tags stay in view with the arm up to ~10 cm off: when no pregrasp showed the tags and no correction is known, the hand goes there once (SHOW_TAGS) to measure it; "" = never
 

@@ -171,7 +171,7 @@ class GraspSession:
                 self.episode.event(self.clock(), "calibration", "ARM_CORRECTION",
                                    "online arm correction %s: x y z %s mm, roll pitch yaw %s deg"
                                    % ("applied" if correction["applied"] else
-                                      "NOT applied (beyond the limits)",
+                                      "NOT applied (%s)" % correction.get("why", ""),
                                       " ".join("%.1f" % (1000 * v) for v in pose[:3]),
                                       " ".join("%.2f" % math.degrees(v) for v in pose[3:])))
         self.publish_state(True, ud_dict.get("object_class", ""), to_state or "",

@@ -162,6 +162,8 @@ class GraspConfig:
                                           # candidates, head aim, Cartesian moves)
     max_correction: float = 0.15          # m, a larger measured correction is not applied
     max_correction_angle: float = 0.35    # rad, nor one that turns the arm by more
+    min_correction: float = 0.005         # m, a correction that moves the hand less (and turns
+    min_correction_angle: float = 0.0175  # it less, rad) is the tags' noise: not applied
     correction_frames: int = 3            # tag poses averaged for the correction (arm still)
     tag_view_pose: str = "tag_view"       # named arm pose where the tags stay in view for large
                                           # arm errors: shown there once per request when no
@@ -202,6 +204,10 @@ class GraspConfig:
               "in [0.001, 1] m")
         check("max_correction", 0.0 < self.max_correction <= 0.5, "in (0, 0.5] m")
         check("max_correction_angle", 0.0 < self.max_correction_angle <= 1.0, "in (0, 1] rad")
+        check("min_correction", 0.0 <= self.min_correction < self.max_correction,
+              "in [0, max_correction) m")
+        check("min_correction_angle", 0.0 <= self.min_correction_angle <
+              self.max_correction_angle, "in [0, max_correction_angle) rad")
         check("correction_frames", 1 <= int(self.correction_frames) <= 30, "in [1, 30]")
         if isinstance(self.state_timeouts, dict):       # GraspConfig(state_timeouts={...})
             self.state_timeouts = fill_dataclass(StateTimeouts, self.state_timeouts,
@@ -593,16 +599,25 @@ def correct_arm(robot, cfg, ud, ctx):
         ctx.log.warning("no tag pose for the online arm correction; the last one (if any) "
                         "stays in force")
         return False
-    shift, angle = correction_size(c)
+    # how far it moves the hand (the tags' hand against the model's) and by what angle
+    shift, angle = robot.hand_model_error(), correction_size(c)[1]
+    if not math.isfinite(shift):
+        shift = correction_size(c)[0]
     text = "%.1f mm, %.2f deg" % (1000 * shift, math.degrees(angle))
+    pose = pose6_from_matrix(c)
     if shift > cfg.max_correction or angle > cfg.max_correction_angle:
         ctx.log.warning("online arm correction of %s not applied: beyond max_correction "
                         "%.0f mm / max_correction_angle %.1f deg", text,
                         1000 * cfg.max_correction, math.degrees(cfg.max_correction_angle))
-        ud["arm_correction"] = {"applied": False, "pose": pose6_from_matrix(c)}
+        ud["arm_correction"] = {"applied": False, "why": "beyond the limits", "pose": pose}
+        return False
+    if shift < cfg.min_correction and angle < cfg.min_correction_angle:
+        ctx.log.info("online arm correction of %s not needed: the model agrees with the tags "
+                     "within min_correction / min_correction_angle", text)
+        ud["arm_correction"] = {"applied": False, "why": "not needed", "pose": pose}
         return False
     robot.set_arm_correction(c)
-    ud["arm_correction"] = {"applied": True, "pose": pose6_from_matrix(c)}
+    ud["arm_correction"] = {"applied": True, "why": "", "pose": pose}
     ud["corrected"] = True
     ctx.log.info("online arm correction %s applied for the rest of the episode (x y z roll "
                  "pitch yaw: %s)", text, " ".join("%.4f" % v for v in pose6_from_matrix(c)))

@@ -52,6 +52,7 @@ def test_the_online_correction_goes_into_the_episode_log_and_the_diagnostics(tmp
     robot = FakeRobot(clock)
     robot.measured_correction = np.eye(4)
     robot.measured_correction[:3, 3] = [0.0, 0.08, 0.0]
+    robot.model_error = 0.08
     s = session(robot, clock, log_dir=str(tmp_path))
     r = s.run("bottle")
     assert r["code"] == SUCCESS, r["message"]

@@ -313,7 +313,7 @@ def test_tags_out_of_view_are_shown_at_the_tag_view_pose_and_the_arm_corrected(c
     c = np.eye(4)
     c[:3, 3] = [-0.10, 0.0, 0.0]
     robot = FakeRobot(clock, hand_visible=(False, False, False, False, True))
-    robot.measured_correction = c
+    robot.measured_correction, robot.model_error = c, 0.10
     code, message, ud, states = run(robot, clock)
     assert code == gs.SUCCESS, message
     names = robot.names()
@@ -467,7 +467,7 @@ def test_the_online_correction_is_applied_within_its_limits_for_the_episode(cloc
     c = np.eye(4)
     c[:3, 3] = [0.10, 0.0, 0.0]                  # the arm 10 cm further forward than modelled
     robot = FakeRobot(clock)
-    robot.measured_correction = c
+    robot.measured_correction, robot.model_error = c, 0.10
     with caplog.at_level("INFO"):
         code, message, ud, _ = run(robot, clock)
     assert code == gs.SUCCESS, message
@@ -483,13 +483,21 @@ def test_the_online_correction_is_applied_within_its_limits_for_the_episode(cloc
     for limit, big in (("max_correction", [0.30, 0.0, 0.0, 0.0, 0.0, 0.0]),
                        ("max_correction_angle", [0.0, 0.0, 0.0, 0.0, 0.0, 0.6])):
         robot = FakeRobot(clock)
-        robot.measured_correction = matrix_from_pose6(big)
+        robot.measured_correction, robot.model_error = matrix_from_pose6(big), 0.30
         caplog.clear()
         with caplog.at_level("INFO"):
             code, message, ud, _ = run(robot, clock)
         assert code == gs.SUCCESS, message
         assert robot.correction is None and ud["arm_correction"]["applied"] is False
         assert "not applied: beyond" in caplog.text and limit in caplog.text
+    # one the model already agrees with (the tags' noise: 3 mm, 0.3 deg) is not applied either
+    robot = FakeRobot(clock)
+    robot.measured_correction = matrix_from_pose6([0.003, 0.0, 0.0, 0.0, 0.0, 0.005])
+    caplog.clear()
+    with caplog.at_level("INFO"):
+        code, _, ud, _ = run(robot, clock)
+    assert code == gs.SUCCESS and robot.correction is None
+    assert ud["arm_correction"]["why"] == "not needed" and "not needed" in caplog.text
     # no tag pose: nothing applied, said so
     robot = FakeRobot(clock)
     caplog.clear()
@@ -504,7 +512,8 @@ def test_the_online_correction_is_applied_within_its_limits_for_the_episode(cloc
         code, message, ud, _ = run(robot, clock, **config)
         assert "measure_arm_correction" not in robot.names() and robot.correction is None
     for bad in ({"max_correction": 0.0}, {"max_correction_angle": 2.0},
-                {"correction_frames": 0}):
+                {"correction_frames": 0}, {"min_correction": 0.2},
+                {"min_correction_angle": -0.1}):
         with pytest.raises(ValueError, match=list(bad)[0]):
             GraspConfig(**bad).validate()
 
