@@ -136,16 +136,18 @@ class GraspRobotCore(GraspRobot):
         h_base = t[:3, :3].T @ (h_cam - t[:3, 3])
         return float(np.linalg.norm(h_base - self.model_hand_pose()[:3, 3]))
 
-    def measure_arm_correction(self, ctx, frames, timeout):
-        """C from the tag poses that arrive within `timeout` s (up to `frames`, averaged; the
-        last one seen before when none arrives) against the model's hand now: the arm must
-        stand still meanwhile. None without a pose or the camera transform."""
-        t0 = ctx.now()
+    def measure_arm_correction(self, ctx, frames, timeout, since=None):
+        """C from the tag poses seen since `since` (s; default now), waiting up to `timeout` s
+        for `frames` of them (averaged; the last one seen before when none comes), against the
+        model's hand now: the arm must stand still since `since`. None without a pose or the
+        camera transform."""
+        t0 = ctx.now() if since is None else since
+        t_wait = ctx.now()
 
         def since():
             with self.lock:
                 return [p for (ts, p) in self.hand_poses if ts >= t0]
-        while len(since()) < frames and ctx.now() - t0 < timeout:
+        while len(since()) < frames and ctx.now() - t_wait < timeout:
             ctx.sleep(POLL)
         poses = since()
         if not poses:

@@ -318,9 +318,10 @@ class GraspRobot:
     def wait_for_hand(self, ctx, timeout): raise NotImplementedError   # bool: tags seen
     def believed_hand_position(self): raise NotImplementedError   # base_link m, corrected
     def hand_model_error(self): raise NotImplementedError   # m, last seen h to the model's, NaN
-    def measure_arm_correction(self, ctx, frames, timeout):
-        """4x4 C (base_link, real arm = C x model) from the tags' hand pose (up to `frames`
-        poses within `timeout` s, the arm standing) against the model's; None without one."""
+    def measure_arm_correction(self, ctx, frames, timeout, since=None):
+        """4x4 C (base_link, real arm = C x model) from the tags' hand pose (`frames` poses seen
+        since `since`, s, waiting up to `timeout` s for them; the arm standing since) against
+        the model's; None without one."""
         raise NotImplementedError
     def set_arm_correction(self, correction):
         """C (4x4) in force for believed_hand_position, move_hand_to, move_hand_relative and
@@ -550,6 +551,7 @@ class CheckTags(GraspState):
     name, outcomes = "CHECK_TAGS", ("visible", "next_candidate")
 
     def execute(self, ud, ctx):
+        self.arrived = ctx.now()                 # the arm stands at the pregrasp from here on
         self.robot.turn_head(ud["head_pan"], ctx)
         if self.robot.wait_for_hand(ctx, self.cfg.tag_timeout):
             return self.visible(ud, ctx)
@@ -585,15 +587,17 @@ class CheckTags(GraspState):
                 "with arm_mount_correction:=FILE)"
                 % (1000 * self.cfg.calibration_warning))
         if self.cfg.visual_feedback and self.cfg.online_correction:
-            correct_arm(self.robot, self.cfg, ud, ctx)
+            correct_arm(self.robot, self.cfg, ud, ctx, self.arrived)
         return "visible"
 
 
-def correct_arm(robot, cfg, ud, ctx):
+def correct_arm(robot, cfg, ud, ctx, still_since):
     """The online correction: where the tags put the hand, against the model, applied to the
     rest of the episode when within the limits (a larger one is a flipped tag pose or a wrong
-    hand, not a mount error). True when applied. The open-loop baseline never comes here."""
-    c = robot.measure_arm_correction(ctx, cfg.correction_frames, cfg.tag_timeout)
+    hand, not a mount error). still_since: s, since when the arm has stood (tag poses from then
+    on count). True when applied. The open-loop baseline never comes here."""
+    c = robot.measure_arm_correction(ctx, cfg.correction_frames, cfg.tag_timeout,
+                                     since=still_since)
     ud["arm_correction"] = None               # this check's measurement (the log's)
     if c is None:
         ctx.log.warning("no tag pose for the online arm correction; the last one (if any) "
@@ -646,11 +650,12 @@ class ShowTags(GraspState):
             self.recover(ud, ctx, "showing the tags: %s" % moved.message,
                          "next pregrasp candidate")
             return "skipped"
+        arrived = ctx.now()
         base = self.robot.head_pan_towards(self.robot.believed_hand_position(), 0.0)
         for pan in [base] + [base + o for o in c.reaim_offsets]:
             self.robot.turn_head(pan, ctx)
             if self.robot.wait_for_hand(ctx, c.tag_timeout):
-                if correct_arm(self.robot, c, ud, ctx):
+                if correct_arm(self.robot, c, ud, ctx, arrived):
                     self.recover(ud, ctx, "wrist tags not in view at the pregrasp",
                                  "shown at %s: arm corrected, candidates open again"
                                  % c.tag_view_pose)

@@ -201,6 +201,14 @@ def test_core_online_correction_from_the_tag_poses_and_the_moves_it_turns():
     clock.t = t0                                    # arrives as the measurement starts
     np.testing.assert_allclose(core.measure_arm_correction(ctx, frames=1, timeout=0.2), truth,
                                atol=1e-9)
+    # poses seen since the arm stood count at once: no wait for new ones
+    clock.t = t0 + 1.0
+    for _ in range(3):
+        core.hand_seen(seen_cam[:3, 3], seen_cam[:3, :3])
+    start = clock.now()
+    np.testing.assert_allclose(core.measure_arm_correction(ctx, frames=3, timeout=0.5,
+                                                           since=t0 + 0.5), truth, atol=1e-9)
+    assert clock.now() == start
     moves = []
 
     class Arm:

@@ -139,7 +139,8 @@ class FakeRobot(GraspRobot):
     def hand_model_error(self):
         return self.model_error
 
-    def measure_arm_correction(self, ctx, frames, timeout):
+    def measure_arm_correction(self, ctx, frames, timeout, since=None):
+        assert since is not None and since <= ctx.now()     # poses from the still arm only
         self.calls.append(("measure_arm_correction", frames))
         return self.measured_correction
 
