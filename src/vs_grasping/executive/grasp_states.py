@@ -551,8 +551,8 @@ class CheckTags(GraspState):
     name, outcomes = "CHECK_TAGS", ("visible", "next_candidate")
 
     def execute(self, ud, ctx):
-        self.arrived = ctx.now()                 # the arm stands at the pregrasp from here on
         self.robot.turn_head(ud["head_pan"], ctx)
+        self.still_since = ctx.now()        # arm and head stand from here: their poses count
         if self.robot.wait_for_hand(ctx, self.cfg.tag_timeout):
             return self.visible(ud, ctx)
         base = self.robot.head_pan_towards(self.robot.believed_hand_position(), 0.0)
@@ -564,6 +564,7 @@ class CheckTags(GraspState):
             self.recover(ud, ctx, "wrist tags not in view", "re-aim the head to %+.2f rad" % pan,
                          MARKER_LOST)
             self.robot.turn_head(pan, ctx)
+            self.still_since = ctx.now()
             if self.robot.wait_for_hand(ctx, self.cfg.tag_timeout):
                 ud["head_pan"] = pan
                 return self.visible(ud, ctx)
@@ -587,7 +588,7 @@ class CheckTags(GraspState):
                 "with arm_mount_correction:=FILE)"
                 % (1000 * self.cfg.calibration_warning))
         if self.cfg.visual_feedback and self.cfg.online_correction:
-            correct_arm(self.robot, self.cfg, ud, ctx, self.arrived)
+            correct_arm(self.robot, self.cfg, ud, ctx, self.still_since)
         return "visible"
 
 
@@ -650,12 +651,12 @@ class ShowTags(GraspState):
             self.recover(ud, ctx, "showing the tags: %s" % moved.message,
                          "next pregrasp candidate")
             return "skipped"
-        arrived = ctx.now()
         base = self.robot.head_pan_towards(self.robot.believed_hand_position(), 0.0)
         for pan in [base] + [base + o for o in c.reaim_offsets]:
             self.robot.turn_head(pan, ctx)
+            still_since = ctx.now()              # arm and head stand: their poses count
             if self.robot.wait_for_hand(ctx, c.tag_timeout):
-                if correct_arm(self.robot, c, ud, ctx, arrived):
+                if correct_arm(self.robot, c, ud, ctx, still_since):
                     self.recover(ud, ctx, "wrist tags not in view at the pregrasp",
                                  "shown at %s: arm corrected, candidates open again"
                                  % c.tag_view_pose)
