@@ -69,5 +69,6 @@ state_timeouts:
 # --- node
 log_dir: ~/.ros/vs_grasping/episodes   # episode logs (CSV) and plots (PNG); "" = none
 log_rate: 20.0                  # Hz, episode log samples
+# camera_frame (default camera_rgb_optical_frame): the head camera's optical frame, a URDF link below the head pan joint (the servo target's frame, the camera <- base_link transform, the head model); set by grasp_stack.launch's camera_frame arg
 arm_speed_fraction: 0.95        # fraction of the joint speed limits for the arm motions of the pipeline
 action_timeout: 60.0            # s, wait for the actions of the other nodes at start-up, and slack on each motion

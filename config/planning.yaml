@@ -1,6 +1,8 @@
 # Scene map and pregrasp planning parameters (octomap_builder, pregrasp_planner).
 # Loaded into each node's private namespace by launch/planning.launch; read once at start-up and
 # validated (vs_grasping.planning.params). Units in the comments; angles in rad.
+# pregrasp_planner's own ~octomap_service, ~aim_head and ~camera_frame (the head camera's optical
+# frame, default camera_rgb_optical_frame) are set by planning.launch's arguments of those names.
 octomap:
   frame_id: base_link          # map frame
   resolution: 0.015            # m, voxel edge

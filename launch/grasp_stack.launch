@@ -20,6 +20,7 @@
   <arg name="grasp_config" default="$(find vs_grasping)/config/grasp.yaml" doc="grasp_manager parameters"/>
   <arg name="output" default="screen" doc="screen | log, for the perception and servo nodes"/>
   <arg name="camera_ns" default="camera" doc="namespace of the RGB-D camera's topics (rgb/image_raw, rgb/camera_info, depth_registered/*)"/>
+  <arg name="camera_frame" default="camera_rgb_optical_frame" doc="the camera's optical frame (a URDF link below the head pan joint): grasp_manager's servo target frame and head model, the planner's tag visibility check (the perception nodes take the images' frame_id)"/>
   <arg name="rviz" default="false" doc="RViz with config/grasp_stack.rviz (robot, OctoMap, table plane, g, h, servo target, debug images, state), the debug images on"/>
 
   <include file="$(find vs_grasping)/launch/object_localizer.launch">
@@ -33,6 +34,7 @@
   </include>
   <include file="$(find vs_grasping)/launch/planning.launch">
     <arg name="camera_ns" value="$(arg camera_ns)"/>
+    <arg name="camera_frame" value="$(arg camera_frame)"/>
   </include>
   <include file="$(find vs_grasping)/launch/servo.launch">
     <arg name="target_topic" value="grasp_manager/servo_target"/>
@@ -52,6 +54,7 @@
     <param name="target_tracking" value="$(arg target_tracking)"/>
     <param name="stopping_distance" value="$(arg stopping_distance)"/>
     <param name="log_dir" value="$(arg log_dir)"/>
+    <param name="camera_frame" value="$(arg camera_frame)"/>
   </node>
 
   <group if="$(arg rviz)">

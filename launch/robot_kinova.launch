@@ -18,6 +18,7 @@
   <arg name="start_driver" default="true" doc="false: the kinova-ros driver is started elsewhere (its out/joint_state must come at 100 Hz)"/>
   <arg name="camera" default="openni2" doc="openni2 | astra | realsense | none: the head camera's driver (namespace camera, registered / aligned depth, frames from the URDF: publish_tf false)"/>
   <arg name="arm_mount_error" default="0 0 0 0 0 0" doc="'x y z roll pitch yaw' (m, rad): the measured arm mount minus the xacro's (calibrate_arm_mount's estimate)"/>
+  <arg name="camera_frame" default="camera_rgb_optical_frame" doc="the head camera's optical frame as the URDF names it (a link below head_pan_joint): the grasp stack's camera frame (grasp_stack.launch camera_frame)"/>
   <arg name="camera_mount_error" default="0 0 0 0 0 0" doc="'x y z roll pitch yaw' (m, rad): the measured camera mount minus the xacro's"/>
   <arg name="arm_mount_correction" default="" doc="a calibrate_arm_mount --out YAML whose arm_mount_correction the believed model takes (in front of arm_mount_error); empty = none"/>
   <arg name="visual_feedback" default="true" doc="false = the reference's open-loop baseline"/>
@@ -88,5 +89,6 @@
     <arg name="visual_feedback" value="$(arg visual_feedback)"/>
     <arg name="log_dir" value="$(arg log_dir)"/>
     <arg name="rviz" value="$(arg rviz)"/>
+    <arg name="camera_frame" value="$(arg camera_frame)"/>
   </include>
 </launch>

@@ -31,3 +31,32 @@ def test_every_camera_reader_follows_camera_ns(monkeypatch):
 def test_the_default_is_the_camera_namespace(monkeypatch):
     for r in camera_remaps(monkeypatch).values():
         assert all(a == b for a, b in r.items() if a.startswith("camera/"))
+
+
+# --- camera_frame:=F: grasp_manager's and pregrasp_planner's ~camera_frame (the perception nodes
+# take their images' header frame_id, so they need none)
+FRAME_READERS = ("/grasp_manager/camera_frame", "/pregrasp_planner/camera_frame")
+
+
+def launch_params(monkeypatch, launch, *args):
+    monkeypatch.setattr(sys, "argv", ["test"] + list(args))
+    files = roslaunch.rlutil.resolve_launch_arguments(["vs_grasping", launch])
+    return {name: p.value for name, p in roslaunch.config.load_config_default(files, None)
+            .params.items()}
+
+
+def test_camera_frame_reaches_both_nodes_that_read_it(monkeypatch):
+    params = launch_params(monkeypatch, "grasp_stack.launch",
+                           "camera_frame:=head_rgb_optical_frame")
+    assert [params.get(k) for k in FRAME_READERS] == ["head_rgb_optical_frame"] * 2
+
+
+def test_the_default_camera_frame_is_the_urdfs_rgb_optical_frame(monkeypatch):
+    params = launch_params(monkeypatch, "grasp_stack.launch")
+    assert [params.get(k) for k in FRAME_READERS] == ["camera_rgb_optical_frame"] * 2
+
+
+def test_the_real_robot_launch_passes_camera_frame_down(monkeypatch):
+    params = launch_params(monkeypatch, "robot_kinova.launch", "camera:=none",
+                           "camera_frame:=head_rgb_optical_frame")
+    assert [params.get(k) for k in FRAME_READERS] == ["head_rgb_optical_frame"] * 2

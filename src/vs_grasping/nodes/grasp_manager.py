@@ -18,7 +18,9 @@ Interfaces (relative names, remappable):
                          ~diagnostics/joint_state_age_*), "grasp_manager: clock"
 Parameters (private, read once, validated): the pipeline keys of config/grasp.yaml (see
 GraspConfig) plus ~log_dir (episode logs and plots; "" = none), ~log_rate (Hz),
-~arm_speed_fraction, ~action_timeout (s) (GraspManagerParams); ~diagnostics/* (s,
+~arm_speed_fraction, ~action_timeout (s), ~camera_frame (the head camera's optical frame: the
+servo target's frame and the camera <- base_link transform; a URDF link below the head pan
+joint; default camera_rgb_optical_frame) (GraspManagerParams); ~diagnostics/* (s,
 vs_grasping.diagnostics.DiagnosticsParams).
 """
 import math
@@ -41,6 +43,8 @@ from vs_grasping.msg import (GraspObjectAction, GraspObjectFeedback, GraspObject
 from vs_grasping.nodes.diagnostics_ros import NodeDiagnostics, read_diagnostics_params
 from vs_grasping.nodes.grasp_robot import RosGraspRobot
 from vs_grasping.nodes.ros_io import RosLogger, read_params
+from vs_grasping.planning.params import check_frame_name
+from vs_grasping.robot.names import CAMERA_OPTICAL_FRAME
 from vs_grasping.srv import GraspObject, GraspObjectResponse
 
 
@@ -51,10 +55,12 @@ class GraspManagerParams:
     log_rate: float = 20.0              # Hz, episode log samples
     arm_speed_fraction: float = 0.8     # of the joint speed limits, the pipeline's arm motions
     action_timeout: float = 60.0        # s, wait for the other nodes' actions; slack per motion
+    camera_frame: str = CAMERA_OPTICAL_FRAME   # the head camera's optical frame (URDF link)
 
     def validate(self):
         if not 0.0 < self.log_rate <= 100.0:
             raise ValueError("~log_rate = %r: must be in (0, 100] Hz" % self.log_rate)
+        check_frame_name("~camera_frame", self.camera_frame)
         self.log_dir = os.path.expanduser(self.log_dir)
         return self
 
@@ -70,7 +76,8 @@ class GraspManagerNode:
         self._diagnostics(read_diagnostics_params())
         self.log_rate = node.log_rate
         self.robot = RosGraspRobot(arm_speed_fraction=node.arm_speed_fraction,
-                                   action_timeout=node.action_timeout)
+                                   action_timeout=node.action_timeout,
+                                   camera_frame=node.camera_frame)
         self.servo_error = math.nan
         self.state_pub = rospy.Publisher("~state", GraspState, queue_size=10, latch=True)
         self.session = GraspSession(self.robot, self.config, clock=rospy.get_time,

@@ -8,10 +8,16 @@ in executive.grasp_robot_core.GraspRobotCore. Relative names:
   the g measured before the arm moved is held instead (the localizer's own lock happens when
   the hand is already near and may see the fingers), published at 15 Hz,
   octomap_builder/clear, octomap_builder/enable (services), head/pan_command (Float64, out),
-  /joint_states, marker_tracker/status (in), pregrasp_planner/plan_and_execute and visual_servo
-  (actions; the planner's goals carry the online arm correction when one is in force),
-  arm/joint_velocity_command (zero on stop), the arm and fingers via KinovaManipulation.
-tf (believed model, robot_state_publisher): base_link <-> camera_rgb_optical_frame, hand_tool.
+  /joint_states, marker_tracker/status (in), pregrasp_planner/plan_and_execute,
+  pregrasp_planner/move_to_joints and visual_servo (actions; the planner's goals carry the online
+  arm correction when one is in force), arm/joint_velocity_command (zero on stop), the arm and
+  fingers via KinovaManipulation.
+Moves to a named pose (resting, tag_view) are planned: pregrasp_planner/move_to_joints, RRT-
+Connect against the OctoMap; when the planner cannot answer (no map, no path, not running, the
+request refused, no result) the straight joint move of KinovaManipulation.go_to_pose is made
+instead, with a warning, so the arm still gets there.
+tf (believed model, robot_state_publisher): base_link <-> camera_frame (the head camera's optical
+frame, grasp_manager's ~camera_frame; the servo target's frame), hand_tool.
 """
 import math
 import time
@@ -28,11 +34,11 @@ from std_srvs.srv import SetBool
 
 from vs_grasping.diagnostics import constant_names
 from vs_grasping.executive.grasp_robot_core import POLL, GraspRobotCore
-from vs_grasping.executive.grasp_states import PregraspOutcome, ServoOutcome
+from vs_grasping.executive.grasp_states import MotionOutcome, PregraspOutcome, ServoOutcome
 from vs_grasping.executive.state_machine import Preempted
-from vs_grasping.msg import (HandTracking, ObjectDetection, PlanAndExecutePregraspAction,
-                             PlanAndExecutePregraspGoal, PlanningStatus,
-                             VisualServoAction, VisualServoGoal)
+from vs_grasping.msg import (HandTracking, MoveToJointsAction, MoveToJointsGoal, ObjectDetection,
+                             PlanAndExecutePregraspAction, PlanAndExecutePregraspGoal,
+                             PlanningStatus, VisualServoAction, VisualServoGoal)
 from vs_grasping.nodes.manipulation import KinovaManipulation
 from vs_grasping.nodes.ros_io import RosLogger, matrix_to_pose, pose_to_matrix, transform_to_matrix
 from vs_grasping.planning.pregrasp import HeadModel
@@ -46,15 +52,22 @@ SERVER_SILENCE_WALL = 5.0  # whose status (5 Hz) stopped for both is gone (eithe
                            # load: a simulator faster than real time, a starved listener)
 SERVO_MARGIN = 10.0    # s, a servo goal answers within its timeout plus this, or is abandoned
 SERVER_LOST = -100     # ServoOutcome code (not a ServoStatus one): the servo server went away
+PLANNED_MOVE_SERVER_WAIT = 1.0   # s, wait for pregrasp_planner/move_to_joints before falling back
+# planned-move replies after which the straight joint move is made instead: nothing moved
+STRAIGHT_FALLBACK = (PlanningStatus.NO_MAP, PlanningStatus.PLANNING_FAILED,
+                     PlanningStatus.INVALID_REQUEST)
 
 
 class RosGraspRobot(GraspRobotCore):
-    def __init__(self, arm_speed_fraction=0.8, head_tolerance=0.02, action_timeout=60.0):
+    def __init__(self, arm_speed_fraction=0.8, head_tolerance=0.02, action_timeout=60.0,
+                 camera_frame=CAMERA_OPTICAL_FRAME):
         self.tf = tf2_ros.Buffer(cache_time=rospy.Duration(30.0))
         self.tf_listener = tf2_ros.TransformListener(self.tf)
+        self.camera_frame = camera_frame
         arm = KinovaManipulation(speed_fraction=arm_speed_fraction, timeout=action_timeout)
-        super().__init__(arm, HeadModel(rospy.get_param("robot_description")), rospy.get_time,
-                         head_tolerance=head_tolerance, logger=RosLogger("grasp_manager"))
+        super().__init__(arm, HeadModel(rospy.get_param("robot_description"), camera_frame),
+                         rospy.get_time, head_tolerance=head_tolerance,
+                         logger=RosLogger("grasp_manager"))
         self.class_pub = rospy.Publisher("object_localizer/target_class", String, queue_size=2,
                                          latch=True)
         self.head_pub = rospy.Publisher("head/pan_command", Float64, queue_size=1, latch=True)
@@ -65,6 +78,10 @@ class RosGraspRobot(GraspRobotCore):
         self.planner = actionlib.SimpleActionClient("pregrasp_planner/plan_and_execute",
                                                     PlanAndExecutePregraspAction)
         self.servo = actionlib.SimpleActionClient("visual_servo", VisualServoAction)
+        # pregrasp_planner's too, started with plan_and_execute: not waited for here (a missing
+        # one means straight joint moves, go_to_named_pose)
+        self.joint_mover = actionlib.SimpleActionClient("pregrasp_planner/move_to_joints",
+                                                        MoveToJointsAction)
         for client, name in ((self.planner, "pregrasp_planner/plan_and_execute"),
                              (self.servo, "visual_servo")):
             if not client.wait_for_server(rospy.Duration(action_timeout)):
@@ -113,7 +130,7 @@ class RosGraspRobot(GraspRobotCore):
         if goal is None:
             return
         out = PointStamped()
-        out.header.stamp, out.header.frame_id = rospy.Time.now(), CAMERA_OPTICAL_FRAME
+        out.header.stamp, out.header.frame_id = rospy.Time.now(), self.camera_frame
         out.point.x, out.point.y, out.point.z = goal.tolist()
         self.servo_target_pub.publish(out)
 
@@ -136,7 +153,7 @@ class RosGraspRobot(GraspRobotCore):
 
     def _camera_from_base(self):
         try:
-            return self._transform(CAMERA_OPTICAL_FRAME, BASE_FRAME)
+            return self._transform(self.camera_frame, BASE_FRAME)
         except tf2_ros.TransformException:
             return None
 
@@ -173,6 +190,40 @@ class RosGraspRobot(GraspRobotCore):
         return PregraspOutcome(r.status.code, r.status.message, tuple(r.approach), grasp,
                                r.head_pan)
 
+    def go_to_named_pose(self, name, ctx):
+        """A planned move (pregrasp_planner/move_to_joints: collision-free against the map, for
+        the corrected arm when a correction is in force); the straight joint move when the
+        planner cannot answer (STRAIGHT_FALLBACK, no server, no result), with a warning."""
+        planned, why = self._planned_move(name, ctx)
+        if planned is not None:
+            return planned
+        self.log.warning("planned move to '%s' not available (%s); moving straight in joint "
+                         "space", name, why)
+        return super().go_to_named_pose(name, ctx)
+
+    def _planned_move(self, name, ctx):
+        """(MotionOutcome, "") of the planned move, or (None, why) when none was made."""
+        if not self.joint_mover.wait_for_server(rospy.Duration(PLANNED_MOVE_SERVER_WAIT)):
+            return None, "pregrasp_planner/move_to_joints is not running"
+        goal = MoveToJointsGoal(pose_name=name)
+        correction = self.arm_correction
+        if correction is not None:           # collision-check the path for the arm the tags saw
+            goal.correct_arm, goal.arm_correction = True, matrix_to_pose(correction)
+        self.joint_mover.send_goal(goal)
+        why = self._wait(self.joint_mover, ctx, self.action_timeout)
+        r = None if why else self.joint_mover.get_result()
+        if r is None:
+            self.stop_arm()
+            return None, "%s; arm stopped" % (why or self._no_result(self.joint_mover))
+        if ctx.preempt_requested():
+            raise Preempted()
+        if r.status.code in STRAIGHT_FALLBACK:
+            return None, r.status.message
+        if r.status.code == PlanningStatus.SUCCESS:
+            self.log.info("planned move: %s", r.status.message)
+        return MotionOutcome(r.status.code == PlanningStatus.SUCCESS,
+                             "planned move: %s" % r.status.message), ""
+
     def model_hand_pose(self):
         return self._transform(BASE_FRAME, HAND_FRAME, timeout=1.0)
 
@@ -183,7 +234,7 @@ class RosGraspRobot(GraspRobotCore):
         ctx.sleep(TARGET_SETTLE)
         goal = VisualServoGoal(stopping_distance=stopping_distance, timeout=timeout)
         if desired_orientation is not None:
-            r_cam_base = self._transform(CAMERA_OPTICAL_FRAME, BASE_FRAME, timeout=1.0)[:3, :3]
+            r_cam_base = self._transform(self.camera_frame, BASE_FRAME, timeout=1.0)[:3, :3]
             m = np.eye(4)
             m[:3, :3] = r_cam_base @ np.asarray(desired_orientation)
             goal.use_rotation = True
@@ -200,7 +251,7 @@ class RosGraspRobot(GraspRobotCore):
         return ServoOutcome(r.code, r.code_name, r.message, r.final_error, r.duration)
 
     def stop_arm(self):
-        for client in (self.servo, self.planner):
+        for client in (self.servo, self.planner, self.joint_mover):
             client.cancel_all_goals()
         self.arm.stop()
         zero = JointState(name=list(ARM_JOINTS), velocity=[0.0] * len(ARM_JOINTS))

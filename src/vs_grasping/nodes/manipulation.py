@@ -17,8 +17,10 @@ within `speed_fraction` of the Kinova joint speed limits (36 deg/s joints 1-3, 4
 4-6, the URDF's) and an acceleration that reaches that speed in `accel_time` s; joint moves are a
 cubic whose peak speed is that fraction of the limits.
 
-Named poses come from config/arm_poses.yaml (rad). `go_to_pose` moves in joint space, taking the
-short way round on continuous joints; collision-aware planning is the pregrasp planner's job.
+Named poses come from config/arm_poses.yaml (rad). `go_to_pose` moves straight in joint space,
+taking the short way round on continuous joints, with no collision check; the grasp pipeline
+plans its moves to named poses instead (pregrasp_planner's move_to_joints action, RRT-Connect
+against the OctoMap) and uses this one only when the planner cannot answer.
 """
 import threading
 from dataclasses import dataclass
@@ -171,7 +173,8 @@ class KinovaManipulation:
         # the cubic (peak speed mid-way), not the time-optimal profile (2.62 -> 2.25 s from
         # 'ready'): the straight joint path to 'resting' can brush the table or the object
         # (README 'On a real robot') and then stops 0.26-0.32 rad short, in about 1 of 3 smoke
-        # grasps with either timing (issue 18); the faster one waits until that path is planned
+        # grasps with either timing (issue 18); the grasp pipeline now plans that move
+        # (pregrasp_planner/move_to_joints) and comes here only as its fallback
         traj, why = joint_move(self.kin, self.joint_positions(), q_goal, self.max_velocity)
         if traj is None:
             return Outcome(False, SimStatus.INVALID_REQUEST, why)

@@ -7,6 +7,11 @@ this file wires its ports to ROS. Every reply carries a vs_grasping/PlanningStat
 Interfaces (relative names, remappable):
   service ~plan  vs_grasping/PlanPregrasp            choose + plan (+ execute if requested)
   action  ~plan_and_execute vs_grasping/PlanAndExecutePregrasp   same, with feedback and cancel
+  action  ~move_to_joints vs_grasping/MoveToJoints   plan (RRT-Connect against the whole map) and
+          execute a move to a joint goal: a named pose of config/arm_poses.yaml or positions;
+          nothing moves without a map (NO_MAP) or a path (PLANNING_FAILED). The grasp
+          pipeline's moves to named poses (resting, tag_view) come this way. One request at a
+          time across the three (another meanwhile: INVALID_REQUEST, busy)
   uses    octomap_builder/get (vs_grasping/OctomapGet), param ~octomap_service
           octomap_builder/get_support_surface (vs_grasping/GetSupportSurface), param
           ~pregrasp/surface_service ("" = none): the table under the object point; without an
@@ -16,7 +21,7 @@ Interfaces (relative names, remappable):
           tag visibility was checked with before the arm moves
           camera/rgb/camera_info (once, at start: the intrinsics of the tag visibility check)
   tf      target frame -> base_link
-  A request with correct_arm plans for the arm moved by its arm_correction (the grasp
+  A request (either action's) with correct_arm plans for the arm moved by its arm_correction (the grasp
   pipeline's online correction: the model rebuilt with it, kept while requests bring the same).
   /diagnostics  "pregrasp_planner: requests" (active or idle, the last reply's code: a failure
           WARN, planning time against ~diagnostics/latency_* x 100), "pregrasp_planner: inputs"
@@ -24,9 +29,10 @@ Interfaces (relative names, remappable):
 A plan_and_execute goal whose client node is gone (killed, or restarted) is preempted: its
 trajectory is cancelled and the arm stopped (nodes.client_watch).
 Parameters: the collision, pregrasp, planner and execution sections of config/planning.yaml in
-the private namespace plus ~octomap_service and ~aim_head, read once and validated
-(planning.params.PregraspPlannerParams); ~diagnostics/* (vs_grasping.diagnostics.
-DiagnosticsParams, s); robot_description (believed model).
+the private namespace plus ~octomap_service, ~aim_head and ~camera_frame (the head camera's
+optical frame, a URDF link below the head pan joint; default camera_rgb_optical_frame), read
+once and validated (planning.params.PregraspPlannerParams); ~diagnostics/* (vs_grasping.
+diagnostics.DiagnosticsParams, s); robot_description (believed model).
 """
 import numpy as np
 import rospy
@@ -39,7 +45,8 @@ from std_msgs.msg import Float64
 
 from vs_grasping import diagnostics as diag
 
-from vs_grasping.msg import (PlanAndExecutePregraspAction, PlanAndExecutePregraspFeedback,
+from vs_grasping.msg import (MoveToJointsAction, MoveToJointsFeedback, MoveToJointsResult,
+                             PlanAndExecutePregraspAction, PlanAndExecutePregraspFeedback,
                              PlanAndExecutePregraspResult, PlanningStatus)
 from vs_grasping.nodes.client_watch import ClientWatch, watched_preempt
 from vs_grasping.nodes.diagnostics_ros import NodeDiagnostics, read_diagnostics_params
@@ -52,8 +59,9 @@ from vs_grasping.planning.kinematics import ArmKinematics
 from vs_grasping.planning.motion_planner import JointSpacePlanner
 from vs_grasping.planning.params import PregraspPlannerParams
 from vs_grasping.planning.pregrasp import PregraspSelector
-from vs_grasping.planning.pregrasp_pipeline import (MapSnapshot, MapUnavailable,
-                                                    PregraspPipeline, PregraspRequest, SceneMap)
+from vs_grasping.planning.pregrasp_pipeline import (JointGoalRequest, MapSnapshot,
+                                                    MapUnavailable, PregraspPipeline,
+                                                    PregraspRequest, SceneMap)
 from vs_grasping.robot.arm_calibration import urdf_with_arm_correction
 from vs_grasping.robot.camera import CameraIntrinsics
 from vs_grasping.robot.names import BASE_FRAME, HAND_FRAME
@@ -109,7 +117,8 @@ class PregraspPlannerNode:
         log = RosLogger(NAME)
         urdf = rospy.get_param("robot_description")
         intrinsics = self._camera_intrinsics()
-        seeds = [load_named_poses()["ready"]] if self.params.execution.ready_seed else []
+        poses = load_named_poses()
+        seeds = [poses["ready"]] if self.params.execution.ready_seed else []
 
         def models(model_urdf):
             """(selector, checker, planner) over one model (the believed one, or it with an
@@ -117,7 +126,8 @@ class PregraspPlannerNode:
             kin = ArmKinematics(model_urdf, root=BASE_FRAME, tip=HAND_FRAME)
             checker = ArmCollisionChecker(model_urdf, self.params.collision)
             selector = PregraspSelector(model_urdf, intrinsics, self.params.pregrasp, checker,
-                                        seeds=seeds, logger=log)
+                                        seeds=seeds, logger=log,
+                                        camera_frame=self.params.camera_frame)
             return selector, checker, JointSpacePlanner(kin, checker, self.params.planner,
                                                         logger=log)
         selector, checker, planner = models(urdf)
@@ -134,13 +144,19 @@ class PregraspPlannerNode:
             surface_source=SupportSurfaceService(self.params.pregrasp.surface_service,
                                                  self.params.pregrasp.surface_timeout)
             if self.params.pregrasp.surface_service else None,
-            corrected_models=lambda c: models(urdf_with_arm_correction(urdf, c)))
+            corrected_models=lambda c: models(urdf_with_arm_correction(urdf, c)),
+            named_poses=poses)
         rospy.Service("~plan", PlanPregrasp, self.on_plan)
         self.action = actionlib.SimpleActionServer("~plan_and_execute",
                                                    PlanAndExecutePregraspAction,
                                                    execute_cb=self.on_action, auto_start=False)
         self.preempted = watched_preempt(self.action, ClientWatch(), NAME)
+        self.joints_action = actionlib.SimpleActionServer("~move_to_joints", MoveToJointsAction,
+                                                          execute_cb=self.on_move_to_joints,
+                                                          auto_start=False)
+        self.joints_preempted = watched_preempt(self.joints_action, ClientWatch(), NAME)
         self.action.start()
+        self.joints_action.start()
         rospy.loginfo("pregrasp_planner ready")
 
     def _diagnostics(self, params):
@@ -242,6 +258,31 @@ class PregraspPlannerNode:
             self.action.set_succeeded(result, r.message)
         else:
             self.action.set_aborted(result, r.message)
+
+    def on_move_to_joints(self, goal):
+        def feedback(state, message):
+            self.joints_action.publish_feedback(MoveToJointsFeedback(state=state,
+                                                                     message=message))
+        req = JointGoalRequest(pose_name=goal.pose_name, positions=list(goal.positions),
+                               arm_correction=pose_to_matrix(goal.arm_correction)
+                               if goal.correct_arm else None)
+        self.active = True
+        try:
+            r = self.pipeline.serve_joint_goal(req, feedback=feedback,
+                                               preempted=self.joints_preempted)
+            self.last_reply = (r.code, r.message, r.planning_time)
+        finally:
+            self.active = False
+        result = MoveToJointsResult(status=PlanningStatus(code=r.code, message=r.message),
+                                    goal=r.goal, planning_time=r.planning_time,
+                                    trajectory_duration=r.trajectory_duration,
+                                    final_error=r.final_error)
+        if r.code == PlanningStatus.PREEMPTED:
+            self.joints_action.set_preempted(result, r.message)
+        elif r.code == PlanningStatus.SUCCESS:
+            self.joints_action.set_succeeded(result, r.message)
+        else:
+            self.joints_action.set_aborted(result, r.message)
 
 
 def main():

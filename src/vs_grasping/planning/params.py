@@ -3,7 +3,8 @@ filled by vs_grasping.params.fill_dataclass (unknown or mistyped keys are refuse
 name). ROS-free; the nodes read them with nodes.ros_io.read_params.
 
   PregraspPlannerParams  pregrasp_planner's private namespace: the collision, pregrasp, planner
-                         and execution sections plus the launch file's octomap_service, aim_head
+                         and execution sections plus the launch file's octomap_service, aim_head,
+                         camera_frame
   PlanningParams         the whole file (load_params / load_yaml), octomap section included: the
                          octomap section is octomap_builder's (mapping.octomap_core.OctomapConfig
                          plus the node's own keys, OctomapSection)
@@ -20,6 +21,17 @@ from vs_grasping.planning.collision import CollisionConfig
 from vs_grasping.planning.motion_planner import PlannerConfig
 from vs_grasping.planning.object_shape import ObjectShapeConfig
 from vs_grasping.planning.pregrasp import PregraspConfig
+from vs_grasping.robot.names import CAMERA_OPTICAL_FRAME
+
+
+def check_frame_name(key, frame):
+    """A tf frame name parameter: non-empty, no leading '/' (tf2 refuses one), no whitespace;
+    raises ValueError naming the key."""
+    if not isinstance(frame, str) or not frame or frame.startswith("/") or \
+            any(c.isspace() for c in frame):
+        raise ValueError("%s = %r: must be a tf frame name (non-empty, no leading '/', no "
+                         "spaces)" % (key, frame))
+    return frame
 
 
 @dataclass
@@ -111,6 +123,12 @@ class PregraspPlannerParams(PlannerSections):
     which is octomap_builder's: the node's reader excludes it)."""
     octomap_service: str = "octomap_builder/get"   # map service the planner fetches from
     aim_head: bool = True               # turn the head to the checked pan before the arm moves
+    camera_frame: str = CAMERA_OPTICAL_FRAME   # the head camera's optical frame (URDF link):
+                                        # the tag visibility check's camera
+
+    def validate(self):
+        check_frame_name("camera_frame", self.camera_frame)
+        return self
 
 
 @dataclass

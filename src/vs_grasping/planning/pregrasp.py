@@ -80,7 +80,7 @@ from vs_grasping.planning.collision import WRIST_LINK
 from vs_grasping.robot.chain import fixed_transform
 from vs_grasping.planning.kinematics import ArmKinematics
 from vs_grasping.robot.fingers import FINGER_MAX_CLOSURE, FINGER_TIP_RATIO, closure_to_angles
-from vs_grasping.robot.names import WRIST_TAG_LINKS
+from vs_grasping.robot.names import CAMERA_OPTICAL_FRAME, HEAD_JOINT, WRIST_TAG_LINKS
 
 TAG_LINKS = WRIST_TAG_LINKS
 
@@ -224,10 +224,17 @@ def hand_pose(position, yaw, pitch, roll):
 
 
 class HeadModel:
-    """Camera optical frame pose in base_link as a function of the head pan (URDF chain)."""
+    """Camera optical frame pose in base_link as a function of the head pan (URDF chain).
+    camera_frame: the URDF link of the camera's optical frame (the nodes' ~camera_frame); a
+    link that is not below the head pan joint is refused (ValueError)."""
 
-    def __init__(self, urdf_xml, camera_frame="camera_rgb_optical_frame"):
+    def __init__(self, urdf_xml, camera_frame=CAMERA_OPTICAL_FRAME):
         self.kin = ArmKinematics(urdf_xml, root="base_link", tip=camera_frame)
+        if tuple(self.kin.joint_names) != (HEAD_JOINT,):
+            raise ValueError("camera frame '%s' must hang from the head pan joint %s alone "
+                             "(the chain from base_link moves with %s)" % (
+                                 camera_frame, HEAD_JOINT, ", ".join(self.kin.joint_names)
+                                 or "no joint"))
         axis_origin = fixed_transform(urdf_xml, "base_link", "head_pan_link")
         self.pan_axis_xy = axis_origin[:2, 3]
         self.lower, self.upper = float(self.kin.lower[0]), float(self.kin.upper[0])
@@ -362,13 +369,15 @@ class PregraspSelector:
     urdf_xml: robot URDF (believed model). intrinsics: object with fx, fy, cx, cy, width, height
     (px) of the head camera. checker: ArmCollisionChecker (holding the map) or None (no
     collision filter). seeds: IK seeds (rad) tried in order (e.g. the ready pose).
+    camera_frame: the head camera's optical frame (HeadModel's).
     """
 
-    def __init__(self, urdf_xml, intrinsics, config=None, checker=None, seeds=(), logger=None):
+    def __init__(self, urdf_xml, intrinsics, config=None, checker=None, seeds=(), logger=None,
+                 camera_frame=CAMERA_OPTICAL_FRAME):
         self.config = (config or PregraspConfig()).validate()
         self.log = logger or logging.getLogger(__name__)
         self.kin = ArmKinematics(urdf_xml, root="base_link", tip="hand_tool")
-        self.head = HeadModel(urdf_xml)
+        self.head = HeadModel(urdf_xml, camera_frame)
         self.k = intrinsics
         self.checker = checker
         self.seeds = [np.asarray(s, float) for s in seeds] or [None]

@@ -10,6 +10,12 @@ point to the arm standing at the chosen pregrasp.
     pregrasp; RRT-Connect (JointSpacePlanner); execution; the last centimetres straight along
     the approach; the arrival check from the joint states.
 
+The same pipeline also moves the arm to a joint goal (move_to_joints: a named pose of
+config/arm_poses.yaml, e.g. resting, or explicit positions), planned against the whole map: the
+start cleared around the arm as above, RRT-Connect, execution, the arrival check. The grasp
+pipeline goes to rest this way (the MoveToJoints action), so the hand does not sweep through the
+table or the object as the straight joint move can.
+
 Every reply carries a vs_grasping/PlanningStatus code and a message. The robot, the map, the
 clock and the logger are injected ports (nodes/pregrasp_planner.py wires them to ROS; the tests
 use fakes):
@@ -27,6 +33,7 @@ use fakes):
   aim_head   callable(pan rad) or None: the head is turned to the pan the tag visibility was
              checked with before the arm moves
   sleep      callable(seconds) of the robot's clock
+  named_poses  {name: joint positions (rad)}: the poses a joint goal may name
   corrected_models  callable(C) -> (selector, checker, planner) over the model with the arm
              moved by C (4x4, base_link; real = C x model), or None: a request that carries an
              arm correction (the grasp pipeline's online correction from the wrist tags) is then
@@ -44,7 +51,7 @@ from vs_grasping.msg import PlanningStatus
 from vs_grasping.planning.arm_motion import shortest_goal
 from vs_grasping.planning.object_shape import measure_object_shape
 from vs_grasping.planning.pregrasp import HorizontalPlane, centre_height_from_map
-from vs_grasping.robot.names import BASE_FRAME
+from vs_grasping.robot.names import ARM_JOINTS, BASE_FRAME
 
 SETTLE_AFTER_MOVE = 0.2      # s after the trajectory, before the approach and the arrival check
 
@@ -77,6 +84,25 @@ class PregraspReply:
     planning_time: float = 0.0
     trajectory_duration: float = 0.0
     final_error: float = 0.0
+
+
+@dataclass
+class JointGoalRequest:
+    """A move to a joint goal (the MoveToJoints action's fields): a named pose or positions."""
+    pose_name: str = ""                   # a named pose; "" = positions
+    positions: Sequence[float] = ()       # rad, ARM_JOINTS order (with no pose_name)
+    arm_correction: Optional[np.ndarray] = None   # 4x4 base_link, real arm = C x model; None
+
+
+@dataclass
+class JointGoalReply:
+    """The reply's fields (code: PlanningStatus)."""
+    code: int = PlanningStatus.SUCCESS
+    message: str = ""
+    goal: list = field(default_factory=list)      # rad, the joint goal the arm was sent to
+    planning_time: float = 0.0                    # s, RRT-Connect
+    trajectory_duration: float = 0.0              # s
+    final_error: float = 0.0                      # rad, largest joint distance after the move
 
 
 @dataclass
@@ -120,11 +146,12 @@ class PregraspPipeline:
 
     def __init__(self, params, selector, checker, planner, arm, scene_map, sleep,
                  frames=_no_frames, aim_head=None, logger=None, surface_source=None,
-                 corrected_models=None):
+                 corrected_models=None, named_poses=None):
         self.params = params
         self.models = (selector, checker, planner)          # the believed model's
         self.selector, self.checker, self.planner = self.models   # the request's (run())
         self.corrected_models = corrected_models
+        self.named_poses = dict(named_poses or {})
         self._corrected = (None, None)                      # (C, its models): the last one
         self.surface_source = surface_source
         self.arm, self.scene_map, self.sleep = arm, scene_map, sleep
@@ -140,6 +167,16 @@ class PregraspPipeline:
                                  message="busy with another request")
         try:
             return self.run(req, feedback, preempted)
+        finally:
+            self._busy.release()
+
+    def serve_joint_goal(self, req: JointGoalRequest, feedback=None, preempted=lambda: False):
+        """move_to_joints() under the same one-request-at-a-time rule as serve()."""
+        if not self._busy.acquire(blocking=False):
+            return JointGoalReply(code=PlanningStatus.INVALID_REQUEST,
+                                  message="busy with another request")
+        try:
+            return self.move_to_joints(req, feedback, preempted)
         finally:
             self._busy.release()
 
@@ -305,6 +342,80 @@ class PregraspPipeline:
                         % err)
         out.message = "%s; executed %s, arrived within %.4f rad" % (choice.message, plan.message,
                                                                    err)
+        return out
+
+    def move_to_joints(self, req: JointGoalRequest, feedback=None, preempted=lambda: False):
+        """Plan (RRT-Connect against the whole scene map, for the corrected arm when the request
+        carries a correction) and execute a move to a joint goal; returns a JointGoalReply.
+        Nothing moves unless a collision-free path was found: NO_MAP without a map,
+        PLANNING_FAILED without a path (the caller decides whether to move anyway)."""
+        out = JointGoalReply()
+
+        def fail(code, message):
+            out.code, out.message = code, message
+            self.log.warning("%s", message)
+            return out
+
+        def say(state, message):
+            if feedback is not None:
+                feedback(state, message)
+
+        if req.pose_name:
+            if req.pose_name not in self.named_poses:
+                return fail(PlanningStatus.INVALID_REQUEST, "unknown pose '%s' (known: %s)" % (
+                    req.pose_name, ", ".join(sorted(self.named_poses)) or "none"))
+            goal, what = self.named_poses[req.pose_name], "'%s'" % req.pose_name
+        else:
+            goal, what = req.positions, "the joint goal"
+        goal = np.asarray(goal, dtype=float).reshape(-1)
+        if len(goal) != len(ARM_JOINTS) or not np.all(np.isfinite(goal)):
+            return fail(PlanningStatus.INVALID_REQUEST, "a joint goal needs a pose name or %d "
+                        "finite positions (rad), got %d" % (len(ARM_JOINTS), len(goal)))
+        try:
+            self.selector, self.checker, self.planner = self.models_for(req.arm_correction)
+        except ValueError as e:
+            return fail(PlanningStatus.INVALID_REQUEST, str(e))
+        try:
+            snapshot = self.scene_map.get()
+        except MapUnavailable as e:
+            return fail(PlanningStatus.NO_MAP, "no scene map to plan the move to %s: %s"
+                        % (what, e))
+        resolution = snapshot.resolution
+        occ = np.asarray(snapshot.occupied, dtype=float).reshape(-1, 3)
+        self.checker.set_obstacles(occ, resolution)
+        say("planning", "RRT-Connect to %s" % what)
+        try:
+            q0 = self.arm.joint_positions()
+        except RuntimeError as e:
+            return fail(PlanningStatus.EXECUTION_FAILED, str(e))
+        # after a grasp the hand is among the object's and the table's voxels: not obstacles
+        if len(occ) and not self.checker.is_valid(q0):
+            occ = self._clear_around_arm(q0, occ, resolution)
+        plan = self.planner.plan(q0, goal)
+        out.planning_time = plan.planning_time
+        if not plan.success:
+            return fail(PlanningStatus.PLANNING_FAILED, "planning the move to %s: %s"
+                        % (what, plan.message))
+        out.goal = list(plan.trajectory.goal)
+        out.trajectory_duration = plan.trajectory.duration
+        if preempted():
+            return fail(PlanningStatus.PREEMPTED, "preempted before execution")
+        say("executing", "moving to %s (%.1f s)" % (what, plan.trajectory.duration))
+        outcome = self.arm.execute(plan.trajectory,
+                                   goal_tolerance=self.params.execution.goal_tolerance,
+                                   preempted=preempted)
+        if preempted():
+            return fail(PlanningStatus.PREEMPTED, "preempted while moving; the arm was stopped")
+        self.sleep(SETTLE_AFTER_MOVE)
+        out.final_error = err = self.arrival_error(plan.trajectory.goal)
+        if not outcome.success:
+            return fail(PlanningStatus.EXECUTION_FAILED, "moving to %s: trajectory action: %s"
+                        % (what, outcome.message))
+        if err > self.params.execution.arrival_tolerance:
+            return fail(PlanningStatus.EXECUTION_FAILED, "arm stopped %.3f rad from %s"
+                        % (err, what))
+        out.message = "moved to %s: %s (planned in %.2f s, %.1f s), arrived within %.4f rad" % (
+            what, plan.message, plan.planning_time, plan.trajectory.duration, err)
         return out
 
     def support_surface(self, g):

@@ -1,6 +1,7 @@
 """The pregrasp planning pipeline (planning/pregrasp_pipeline.py) driven through fake ports: no
 ROS master, no simulator, no real planner. Success with the straight approach, no pregrasp,
-planning failure, arrival miss, and the requests refused before anything moves."""
+planning failure, arrival miss, and the requests refused before anything moves; the planned
+move to a joint goal (a named pose: the grasp pipeline's move to rest)."""
 import os
 from dataclasses import dataclass
 
@@ -14,8 +15,9 @@ from vs_grasping.params import fill_dataclass
 from vs_grasping.planning.motion_planner import PLANNING_FAILED, SUCCESS, PlanResult
 from vs_grasping.planning.params import PregraspPlannerParams
 from vs_grasping.planning.pregrasp import NO_PREGRASP, Candidate, Plane, PregraspChoice
-from vs_grasping.planning.pregrasp_pipeline import (MapSnapshot, MapUnavailable, PlannerArm,
-                                                    PregraspPipeline, PregraspRequest, SceneMap)
+from vs_grasping.planning.pregrasp_pipeline import (JointGoalRequest, MapSnapshot, MapUnavailable,
+                                                    PlannerArm, PregraspPipeline, PregraspRequest,
+                                                    SceneMap)
 from vs_grasping.robot.trajectory import JointTrajectory
 
 Q_START = np.zeros(6)
@@ -342,3 +344,137 @@ def test_an_arm_correction_that_cannot_be_applied_is_refused_before_anything_mov
         r = pipe.run(request(arm_correction=bad))
         assert r.code == PlanningStatus.INVALID_REQUEST and "rigid" in r.message, r.message
     assert arm.calls == []
+
+
+# --- the planned move to a joint goal (move_to_joints: the grasp pipeline's move to rest) --------
+Q_RESTING = np.array([5.05, 1.54, 5.69, 0.19, 2.23, 2.82])
+VOXELS = np.array([[0.6, -0.1, 0.75], [0.6, 0.0, 0.75], [0.0, 0.0, 0.2]])
+
+
+class ShortArm(FakeArm):
+    """Its trajectory 'succeeds' but the arm ends `miss` rad off on joint 2 (a brushed table)."""
+
+    def execute(self, trajectory, goal_tolerance=0.0, preempted=None):
+        self.calls.append(("execute", goal_tolerance))
+        self.q = trajectory.goal + np.r_[0, self.miss, 0, 0, 0, 0]
+        return Moved(True, "reached")
+
+
+class StartInCollisionChecker(FakeChecker):
+    """The map calls the arm's start in collision until the voxel next to it (the first) goes."""
+
+    def __init__(self):
+        super().__init__()
+        self.valid = False
+
+    def set_obstacles(self, occupied, resolution):
+        super().set_obstacles(occupied, resolution)
+        self.valid = len(occupied) < len(VOXELS)
+
+    def is_valid(self, q):
+        return self.valid
+
+    def voxels_away_from(self, q, occupied, resolution):
+        return np.arange(len(occupied)) > 0
+
+
+def joint_pipeline(**kw):
+    pipe = pipeline(**kw)
+    pipe.named_poses = {"resting": list(Q_RESTING)}
+    return pipe
+
+
+def test_a_named_pose_is_planned_against_the_whole_map_and_executed():
+    arm, planner = FakeArm(), FakePlanner()
+    pipe = joint_pipeline(arm=arm, planner=planner, scene=FakeMap(VOXELS))
+    states = []
+    r = pipe.serve_joint_goal(JointGoalRequest(pose_name="resting"),
+                              feedback=lambda s, m: states.append(s))
+    assert r.code == PlanningStatus.SUCCESS, r.message
+    assert states == ["planning", "executing"]
+    np.testing.assert_allclose(planner.goals[0], Q_RESTING)
+    assert pipe.checker.obstacles == [len(VOXELS)]    # nothing left out: no target near the goal
+    assert arm.calls == [("execute", pytest.approx(0.0175))]   # no straight approach after it
+    np.testing.assert_allclose(arm.q, Q_RESTING)
+    assert r.goal == list(Q_RESTING) and r.planning_time == 0.4 and r.trajectory_duration == 3.0
+    assert r.final_error == 0.0 and pipe.sleeps == [0.2] and pipe.heads == []  # head not turned
+    assert "'resting'" in r.message and "arrived within 0.0000 rad" in r.message
+
+
+def test_explicit_positions_are_a_goal_too():
+    arm, planner = FakeArm(), FakePlanner()
+    goal = [0.5, 2.0, 3.0, 1.0, 2.0, 3.0]
+    r = joint_pipeline(arm=arm, planner=planner).move_to_joints(JointGoalRequest(positions=goal))
+    assert r.code == PlanningStatus.SUCCESS, r.message
+    np.testing.assert_allclose(planner.goals[0], goal)
+    np.testing.assert_allclose(arm.q, goal)
+
+
+@pytest.mark.parametrize("req, says", [
+    (JointGoalRequest(pose_name="dance"), "unknown pose 'dance' (known: resting)"),
+    (JointGoalRequest(), "got 0"),
+    (JointGoalRequest(positions=[0.0] * 5), "got 5"),
+    (JointGoalRequest(positions=[0.0] * 5 + [np.nan]), "finite"),
+])
+def test_a_joint_goal_without_a_pose_or_six_finite_positions_is_refused(req, says):
+    arm, planner = FakeArm(), FakePlanner()
+    r = joint_pipeline(arm=arm, planner=planner).move_to_joints(req)
+    assert r.code == PlanningStatus.INVALID_REQUEST and says in r.message, r.message
+    assert arm.calls == [] and planner.goals == []
+
+
+def test_without_a_map_or_a_path_nothing_moves():
+    arm = FakeArm()
+    r = joint_pipeline(arm=arm, scene=FakeMap(error="map service octomap_builder/get: timeout")) \
+        .move_to_joints(JointGoalRequest(pose_name="resting"))
+    assert r.code == PlanningStatus.NO_MAP and "timeout" in r.message and "'resting'" in r.message
+    r = joint_pipeline(arm=arm, planner=FakePlanner(ok=False)).move_to_joints(
+        JointGoalRequest(pose_name="resting"))
+    assert r.code == PlanningStatus.PLANNING_FAILED and "no path" in r.message
+    assert r.planning_time == 2.0 and arm.calls == []
+
+
+def test_stopping_short_of_the_goal_is_an_execution_failure():
+    r = joint_pipeline(arm=ShortArm(miss=0.28)).move_to_joints(JointGoalRequest(pose_name="resting"))
+    assert r.code == PlanningStatus.EXECUTION_FAILED and "0.280 rad from 'resting'" in r.message
+    assert r.final_error == pytest.approx(0.28)
+    r = joint_pipeline(arm=FakeArm(execute_ok=False)).move_to_joints(
+        JointGoalRequest(pose_name="resting"))
+    assert r.code == PlanningStatus.EXECUTION_FAILED and "trajectory action" in r.message
+
+
+def test_a_start_in_the_map_leaves_the_voxels_next_to_the_arm_out():
+    """After a grasp the hand stands among the object's and the table's voxels."""
+    pipe = joint_pipeline(scene=FakeMap(VOXELS))
+    pipe.checker = checker = StartInCollisionChecker()
+    pipe.models = (pipe.selector, checker, pipe.planner)
+    r = pipe.move_to_joints(JointGoalRequest(pose_name="resting"))
+    assert r.code == PlanningStatus.SUCCESS, r.message
+    assert checker.obstacles == [len(VOXELS), len(VOXELS) - 1]
+    assert any("ignoring the 1 voxels next to the arm" in line for line in pipe.log.lines)
+
+
+def test_a_joint_goal_with_an_arm_correction_is_checked_for_the_corrected_arm():
+    corrected_planner = FakePlanner()
+    believed_planner = FakePlanner()
+    pipe = joint_pipeline(planner=believed_planner)
+    pipe.corrected_models = lambda c: (FakeSelector(), FakeChecker(), corrected_planner)
+    c = np.eye(4)
+    c[:3, 3] = [0.0, 0.0, 0.05]
+    r = pipe.move_to_joints(JointGoalRequest(pose_name="resting", arm_correction=c))
+    assert r.code == PlanningStatus.SUCCESS, r.message
+    assert len(corrected_planner.goals) == 1 and believed_planner.goals == []
+    bad = np.eye(4)
+    bad[0, 0] = 2.0
+    r = pipe.move_to_joints(JointGoalRequest(pose_name="resting", arm_correction=bad))
+    assert r.code == PlanningStatus.INVALID_REQUEST and "rigid" in r.message
+
+
+def test_a_joint_goal_is_preempted_before_the_arm_moves_and_busy_is_refused():
+    arm = FakeArm()
+    pipe = joint_pipeline(arm=arm)
+    r = pipe.move_to_joints(JointGoalRequest(pose_name="resting"), preempted=lambda: True)
+    assert r.code == PlanningStatus.PREEMPTED and arm.calls == []
+    with pipe._busy:                        # a pregrasp request in progress
+        r = pipe.serve_joint_goal(JointGoalRequest(pose_name="resting"))
+    assert r.code == PlanningStatus.INVALID_REQUEST and "busy" in r.message and arm.calls == []
