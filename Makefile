@@ -116,12 +116,13 @@ PY38_NEEDS_PYKDL := robot/test_robot.py perception/test_hand_tracker.py percepti
   bench/test_calibration_check.py planning/test_tag_view_pose.py
 # - octomap-python: no Python 3.8 wheel (its sdist needs a C++14 build and bundled libraries: README)
 PY38_NEEDS_OCTOMAP := mapping/test_octomap_core.py mapping/test_support_surface.py \
-  planning/test_motion_planner_sim.py
+  planning/test_motion_planner_sim.py planning/test_camera_frame.py
 # - rospy (nodes/): Debian's rospy is not linked for 3.8; these tests import nodes
 PY38_NEEDS_ROSPY := test_structure.py::test_robot_stack_imports_without_pybullet_or_torch \
   executive/test_grasp_session.py::test_the_shipped_grasp_yaml_fills_both_readers
 # - rospy / rosgraph / roslaunch in the whole file (Debian's are not linked for 3.8)
-PY38_NEEDS_ROSPY_FILES := test_fault_client_watch.py test_ros_logger.py test_camera_ns_launch.py
+PY38_NEEDS_ROSPY_FILES := test_fault_client_watch.py test_ros_logger.py test_camera_ns_launch.py \
+  executive/test_planned_named_pose.py
 # - Ray (benchmark --ray): optional, not in requirements-noetic.txt (Ray 2.61 has no 3.8 wheel)
 PY38_NEEDS_RAY := bench/test_ray_runner.py
 # - the network: make test runs it

@@ -37,6 +37,7 @@
     <arg name="camera_frame" value="$(arg camera_frame)"/>
   </include>
   <include file="$(find vs_grasping)/launch/servo.launch">
+    <arg name="camera_frame" value="$(arg camera_frame)"/>
     <arg name="target_topic" value="grasp_manager/servo_target"/>
     <arg name="servo_gain" value="$(arg servo_gain)"/>
     <arg name="stopping_distance" value="$(arg stopping_distance)"/>

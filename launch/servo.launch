@@ -15,6 +15,7 @@
   <arg name="servo_gain" default="" doc="gain k, 1/s; empty = the config file's (3.0)"/>
   <arg name="stopping_distance" default="" doc="default stopping distance, m; empty = the config file's (0.01)"/>
   <arg name="output" default="screen" doc="screen | log"/>
+  <arg name="camera_frame" default="" doc="the camera optical frame required on the hand pose and target; empty = the config file's (camera_rgb_optical_frame)"/>
 
   <!-- respawned: a crashed servo stops the arm (velocity watchdog), the grasp answers ABORTED,
        and the next grasp finds the servo back without a relaunch -->
@@ -23,6 +24,7 @@
     <rosparam command="load" file="$(arg config)"/>
     <param if="$(eval servo_gain != '')" name="gain" type="double" value="$(arg servo_gain)"/>
     <param if="$(eval stopping_distance != '')" name="stopping_distance" type="double" value="$(arg stopping_distance)"/>
+    <param if="$(eval camera_frame != '')" name="camera_frame" value="$(arg camera_frame)"/>
     <remap from="hand_pose" to="$(arg hand_topic)"/>
     <remap from="target_point" to="$(arg target_topic)"/>
   </node>

@@ -33,9 +33,10 @@ def test_the_default_is_the_camera_namespace(monkeypatch):
         assert all(a == b for a, b in r.items() if a.startswith("camera/"))
 
 
-# --- camera_frame:=F: grasp_manager's and pregrasp_planner's ~camera_frame (the perception nodes
-# take their images' header frame_id, so they need none)
-FRAME_READERS = ("/grasp_manager/camera_frame", "/pregrasp_planner/camera_frame")
+# --- camera_frame:=F: grasp_manager's, pregrasp_planner's and servo_node's ~camera_frame (the
+# perception nodes take their images' header frame_id, so they need none)
+FRAME_READERS = ("/grasp_manager/camera_frame", "/pregrasp_planner/camera_frame",
+                 "/servo_node/camera_frame")
 
 
 def launch_params(monkeypatch, launch, *args):
@@ -48,15 +49,15 @@ def launch_params(monkeypatch, launch, *args):
 def test_camera_frame_reaches_both_nodes_that_read_it(monkeypatch):
     params = launch_params(monkeypatch, "grasp_stack.launch",
                            "camera_frame:=head_rgb_optical_frame")
-    assert [params.get(k) for k in FRAME_READERS] == ["head_rgb_optical_frame"] * 2
+    assert [params.get(k) for k in FRAME_READERS] == ["head_rgb_optical_frame"] * 3
 
 
 def test_the_default_camera_frame_is_the_urdfs_rgb_optical_frame(monkeypatch):
     params = launch_params(monkeypatch, "grasp_stack.launch")
-    assert [params.get(k) for k in FRAME_READERS] == ["camera_rgb_optical_frame"] * 2
+    assert [params.get(k) for k in FRAME_READERS] == ["camera_rgb_optical_frame"] * 3
 
 
 def test_the_real_robot_launch_passes_camera_frame_down(monkeypatch):
     params = launch_params(monkeypatch, "robot_kinova.launch", "camera:=none",
                            "camera_frame:=head_rgb_optical_frame")
-    assert [params.get(k) for k in FRAME_READERS] == ["head_rgb_optical_frame"] * 2
+    assert [params.get(k) for k in FRAME_READERS] == ["head_rgb_optical_frame"] * 3
