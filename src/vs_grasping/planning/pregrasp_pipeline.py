@@ -136,6 +136,20 @@ class PlannerArm:
         raise NotImplementedError
 
 
+def _reply_helpers(out, log, feedback):
+    """(fail, say) for one request: fail(code, message) sets the reply's status, logs it and
+    returns the reply; say(state, message) sends feedback when the caller wants it."""
+    def fail(code, message):
+        out.code, out.message = code, message
+        log.warning("%s", message)
+        return out
+
+    def say(state, message):
+        if feedback is not None:
+            feedback(state, message)
+    return fail, say
+
+
 def _no_frames(frame):
     raise LookupError("no transforms available for frame '%s'" % frame)
 
@@ -162,21 +176,18 @@ class PregraspPipeline:
     def serve(self, req: PregraspRequest, feedback=None, preempted=lambda: False):
         """run() for one request at a time: another one meanwhile is answered at once
         (INVALID_REQUEST, busy)."""
-        if not self._busy.acquire(blocking=False):
-            return PregraspReply(code=PlanningStatus.INVALID_REQUEST,
-                                 message="busy with another request")
-        try:
-            return self.run(req, feedback, preempted)
-        finally:
-            self._busy.release()
+        return self._one_at_a_time(self.run, PregraspReply, req, feedback, preempted)
 
     def serve_joint_goal(self, req: JointGoalRequest, feedback=None, preempted=lambda: False):
         """move_to_joints() under the same one-request-at-a-time rule as serve()."""
+        return self._one_at_a_time(self.move_to_joints, JointGoalReply, req, feedback, preempted)
+
+    def _one_at_a_time(self, handler, reply_type, req, feedback, preempted):
         if not self._busy.acquire(blocking=False):
-            return JointGoalReply(code=PlanningStatus.INVALID_REQUEST,
-                                  message="busy with another request")
+            return reply_type(code=PlanningStatus.INVALID_REQUEST,
+                              message="busy with another request")
         try:
-            return self.move_to_joints(req, feedback, preempted)
+            return handler(req, feedback, preempted)
         finally:
             self._busy.release()
 
@@ -203,25 +214,15 @@ class PregraspPipeline:
         feedback(state, message) is called at each stage; preempted() is polled between them
         and while the arm moves (the arm is stopped, the reply PREEMPTED)."""
         out = PregraspReply()
+        fail, say = _reply_helpers(out, self.log, feedback)
         try:
             self.selector, self.checker, self.planner = self.models_for(req.arm_correction)
         except ValueError as e:
-            out.code, out.message = PlanningStatus.INVALID_REQUEST, str(e)
-            self.log.warning("%s", out.message)
-            return out
+            return fail(PlanningStatus.INVALID_REQUEST, str(e))
         # the arm's own Cartesian moves go through the believed model: a base_link direction
         # of the corrected world is turned into the model's
         to_model = np.eye(3) if req.arm_correction is None else \
             np.asarray(req.arm_correction, float)[:3, :3].T
-
-        def fail(code, message):
-            out.code, out.message = code, message
-            self.log.warning("%s", message)
-            return out
-
-        def say(state, message):
-            if feedback is not None:
-                feedback(state, message)
 
         g = np.array(req.target, dtype=float).reshape(3)
         if not np.all(np.isfinite(g)):
@@ -285,11 +286,9 @@ class PregraspPipeline:
 
         say("planning", "RRT-Connect to the pregrasp")
         try:
-            q0 = self.arm.joint_positions()
+            q0, occ = self._free_start(occ, resolution)
         except RuntimeError as e:
             return fail(PlanningStatus.EXECUTION_FAILED, str(e))
-        if len(occ) and not self.checker.is_valid(q0):
-            occ = self._clear_around_arm(q0, occ, resolution)
         # the map near the target is left out: plan to a point behind the pregrasp and go the
         # last centimetres straight along the approach, so the open fingers never sweep sideways
         # into the object
@@ -319,12 +318,9 @@ class PregraspPipeline:
         say("executing", "moving to the pregrasp (%.1f s)" % plan.trajectory.duration)
         if self.aim_head is not None:
             self.aim_head(choice.head_pan)
-        outcome = self.arm.execute(plan.trajectory,
-                                   goal_tolerance=self.params.execution.goal_tolerance,
-                                   preempted=preempted)
-        if preempted():
+        outcome = self._execute(plan.trajectory, preempted)
+        if outcome is None:
             return fail(PlanningStatus.PREEMPTED, "preempted while moving; the arm was stopped")
-        self.sleep(SETTLE_AFTER_MOVE)
         arrival = plan.trajectory.goal
         if outcome.success and approach is not None:
             outcome = self.arm.move_eef_relative(*(to_model @ np.asarray(approach, float)),
@@ -350,15 +346,7 @@ class PregraspPipeline:
         Nothing moves unless a collision-free path was found: NO_MAP without a map,
         PLANNING_FAILED without a path (the caller decides whether to move anyway)."""
         out = JointGoalReply()
-
-        def fail(code, message):
-            out.code, out.message = code, message
-            self.log.warning("%s", message)
-            return out
-
-        def say(state, message):
-            if feedback is not None:
-                feedback(state, message)
+        fail, say = _reply_helpers(out, self.log, feedback)
 
         if req.pose_name:
             if req.pose_name not in self.named_poses:
@@ -385,12 +373,9 @@ class PregraspPipeline:
         self.checker.set_obstacles(occ, resolution)
         say("planning", "RRT-Connect to %s" % what)
         try:
-            q0 = self.arm.joint_positions()
+            q0, occ = self._free_start(occ, resolution)
         except RuntimeError as e:
             return fail(PlanningStatus.EXECUTION_FAILED, str(e))
-        # after a grasp the hand is among the object's and the table's voxels: not obstacles
-        if len(occ) and not self.checker.is_valid(q0):
-            occ = self._clear_around_arm(q0, occ, resolution)
         plan = self.planner.plan(q0, goal)
         out.planning_time = plan.planning_time
         if not plan.success:
@@ -401,12 +386,9 @@ class PregraspPipeline:
         if preempted():
             return fail(PlanningStatus.PREEMPTED, "preempted before execution")
         say("executing", "moving to %s (%.1f s)" % (what, plan.trajectory.duration))
-        outcome = self.arm.execute(plan.trajectory,
-                                   goal_tolerance=self.params.execution.goal_tolerance,
-                                   preempted=preempted)
-        if preempted():
+        outcome = self._execute(plan.trajectory, preempted)
+        if outcome is None:
             return fail(PlanningStatus.PREEMPTED, "preempted while moving; the arm was stopped")
-        self.sleep(SETTLE_AFTER_MOVE)
         out.final_error = err = self.arrival_error(plan.trajectory.goal)
         if not outcome.success:
             return fail(PlanningStatus.EXECUTION_FAILED, "moving to %s: trajectory action: %s"
@@ -446,6 +428,25 @@ class PregraspPipeline:
         except RuntimeError:
             return float("inf")
         return float(np.max(np.abs(q - shortest_goal(q, q_goal, self.arm.continuous))))
+
+    def _execute(self, trajectory, preempted):
+        """The trajectory executed, then SETTLE_AFTER_MOVE: its outcome, or None when it was
+        preempted (the arm port stops the arm)."""
+        outcome = self.arm.execute(trajectory, goal_tolerance=self.params.execution.goal_tolerance,
+                                   preempted=preempted)
+        if preempted():
+            return None
+        self.sleep(SETTLE_AFTER_MOVE)
+        return outcome
+
+    def _free_start(self, occ, resolution):
+        """(q0, occ): the arm's joints now, and the map without the voxels next to the arm when
+        it calls that start in collision (after a grasp the hand is among the object's and the
+        table's voxels). RuntimeError without joint states."""
+        q0 = self.arm.joint_positions()
+        if len(occ) and not self.checker.is_valid(q0):
+            occ = self._clear_around_arm(q0, occ, resolution)
+        return q0, occ
 
     def _clear_around_arm(self, q0, occ, resolution):
         keep = self.checker.voxels_away_from(q0, occ, resolution)
