@@ -128,7 +128,10 @@ def test_fingers_closing_on_a_bottle_stall_soon_after_contact_and_keep_squeezing
     assert isinstance(driver.sim, Simulator)
     np.testing.assert_allclose(driver.sim.finger_goals(), [100.0] * 3)   # still squeezing
     driver.wait(0.5)
-    assert np.all(driver.sim.finger_positions() >= np.array(r.positions) - 1.0)
+    # squeezing on: no finger opens (the contact settles by up to ~1.2 of 100 after the reply,
+    # seen in one run out of many, with the start from a wall-time-budgeted IK; opening would
+    # take tens)
+    assert np.all(driver.sim.finger_positions() >= np.array(r.positions) - 2.5)
 
 
 def test_joint_orders_and_malformed_trajectories():
