@@ -21,6 +21,7 @@
   <arg name="output" default="screen" doc="screen | log, for the perception and servo nodes"/>
   <arg name="camera_ns" default="camera" doc="namespace of the RGB-D camera's topics (rgb/image_raw, rgb/camera_info, depth_registered/*)"/>
   <arg name="camera_frame" default="camera_rgb_optical_frame" doc="the camera's optical frame (a URDF link below the head pan joint): grasp_manager's servo target frame and head model, the planner's tag visibility check (the perception nodes take the images' frame_id)"/>
+  <arg name="tracker_respawn_delay" default="1" doc="s (wall) before a dead marker_tracker is restarted"/>
   <arg name="rviz" default="false" doc="RViz with config/grasp_stack.rviz (robot, OctoMap, table plane, g, h, servo target, debug images, state), the debug images on"/>
 
   <include file="$(find vs_grasping)/launch/object_localizer.launch">
@@ -29,6 +30,7 @@
     <arg name="camera_ns" value="$(arg camera_ns)"/>
   </include>
   <include file="$(find vs_grasping)/launch/marker_tracker.launch">
+    <arg name="respawn_delay" value="$(arg tracker_respawn_delay)"/>
     <arg name="debug_image" value="$(arg rviz)"/>
     <arg name="camera_ns" value="$(arg camera_ns)"/>
   </include>

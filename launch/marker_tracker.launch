@@ -9,11 +9,12 @@
   <arg name="use_depth" default="true" doc="use the registered depth image (flip test, range refinement)"/>
   <arg name="debug_image" default="false" doc="publish marker_tracker/debug_image"/>
   <arg name="camera_ns" default="camera" doc="namespace of the RGB-D camera's topics"/>
+  <arg name="respawn_delay" default="1" doc="s (wall) before a dead tracker is restarted"/>
 
   <!-- respawned (stateless): while it is gone the servo's hand pose goes stale (zero command,
        MARKER_LOST) and the grasp's tag recovery waits for it -->
   <node name="marker_tracker" pkg="vs_grasping" type="marker_tracker" output="screen"
-        respawn="true" respawn_delay="1">
+        respawn="true" respawn_delay="$(arg respawn_delay)">
     <rosparam command="load" file="$(arg config)"/>
     <param name="use_depth" value="$(arg use_depth)"/>
     <param name="debug_image" value="$(arg debug_image)"/>

@@ -24,6 +24,7 @@
   <arg name="real_time_factor" default="1.0" doc="sim time per wall time; 0 = as fast as possible"/>
   <arg name="log_dir" default="~/.ros/vs_grasping/episodes" doc="episode logs and plots; empty = none"/>
   <arg name="output" default="screen" doc="screen | log, for the perception and servo nodes"/>
+  <arg name="tracker_respawn_delay" default="1" doc="s (wall) before a dead marker_tracker is restarted"/>
 
   <arg name="arm_interface" default="sim" doc="sim: the stack talks to pybullet_bridge directly | kinova: through kinova_adapter and fake_kinova_driver (the kinova-ros interface, sim_kinova.launch)"/>
 
@@ -58,6 +59,7 @@
     <arg name="log_dir" value="$(arg log_dir)"/>
     <arg name="output" value="$(arg output)"/>
     <arg name="rviz" value="$(arg rviz)"/>
+    <arg name="tracker_respawn_delay" value="$(arg tracker_respawn_delay)"/>
   </include>
   <node if="$(eval scenario != '')" name="scene_loader" pkg="vs_grasping" type="scene_loader" output="screen">
     <param name="scenario" value="$(arg scenario)"/>
