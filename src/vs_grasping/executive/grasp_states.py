@@ -605,9 +605,10 @@ def correct_arm(robot, cfg, ud, ctx, still_since):
                         "stays in force")
         return False
     # how far it moves the hand (the tags' hand against the model's) and by what angle
-    shift, angle = robot.hand_model_error(), correction_size(c)[1]
+    shift_at_origin, angle = correction_size(c)
+    shift = robot.hand_model_error()
     if not math.isfinite(shift):
-        shift = correction_size(c)[0]
+        shift = shift_at_origin
     text = "%.1f mm, %.2f deg" % (1000 * shift, math.degrees(angle))
     pose = pose6_from_matrix(c)
     if shift > cfg.max_correction or angle > cfg.max_correction_angle:
@@ -625,7 +626,7 @@ def correct_arm(robot, cfg, ud, ctx, still_since):
     ud["arm_correction"] = {"applied": True, "why": "", "pose": pose}
     ud["corrected"] = True
     ctx.log.info("online arm correction %s applied for the rest of the episode (x y z roll "
-                 "pitch yaw: %s)", text, " ".join("%.4f" % v for v in pose6_from_matrix(c)))
+                 "pitch yaw: %s)", text, " ".join("%.4f" % v for v in pose))
     return True
 
 

@@ -175,9 +175,7 @@ class RosGraspRobot(GraspRobotCore):
         goal.target.header.frame_id = BASE_FRAME
         goal.target.header.stamp = rospy.Time.now()
         goal.target.point.x, goal.target.point.y, goal.target.point.z = map(float, target)
-        correction = self.arm_correction
-        if correction is not None:           # plan for the arm where the tags showed it
-            goal.correct_arm, goal.arm_correction = True, matrix_to_pose(correction)
+        self._carry_correction(goal)
         self.planner.send_goal(goal, feedback_cb=lambda f: feedback(f.state, f.message))
         why = self._wait(self.planner, ctx, self.action_timeout)
         r = None if why else self.planner.get_result()
@@ -201,14 +199,19 @@ class RosGraspRobot(GraspRobotCore):
                          "space", name, why)
         return super().go_to_named_pose(name, ctx)
 
+    def _carry_correction(self, goal):
+        """The online arm correction in force (if any) into a planner goal: it plans and
+        collision-checks for the arm where the tags showed it."""
+        correction = self.arm_correction
+        if correction is not None:
+            goal.correct_arm, goal.arm_correction = True, matrix_to_pose(correction)
+
     def _planned_move(self, name, ctx):
         """(MotionOutcome, "") of the planned move, or (None, why) when none was made."""
         if not self.joint_mover.wait_for_server(rospy.Duration(PLANNED_MOVE_SERVER_WAIT)):
             return None, "pregrasp_planner/move_to_joints is not running"
         goal = MoveToJointsGoal(pose_name=name)
-        correction = self.arm_correction
-        if correction is not None:           # collision-check the path for the arm the tags saw
-            goal.correct_arm, goal.arm_correction = True, matrix_to_pose(correction)
+        self._carry_correction(goal)
         self.joint_mover.send_goal(goal)
         why = self._wait(self.joint_mover, ctx, self.action_timeout)
         r = None if why else self.joint_mover.get_result()

@@ -110,6 +110,11 @@ class SupportSurfaceService:
         return support_surface_from_msg(reply.surface)
 
 
+def goal_correction(msg):
+    """A request's online arm correction (4x4, base_link) or None (correct_arm false)."""
+    return pose_to_matrix(msg.arm_correction) if msg.correct_arm else None
+
+
 class PregraspPlannerNode:
     def __init__(self):
         self.params = read_params(PregraspPlannerParams, exclude=("octomap", "diagnostics"))
@@ -212,9 +217,7 @@ class PregraspPlannerNode:
                                object_class=msg.object_class, half_depth=msg.half_depth,
                                exclusion_radius=msg.exclusion_radius,
                                exclude_approaches=list(msg.exclude_approaches),
-                               execute=msg.execute,
-                               arm_correction=pose_to_matrix(msg.arm_correction)
-                               if msg.correct_arm else None)
+                               execute=msg.execute, arm_correction=goal_correction(msg))
 
     @staticmethod
     def _pose(m):
@@ -233,56 +236,50 @@ class PregraspPlannerNode:
                     tag=r.tag, planning_time=r.planning_time,
                     trajectory_duration=r.trajectory_duration, final_error=r.final_error)
 
-    def on_plan(self, req):
+    def _serve(self, serve, request, **kwargs):
+        """One request through the pipeline, shown active on /diagnostics meanwhile; the reply
+        kept for them."""
         self.active = True
         try:
-            r = self._served(self.pipeline.serve(self._request(req)))
+            return self._served(serve(request, **kwargs))
         finally:
             self.active = False
+
+    @staticmethod
+    def _conclude(server, result, r):
+        """End an action's goal as its reply's code says."""
+        if r.code == PlanningStatus.PREEMPTED:
+            server.set_preempted(result, r.message)
+        elif r.code == PlanningStatus.SUCCESS:
+            server.set_succeeded(result, r.message)
+        else:
+            server.set_aborted(result, r.message)
+
+    def on_plan(self, req):
+        r = self._serve(self.pipeline.serve, self._request(req))
         return PlanPregraspResponse(**self._fields(r))
 
     def on_action(self, goal):
         def feedback(state, message):
             self.action.publish_feedback(PlanAndExecutePregraspFeedback(state=state,
                                                                          message=message))
-        self.active = True
-        try:
-            r = self._served(self.pipeline.serve(self._request(goal), feedback=feedback,
-                                                 preempted=self.preempted))
-        finally:
-            self.active = False
-        result = PlanAndExecutePregraspResult(**self._fields(r))
-        if r.code == PlanningStatus.PREEMPTED:
-            self.action.set_preempted(result, r.message)
-        elif r.code == PlanningStatus.SUCCESS:
-            self.action.set_succeeded(result, r.message)
-        else:
-            self.action.set_aborted(result, r.message)
+        r = self._serve(self.pipeline.serve, self._request(goal), feedback=feedback,
+                        preempted=self.preempted)
+        self._conclude(self.action, PlanAndExecutePregraspResult(**self._fields(r)), r)
 
     def on_move_to_joints(self, goal):
         def feedback(state, message):
             self.joints_action.publish_feedback(MoveToJointsFeedback(state=state,
                                                                      message=message))
         req = JointGoalRequest(pose_name=goal.pose_name, positions=list(goal.positions),
-                               arm_correction=pose_to_matrix(goal.arm_correction)
-                               if goal.correct_arm else None)
-        self.active = True
-        try:
-            r = self.pipeline.serve_joint_goal(req, feedback=feedback,
-                                               preempted=self.joints_preempted)
-            self.last_reply = (r.code, r.message, r.planning_time)
-        finally:
-            self.active = False
-        result = MoveToJointsResult(status=PlanningStatus(code=r.code, message=r.message),
-                                    goal=r.goal, planning_time=r.planning_time,
-                                    trajectory_duration=r.trajectory_duration,
-                                    final_error=r.final_error)
-        if r.code == PlanningStatus.PREEMPTED:
-            self.joints_action.set_preempted(result, r.message)
-        elif r.code == PlanningStatus.SUCCESS:
-            self.joints_action.set_succeeded(result, r.message)
-        else:
-            self.joints_action.set_aborted(result, r.message)
+                               arm_correction=goal_correction(goal))
+        r = self._serve(self.pipeline.serve_joint_goal, req, feedback=feedback,
+                        preempted=self.joints_preempted)
+        self._conclude(self.joints_action,
+                       MoveToJointsResult(status=PlanningStatus(code=r.code, message=r.message),
+                                          goal=r.goal, planning_time=r.planning_time,
+                                          trajectory_duration=r.trajectory_duration,
+                                          final_error=r.final_error), r)
 
 
 def main():
