@@ -69,6 +69,7 @@ the robot's right, so the wrist stays in view), clipped to the pan limits.
 """
 import logging
 import math
+import time
 from dataclasses import dataclass, field, replace
 from typing import Optional, Sequence
 
@@ -587,6 +588,58 @@ class PregraspSelector:
         placed.sort(key=lambda item: item[0].deviation)     # stable: offsets' order kept
         return placed
 
+    def _qualify(self, pre, grasp, pan, g, check_collision=True):
+        """(reason, q_pre, q_grasp, tag, cos) of one placed candidate: reason "" when it
+        qualifies (reach, tag view at the pregrasp and along the approach, and with
+        check_collision the map), else the rejection's name (the other fields then None/-1)."""
+        reach, why = self._reach(pre, grasp)
+        if reach is None:
+            return why, None, None, -1, -1.0
+        q_pre, q_grasp, path = reach
+        tag, cos = self.tag_visibility(q_pre, pan, g)
+        if tag < 0:
+            return "tag_not_visible", None, None, -1, -1.0
+        # the servo needs the wrist in view all the way in, not only at the pregrasp
+        along = [self.tag_visibility(qa, pan)[1] for qa in path[1:]]
+        if min(along) < self.config.min_tag_cos:
+            return "tag_lost_on_approach", None, None, -1, -1.0
+        cos = min([cos] + along)
+        if check_collision and self.checker is not None and not self.checker.is_valid(q_pre):
+            return "collision", None, None, -1, -1.0
+        return "", q_pre, q_grasp, tag, cos
+
+    def count_qualifying(self, object_point, half_depth=0.03, surface=None, cap=None,
+                         max_evaluated=None, deadline=None):
+        """(qualifying, evaluated, rejections) for the object point g (base_link, m): how many
+        candidates pass every check of select except the map's collision check (the standing
+        pose choice asks this for base poses the map was not made from), tried in select's
+        order (by deviation). cap: stop once this many qualify; max_evaluated: stop after this
+        many IK-checked candidates; deadline: a time.monotonic() value to stop at (None: no
+        limit). No shape or handle (the map is not used); the head aimed as select aims it."""
+        g = np.asarray(object_point, dtype=float).reshape(3)
+        if not np.all(np.isfinite(g)):
+            return 0, 0, {"not_finite": 1}
+        cfg = self.config
+        pan = self.head.pan_towards(g, cfg.head_pan_offset)
+        surface = as_surface(cfg.table_height if surface is None else surface)
+        centre = self.object_centre(g, half_depth)
+        top = 2.0 * g[2] - surface.height_at(g)
+        rejections = {}
+        qualifying = evaluated = 0
+        for _cand, pre, grasp in self._placed_candidates(g, centre, half_depth, top, [],
+                                                         rejections, surface):
+            if (cap is not None and qualifying >= cap) or \
+                    (max_evaluated is not None and evaluated >= max_evaluated) or \
+                    (deadline is not None and time.monotonic() >= deadline):
+                break
+            evaluated += 1
+            why = self._qualify(pre, grasp, pan, g, check_collision=False)[0]
+            if why:
+                rejections[why] = rejections.get(why, 0) + 1
+            else:
+                qualifying += 1
+        return qualifying, evaluated, rejections
+
     # --- choice ----------------------------------------------------------------------------------
     def select(self, object_point, half_depth=0.03, head_pan=None, exclude=(), surface=None,
                shape=None, min_top=None):
@@ -630,24 +683,9 @@ class PregraspSelector:
                     break
             level = cand.deviation
             evaluated += 1
-            reach, why = self._reach(pre, grasp)
-            if reach is None:
+            why, q_pre, q_grasp, tag, cos = self._qualify(pre, grasp, pan, g)
+            if why:
                 rejections[why] = rejections.get(why, 0) + 1
-                continue
-            q_pre, q_grasp, path = reach
-            tag, cos = self.tag_visibility(q_pre, pan, g)
-            if tag < 0:
-                rejections["tag_not_visible"] = rejections.get("tag_not_visible", 0) + 1
-                continue
-            # the servo needs the wrist in view all the way in, not only at the pregrasp
-            along = [self.tag_visibility(qa, pan)[1] for qa in path[1:]]
-            if min(along) < cfg.min_tag_cos:
-                rejections["tag_lost_on_approach"] = \
-                    rejections.get("tag_lost_on_approach", 0) + 1
-                continue
-            cos = min([cos] + along)
-            if self.checker is not None and not self.checker.is_valid(q_pre):
-                rejections["collision"] = rejections.get("collision", 0) + 1
                 continue
             clearance = min(np.min(q_pre - self.kin.lower), np.min(self.kin.upper - q_pre))
             score = cos + 0.5 * min(clearance, 1.0)

@@ -1,0 +1,231 @@
+"""Standing-pose choice (issue 19, no ROS master): poses parallel to the table's near edge, the
+most qualifying pregrasp candidates, ties to the smallest move, STAY, the base's footprint; and
+the real pregrasp selector's count for an object beside the grid and one too close."""
+import math
+import time
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from vs_grasping.planning import standing_pose as sp
+from vs_grasping.planning.pregrasp import (HorizontalPlane, Plane, PregraspConfig,
+                                           PregraspSelector)
+from vs_grasping.planning.standing_pose import (NO_POSE, NO_SURFACE, STAY, SUCCESS,
+                                                StandingPose, StandingPoseParams,
+                                                choose_standing_pose, edge_frame,
+                                                transform_plane, transform_point)
+from vs_grasping.robot.camera import CameraIntrinsics
+from vs_grasping.robot.poses import load_named_poses
+from vs_grasping.sim.objects import TableSpec, visible_surface_point
+
+TABLE = TableSpec()
+EDGE = ([TABLE.near_edge_x, -0.7, TABLE.height], [TABLE.near_edge_x, 0.5, TABLE.height])
+PLANE = HorizontalPlane(TABLE.height)
+PEAK = np.array([0.60, -0.10])          # m, where the fake reach model counts the most
+
+
+def reach_model(peak=PEAK, width=0.12, top=10):
+    """A fake count: `top` candidates with the object at `peak` (base_link xy), fewer away
+    from it, none beyond `width` m; also records the planes it was asked with."""
+    asked = []
+
+    def count(g, plane):
+        asked.append((np.asarray(g, float), plane))
+        return max(0, int(round(top * (1.0 - np.linalg.norm(g[:2] - peak) / width))))
+    count.asked = asked
+    return count
+
+
+def params(**kw):
+    return replace(StandingPoseParams(candidates_cap=10, candidates_max=40, max_poses=200), **kw)
+
+
+def goal_pose(choice):
+    return StandingPose(*choice.goal)
+
+
+def test_codes_agree_with_the_service():
+    from vs_grasping.srv import ChooseStandingPoseResponse as r
+    assert (r.SUCCESS, r.STAY, r.NO_SURFACE, r.NO_POSE, r.INVALID_REQUEST) == \
+        (SUCCESS, STAY, NO_SURFACE, NO_POSE, sp.INVALID_REQUEST)
+
+
+def test_object_beside_the_reach_moves_the_base_so_it_lands_at_the_peak():
+    g = np.array([0.60, 0.30, 0.82])              # 40 cm left of the peak
+    choice = choose_standing_pose(g, PLANE, *EDGE, reach_model(), params())
+    assert choice.code == SUCCESS, choice.message
+    assert choice.count_here == 0 and choice.count_there == 10
+    # slid 40 cm along the edge at today's standoff: the object lands on the peak
+    np.testing.assert_allclose(choice.goal, (0.0, 0.40, 0.0), atol=1e-6)
+    np.testing.assert_allclose(transform_point(g, goal_pose(choice))[:2], PEAK, atol=1e-6)
+    assert choice.evaluated[0].move == 0.0 and choice.poses_evaluated >= 2
+    assert "move base_link" in choice.message
+
+
+def test_ties_go_to_the_smallest_move():
+    # a flat reach model: every pose within 0.3 m of the object's ideal place counts the same
+    g = np.array([0.60, 0.30, 0.82])
+    flat = reach_model(width=0.3, top=1)
+    choice = choose_standing_pose(g, PLANE, *EDGE, flat, params(min_gain=1))
+    assert choice.code == SUCCESS
+    counted = [p for p in choice.evaluated if p.count == choice.count_there]
+    assert goal_pose(choice).move == pytest.approx(min(p.move for p in counted))
+    assert goal_pose(choice).move < 0.40 - 1e-6        # not the peak itself: a nearer tie
+
+
+def test_poses_are_parallel_to_a_rotated_edge():
+    yaw = math.radians(30.0)
+    r = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
+    # the default table edge turned by 30 deg about base_link's z
+    edge = [np.r_[r @ np.asarray(e[:2]), TABLE.height] for e in EDGE]
+    g = np.r_[r @ np.array([0.60, 0.30]), 0.82]
+    choice = choose_standing_pose(g, PLANE, *edge, reach_model(), params())
+    assert choice.code == SUCCESS, choice.message
+    assert choice.goal[2] == pytest.approx(yaw)
+    for pose in choice.evaluated[1:]:
+        assert pose.yaw == pytest.approx(yaw)
+        # the edge seen from each pose runs along its y axis, standoff m ahead
+        a, b = (transform_point(e, pose) for e in edge)
+        assert a[0] == pytest.approx(b[0]) and a[0] == pytest.approx(pose.standoff)
+    np.testing.assert_allclose(transform_point(g, goal_pose(choice))[:2], PEAK, atol=0.05)
+
+
+def test_plane_and_point_move_into_the_pose_frame():
+    tilted = Plane.through([0.6, 0.0, 0.74], [0.05, 0.02, 1.0])
+    pose = StandingPose(-0.1, 0.3, 0.4)
+    t = pose.matrix()
+    g = np.array([0.7, 0.2, 0.8])
+    local = transform_point(g, pose)
+    np.testing.assert_allclose(t[:3, :3] @ local + t[:3, 3], g)
+    moved = transform_plane(tilted, pose)
+    assert moved.signed_distance(local) == pytest.approx(tilted.signed_distance(g))
+    assert moved.normal[2] == pytest.approx(tilted.normal[2])
+
+
+def test_stay_when_here_is_best():
+    count = reach_model()
+    choice = choose_standing_pose([0.60, -0.10, 0.82], PLANE, *EDGE, count, params())
+    assert choice.code == STAY, choice.message
+    assert choice.goal == (0.0, 0.0, 0.0)
+    assert choice.count_here == choice.count_there == 10
+    assert choice.poses_evaluated == 1 and len(count.asked) == 1     # at the cap: no search
+
+
+def test_stay_when_no_pose_gains_min_gain():
+    # here 8 of 10 (the object 2.4 cm off the peak); the best pose gives 10: a gain of 2
+    g = np.array([0.60, -0.124, 0.82])
+    assert choose_standing_pose(g, PLANE, *EDGE, reach_model(), params(min_gain=3)).code == STAY
+    moved = choose_standing_pose(g, PLANE, *EDGE, reach_model(), params(min_gain=2))
+    assert moved.code == SUCCESS and moved.count_here == 8 and moved.count_there == 10
+
+
+def test_no_pose_when_nothing_qualifies_anywhere():
+    choice = choose_standing_pose([0.60, 0.30, 0.82], PLANE, *EDGE, lambda g, p: 0, params())
+    assert choice.code == NO_POSE and choice.count_there == 0
+    assert choice.poses_evaluated > 10
+
+
+def test_no_surface_without_a_usable_edge_or_plane():
+    g = [0.6, 0.0, 0.8]
+    assert choose_standing_pose(g, PLANE, [0.4, 0, 0.74], [0.4, 0.01, 0.74],
+                                reach_model(), params()).code == NO_SURFACE
+    assert choose_standing_pose(g, None, *EDGE, reach_model(), params()).code == NO_SURFACE
+    assert choose_standing_pose([np.nan, 0, 0], PLANE, *EDGE, reach_model(),
+                                params()).code == sp.INVALID_REQUEST
+
+
+def test_refuses_standoffs_inside_the_footprint():
+    with pytest.raises(ValueError, match="inside the base's footprint"):
+        StandingPoseParams(standoff_min=0.25).validate()
+    # an object right at the edge that the reach model wants 30 cm in front of base_link: the
+    # base still stops at the footprint radius + margin from the edge
+    count = reach_model(peak=np.array([0.30, -0.10]), width=0.3)
+    g = np.array([0.40, -0.10, 0.82])
+    choice = choose_standing_pose(g, PLANE, *EDGE, count, params())
+    p = StandingPoseParams()
+    assert choice.code == SUCCESS
+    for pose in choice.evaluated[1:]:
+        assert pose.standoff >= p.footprint_radius + p.footprint_margin - 1e-9
+    assert choice.goal[0] == pytest.approx(TABLE.near_edge_x - p.standoff_min)
+
+
+def test_max_move_and_the_time_budget_bound_the_search():
+    g = np.array([0.60, 0.30, 0.82])
+    choice = choose_standing_pose(g, PLANE, *EDGE, reach_model(), params(max_move=0.2))
+    assert all(p.move <= 0.2 + 1e-9 for p in choice.evaluated)
+    assert choice.code in (NO_POSE, SUCCESS) and goal_pose(choice).move <= 0.2 + 1e-9
+    ticks = iter(np.arange(0.0, 100.0, 1.0))         # each clock read: one more second
+    slow = choose_standing_pose(g, PLANE, *EDGE, lambda q, pl: 0, params(time_budget=3.0),
+                                clock=lambda: float(next(ticks)))
+    assert slow.code == NO_POSE and slow.poses_evaluated == 4     # here + 3 within 3 s
+    assert "time budget" in slow.message
+
+
+def test_edge_frame_points_into_the_table_whatever_its_direction():
+    for a, b in (EDGE, EDGE[::-1]):
+        foot, along, inward = edge_frame(a, b)
+        np.testing.assert_allclose(inward, [1.0, 0.0], atol=1e-12)
+        np.testing.assert_allclose(foot, [TABLE.near_edge_x, 0.0], atol=1e-12)
+
+
+# --- the real pregrasp selector's count on the real robot model -----------------------------
+@pytest.fixture(scope="module")
+def selector(urdf):
+    return PregraspSelector(urdf, CameraIntrinsics(), PregraspConfig(),
+                            seeds=[load_named_poses()["ready"]])
+
+
+def bottle_point(selector, gx, gy):
+    """The water bottle's visible surface point at grid position (gx, gy) (m, grid frame)."""
+    go = TABLE.grid_origin
+    return visible_surface_point("water_bottle", (go[0] + gy, go[1] + gx),
+                                 selector.head.camera_pose(0.0)[:2, 3], TABLE.height)
+
+
+def selector_count(selector, p=StandingPoseParams()):
+    def count(g, plane):
+        return selector.count_qualifying(g, 0.0325, plane, cap=p.candidates_cap,
+                                         max_evaluated=p.candidates_max)[0]
+    return count
+
+
+def test_real_selector_object_beside_the_grid_gets_a_reaching_pose(selector):
+    # 40 cm to the robot's left of the grid's middle: out of the arm's comfortable reach
+    g = bottle_point(selector, 0.40, 0.10)
+    t0 = time.monotonic()
+    choice = choose_standing_pose(g, PLANE, *EDGE, selector_count(selector))
+    wall = time.monotonic() - t0
+    assert choice.code == SUCCESS, choice.message
+    assert choice.count_here == 0 and choice.count_there > 0
+    assert choice.goal[1] > 0.1                   # the base slides to its left
+    assert wall < 20.0, choice.message            # a few seconds on an idle machine
+    # the full pregrasp choice from there finds a pregrasp
+    pose = goal_pose(choice)
+    there = selector.select(transform_point(g, pose), half_depth=0.0325,
+                            surface=transform_plane(PLANE, pose))
+    assert there.success, there.message
+    # from here only a far-turned hand reaches it (none of the first candidates_max does)
+    here = selector.select(g, half_depth=0.0325, surface=PLANE)
+    assert not here.success or here.candidate.deviation > there.candidate.deviation
+
+
+def test_real_selector_object_too_close_steps_back(selector):
+    # 10 cm in front of the grid's near row, 4 cm from the table edge: the wrist comes so
+    # close to the head that the tags leave the view for the preferred candidates
+    g = bottle_point(selector, 0.0, -0.10)
+    choice = choose_standing_pose(g, PLANE, *EDGE, selector_count(selector))
+    assert choice.code == SUCCESS, choice.message
+    assert choice.count_there > choice.count_here
+    assert choice.goal[0] < -0.02                 # farther back from the table
+    assert abs(choice.goal[2]) < 1e-9
+
+
+def test_real_selector_count_agrees_with_the_choice(selector):
+    inside = bottle_point(selector, 0.0, 0.10)
+    n, evaluated, _ = selector.count_qualifying(inside, 0.0325, PLANE, cap=3, max_evaluated=40)
+    assert n == 3 and evaluated >= 3
+    assert selector.select(inside, half_depth=0.0325, surface=PLANE).success
+    far = bottle_point(selector, 0.40, 0.10)
+    n, evaluated, why = selector.count_qualifying(far, 0.0325, PLANE, cap=3, max_evaluated=20)
+    assert n == 0 and evaluated == 20 and sum(why.values()) >= 20
