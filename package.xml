@@ -27,6 +27,8 @@
   <depend>tf2_ros</depend>
   <depend>diagnostic_updater</depend>   <!-- every node's /diagnostics (C++ and Python) -->
   <depend>diagnostic_msgs</depend>
+  <exec_depend>nav_msgs</exec_depend>         <!-- pybullet_bridge: odom -->
+  <exec_depend>move_base_msgs</exec_depend>   <!-- pybullet_bridge: the move_base action -->
   <!-- rosdep keys as rosdistro noetic has them (rosdep/base.yaml, python.yaml, noetic packages):
        KDL is liborocos-kdl-dev (no orocos_kdl key on Noetic); the servo core parses URDF with
        urdfdom directly. The Python OctoMap (octomap-python) and OMPL bindings have no rosdep key:

@@ -11,21 +11,39 @@ spawn_box (static box obstacle by name), get_contacts
 (which robot links touched which named bodies since the last clear, ground truth) and
 pause_camera (std_srvs/SetBool: true stops the camera topics, false resumes them; fault tests).
 
+The mobile base (issue 19; sim.base, REP-105): cmd_vel (geometry_msgs/Twist, base frame; refused
+while a move_base goal drives the base), odom (nav_msgs/Odometry, odom -> base_footprint, ideal:
+the simulator's true base pose) and tf odom -> base_footprint at ~base/odom_rate Hz of sim time,
+base_footprint -> base_link static (identity; robot_state_publisher publishes from base_link
+down), and the move_base action (move_base_msgs/MoveBaseAction: target_pose in odom, or in
+base_link / base_footprint = relative to the base when the goal arrives; SUCCEEDED within the
+controller's tolerances, ABORTED with the cause in the text: collision, timeout, unknown frame,
+not finite; PREEMPTED on cancel, the base stopped at once; feedback base_position in odom).
+sim/reset also homes the base. The world frame of the simulator and of every sim/* pose (ground
+truth, spawn_box) is odom: the table's fixed frame, = base_link at the base's start pose.
+
 A trajectory or finger goal whose client node is gone (killed, or restarted: the new process did
 not send it) is stopped like a cancelled one (nodes.client_watch). /diagnostics (every
 ~diagnostics/period s of wall time): "simulation" (clock, real-time factor, paused camera),
-"joint_states" and "camera" (ages and rates of what the bridge publishes), "actions".
+"joint_states" and "camera" (ages and rates of what the bridge publishes), "actions", "base"
+(moving or idle, pose, refused steps and the last collision).
 
 Parameters (private, read once, validated; sim.driver.BridgeParams documents each): ~gui,
 ~renderer, ~real_time_factor, ~camera_rate, ~joint_state_rate, ~camera_width, ~camera_height,
-~velocity_timeout, ~depth_noise, ~initial_pose, ~table_height, ~table_width, ~table_depth;
+~velocity_timeout, ~depth_noise, ~initial_pose, ~table_height, ~table_width, ~table_depth,
+~base/* (sim.driver.BaseParams: limits, controller, odom_rate, collision_margin);
 ~diagnostics/* (vs_grasping.diagnostics.DiagnosticsParams, s).
 """
+import math
 import time
 
 import numpy as np
 import rospy
 import actionlib
+import tf2_ros
+from geometry_msgs.msg import Quaternion, TransformStamped, Twist
+from move_base_msgs.msg import MoveBaseAction, MoveBaseFeedback, MoveBaseResult
+from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Float64
@@ -40,14 +58,23 @@ from vs_grasping.nodes.diagnostics_ros import NodeDiagnostics, read_diagnostics_
 from vs_grasping.nodes.ros_io import camera_info_from_intrinsics, matrix_to_pose, read_params
 from vs_grasping.robot.names import ARM_JOINTS, CAMERA_OPTICAL_FRAME
 from vs_grasping.robot.poses import load_named_poses
+from vs_grasping.sim.base import ODOM_FRAME, yaw_from_quaternion
 from vs_grasping.sim.driver import BridgeParams, SimDriver, start_simulator, trajectory_from_points
 from vs_grasping.srv import (GetContacts, GetContactsResponse, GetGroundTruth,
                              GetGroundTruthResponse, ResetSim, ResetSimResponse, SpawnBox,
                              SpawnBoxResponse, SpawnObject, SpawnObjectResponse)
 
 
+BASE_FOOTPRINT_FRAME, BASE_FRAME = "base_footprint", "base_link"
+ODOM_COVARIANCE = 1e-6      # m^2, rad^2 (diagonal): the simulator's odometry is the true pose
+
+
 def status(code, message):
     return SimStatus(code=code, message=message)
+
+
+def yaw_quaternion(yaw):
+    return Quaternion(0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
 
 
 class InputMonitorPaused(diag.InputMonitor):
@@ -85,6 +112,17 @@ class PyBulletBridge:
         self.camera_info = camera_info_from_intrinsics(self.intrinsics, CAMERA_OPTICAL_FRAME)
         rospy.Subscriber("arm/joint_velocity_command", JointState, self._on_velocity, queue_size=1)
         rospy.Subscriber("head/pan_command", Float64, self._on_head, queue_size=1)
+        self.odom_pub = rospy.Publisher("odom", Odometry, queue_size=50)
+        self.tf_broadcaster = tf2_ros.TransformBroadcaster()
+        self.static_broadcaster = tf2_ros.StaticTransformBroadcaster()
+        footprint = TransformStamped()
+        footprint.header.frame_id, footprint.child_frame_id = BASE_FOOTPRINT_FRAME, BASE_FRAME
+        footprint.header.stamp = rospy.Time.from_sec(self.driver.time())
+        footprint.transform.rotation.w = 1.0
+        self.static_broadcaster.sendTransform(footprint)
+        rospy.Subscriber("cmd_vel", Twist, self._on_cmd_vel, queue_size=1)
+        self.base_server = actionlib.SimpleActionServer("move_base", MoveBaseAction,
+                                                        self._execute_move_base, auto_start=False)
         self.traj_server = actionlib.SimpleActionServer(
             "arm/follow_joint_trajectory", FollowJointTrajectoryAction, self._execute_trajectory,
             auto_start=False)
@@ -104,6 +142,7 @@ class PyBulletBridge:
         self._diagnostics(diagnostics)
         self.traj_server.start()
         self.finger_server.start()
+        self.base_server.start()
 
     def _diagnostics(self, params):
         self.diag = NodeDiagnostics(params)
@@ -128,6 +167,23 @@ class PyBulletBridge:
                                 "finger goal active": str("fingers" in active)})
         self.diag.add("actions", actions)
 
+        def base():
+            b = self.driver.base_status()
+            state = "moving" if b.moving else "idle"
+            if self.base_server.is_active():
+                state += " (move_base goal)"
+            values = {"pose x y yaw (m, rad, odom)": "%.3f %.3f %.3f" % b.pose,
+                      "twist vx vy wz (m/s, rad/s)": "%.3f %.3f %.3f" % b.twist,
+                      "refused steps (collisions)": str(b.collisions)}
+            message = state
+            if b.collisions:
+                values["last collision"] = "%s with %s at %.2f s" % (
+                    b.last_collision_link, b.last_collision_body, b.last_collision_time)
+                message += "; last collision: %s with %s at %.2f s" % (
+                    b.last_collision_link, b.last_collision_body, b.last_collision_time)
+            return diag.Report(diag.OK, message, values)
+        self.diag.add("base", base)
+
     def _on_pause_camera(self, req):
         self.camera_paused = bool(req.data)
         rospy.logwarn("pybullet_bridge: camera %s (sim/pause_camera)",
@@ -140,6 +196,13 @@ class PyBulletBridge:
             self.driver.set_arm_velocity(msg.name, msg.velocity, self.traj_server.is_active)
         except ValueError as e:
             rospy.logwarn_throttle(1.0, "pybullet_bridge: joint velocity command refused: %s" % e)
+
+    def _on_cmd_vel(self, msg):
+        try:
+            self.driver.command_base(msg.linear.x, msg.linear.y, msg.angular.z,
+                                     self.base_server.is_active)
+        except ValueError as e:
+            rospy.logwarn_throttle(1.0, "pybullet_bridge: cmd_vel refused: %s" % e)
 
     def _on_head(self, msg):
         try:
@@ -190,6 +253,39 @@ class PyBulletBridge:
         (self.finger_server.set_preempted if r.code == SimStatus.PREEMPTED
          else self.finger_server.set_succeeded)(result, r.message)
 
+    def _execute_move_base(self, goal):
+        target = goal.target_pose
+        p, o = target.pose.position, target.pose.orientation
+        feedback = MoveBaseFeedback()
+        feedback.base_position.header.frame_id = ODOM_FRAME
+
+        def publish(pose):
+            feedback.base_position.header.stamp = rospy.Time.from_sec(self.driver.time())
+            feedback.base_position.pose.position.x, feedback.base_position.pose.position.y = \
+                pose[0], pose[1]
+            feedback.base_position.pose.orientation = yaw_quaternion(pose[2])
+            self.base_server.publish_feedback(feedback)
+        try:
+            yaw = yaw_from_quaternion(o.x, o.y, o.z, o.w)
+        except ValueError as e:
+            r = None
+            message = "goal orientation refused: %s" % e
+        else:
+            r = self.driver.move_base(target.header.frame_id, p.x, p.y, yaw,
+                                      self.p.base.controller, self.base_server.is_preempt_requested,
+                                      publish)
+            if r is None:           # shutting down
+                return
+            message = r.message
+        if r is not None and r.code == SimStatus.SUCCESS:
+            rospy.loginfo("pybullet_bridge: move_base %s", message)
+            self.base_server.set_succeeded(MoveBaseResult(), message)
+        elif r is not None and r.code == SimStatus.PREEMPTED:
+            self.base_server.set_preempted(MoveBaseResult(), message)
+        else:
+            rospy.logwarn("pybullet_bridge: move_base aborted: %s", message)
+            self.base_server.set_aborted(MoveBaseResult(), message)
+
     # ------------------------------------------------------------------ services
     def _on_reset(self, req):
         return ResetSimResponse(status(*self.driver.reset(
@@ -233,6 +329,27 @@ class PyBulletBridge:
         self.js_pub.publish(msg)
         self.js_monitor.tick(now)
 
+    def _publish_odom(self, now):
+        b = self.driver.base_status()
+        stamp = rospy.Time.from_sec(now)
+        odom = Odometry()
+        odom.header.stamp, odom.header.frame_id = stamp, ODOM_FRAME
+        odom.child_frame_id = BASE_FOOTPRINT_FRAME
+        odom.pose.pose.position.x, odom.pose.pose.position.y = b.pose[0], b.pose[1]
+        odom.pose.pose.orientation = yaw_quaternion(b.pose[2])
+        odom.twist.twist.linear.x, odom.twist.twist.linear.y = b.twist[0], b.twist[1]
+        odom.twist.twist.angular.z = b.twist[2]
+        for cov in (odom.pose.covariance, odom.twist.covariance):
+            for i in range(6):
+                cov[7 * i] = ODOM_COVARIANCE
+        self.odom_pub.publish(odom)
+        tf = TransformStamped()
+        tf.header.stamp, tf.header.frame_id = stamp, ODOM_FRAME
+        tf.child_frame_id = BASE_FOOTPRINT_FRAME
+        tf.transform.translation.x, tf.transform.translation.y = b.pose[0], b.pose[1]
+        tf.transform.rotation = odom.pose.pose.orientation
+        self.tf_broadcaster.sendTransform(tf)
+
     def _publish_camera(self, now):
         if self.camera_paused:
             return
@@ -261,6 +378,7 @@ class PyBulletBridge:
     def spin(self):
         self.driver.spin(self.p.real_time_factor, self._publish_clock,
                          [(1.0 / self.p.joint_state_rate, self._publish_joint_states),
+                          (1.0 / self.p.base.odom_rate, self._publish_odom),
                           (1.0 / self.p.camera_rate, self._publish_camera)])
 
 

@@ -13,10 +13,16 @@ and the fingers' goals until they end, as the Kinova driver's actions do:
     than FINGER_STALL_FRACTION of what it would at full speed, or after 5 s; PREEMPTED (held
     where they are). A stalled goal stays set: the fingers keep squeezing with their force limit
     after the reply, as the KG-3's do.
+  base moves (move_base): SUCCESS once within the pose controller's tolerances (the base
+    stopped); INVALID_REQUEST for a goal in an unknown frame or not finite; TOLERANCE_VIOLATED
+    (the base stopped) after a collision (the simulator refused a base step into the table, a
+    box or an object) or the controller's timeout, the message naming the cause; PREEMPTED
+    (the base stopped at once) when cancelled.
 Codes are vs_grasping/SimStatus's (the generated class's constants). The simulator's services
-(reset, which also rebuilds the table, spawn_object, spawn_box, get_contacts,
-get_ground_truth) answer (code, message, ...).
-Sim time in s, joint values in rad, poses 4x4 in base_link (m). Thread-safe: every simulator
+(reset, which also rebuilds the table and homes the base, spawn_object, spawn_box,
+get_contacts, get_ground_truth) answer (code, message, ...).
+Sim time in s, joint values in rad, poses 4x4 in the world frame (m): world = odom = base_link
+at the base's start pose (the table's frame; see sim.simulator). Thread-safe: every simulator
 call holds `lock`.
 """
 import math
@@ -33,6 +39,8 @@ from vs_grasping.robot.camera import CameraIntrinsics
 from vs_grasping.robot.geometry import position_quaternion_to_matrix
 from vs_grasping.robot.names import ARM_JOINTS
 from vs_grasping.robot.trajectory import JointTrajectory
+from vs_grasping.sim.base import (REACHED, RUNNING, BaseLimits, PoseController,
+                                  PoseControllerParams, goal_in_odom)
 from vs_grasping.sim.objects import TableSpec
 from vs_grasping.sim.simulator import SimConfig, Simulator
 
@@ -43,6 +51,26 @@ FINGER_TOLERANCE = 2.0       # of 0..100: a finger goal is reached this close
 FINGER_STALL_WINDOW = 0.1    # s of sim time over which the fingers' progress is judged
 FINGER_STALL_FRACTION = 0.1  # moving less than this fraction of the free closing speed = stalled
 FINGER_TIMEOUT = 5.0         # s: STALLED whatever the motion
+BASE_SETTLE = 1.0            # s of sim time for a base at its goal to come to rest
+
+
+@dataclass
+class BaseParams:
+    """The mobile base in simulation (pybullet_bridge's ~base section, config/sim.yaml)."""
+    limits: BaseLimits = field(default_factory=BaseLimits)     # speed, acceleration, timeout
+    controller: PoseControllerParams = field(default_factory=PoseControllerParams)   # move_base
+    odom_rate: float = 50.0            # Hz of sim time: odom and tf odom -> base_footprint
+    collision_margin: float = 0.01     # m: a base step ending closer to the table, a box or an
+                                       # object is refused (the base stops)
+
+    def validate(self):
+        self.limits.validate()
+        self.controller.validate()
+        if not 1.0 <= self.odom_rate <= 240.0:
+            raise ValueError("~base/odom_rate must be in [1, 240] Hz")
+        if not 0.0 <= self.collision_margin <= 0.1:
+            raise ValueError("~base/collision_margin must be in [0, 0.1] m")
+        return self
 
 
 @dataclass
@@ -61,6 +89,7 @@ class BridgeParams:
     table_height: float = 0.74         # m, table top at start, in [0.55, 0.90] (sim/reset changes it)
     table_width: float = 1.20          # m, along base_link y, in [0.60, 2.00]
     table_depth: float = 0.80          # m, along base_link x, in [0.50, 1.50]
+    base: BaseParams = field(default_factory=BaseParams)   # the mobile base
 
     def validate(self):
         if self.real_time_factor < 0:
@@ -86,7 +115,7 @@ class ActionResult:
     """How a supervised action ended: SimStatus code, message, and what it reached."""
     code: int
     message: str
-    final_error: float = 0.0                   # rad, trajectories: max |q - q_goal|
+    final_error: float = 0.0                   # rad, trajectories: max |q - q_goal|; m, base
     positions: Sequence[float] = field(default_factory=list)   # fingers: closures, 0..100
 
 
@@ -128,7 +157,8 @@ def start_simulator(params: BridgeParams, poses):
     intrinsics = CameraIntrinsics().scaled(params.camera_width, params.camera_height)
     config = SimConfig(gui=params.gui, renderer=params.renderer, camera=intrinsics,
                        velocity_timeout=params.velocity_timeout, depth_noise=params.depth_noise,
-                       table=params.table())
+                       table=params.table(), base=params.base.limits,
+                       base_collision_margin=params.base.collision_margin)
     sim = Simulator(config, logger=None)
     sim.reset(poses[params.initial_pose])
     return sim, intrinsics
@@ -240,6 +270,78 @@ class SimDriver:
         with self.lock:
             self.sim.set_head_pan(pan)
 
+    def command_base(self, vx, vy, wz, goal_active=lambda: False):
+        """A base twist (base frame, m/s, rad/s; cmd_vel); ValueError when refused: not
+        finite, or while goal_active() (a move_base goal drives the base)."""
+        with self.lock:
+            if goal_active():
+                raise ValueError("a move_base goal is driving the base")
+            self.sim.command_base(vx, vy, wz)
+
+    def base_status(self):
+        with self.lock:
+            return self.sim.base_status()
+
+    def move_base(self, frame_id, x, y, yaw, params: PoseControllerParams,
+                  preempted=lambda: False, feedback=None) -> Optional[ActionResult]:
+        """Drive the base to (x, y, yaw) (m, rad) in frame_id ("odom", or "base_link" /
+        "base_footprint": relative to the base now) with the pose controller; supervised until
+        it ends (see the module docstring). feedback((x, y, yaw) in odom) every POLL s. None at
+        shutdown (the base stopped)."""
+        with self.lock:
+            start, t0 = self.sim.base_pose(), self.sim.time
+            collisions0 = self.sim.base_status().collisions
+            limits = self.sim.config.base
+        try:
+            goal = goal_in_odom(frame_id, x, y, yaw, start)
+        except ValueError as e:
+            return ActionResult(SimStatus.INVALID_REQUEST, str(e))
+        ctrl = PoseController(limits, params)
+        ctrl.start(goal, t0)
+        where = "goal (%.3f, %.3f, %.3f) in odom" % goal
+        while not self.is_shutdown():
+            with self.lock:
+                now, pose, st = self.sim.time, self.sim.base_pose(), self.sim.base_status()
+                if st.collisions > collisions0:
+                    self.sim.stop_base()
+                    return ActionResult(SimStatus.TOLERANCE_VIOLATED, (
+                        "collision with the %s: the base stopped at (%.3f, %.3f, %.3f) in odom, "
+                        "its %s within %.3f m, before the %s" % (
+                            st.last_collision_body, pose[0], pose[1], pose[2],
+                            st.last_collision_link, self.sim.config.base_collision_margin,
+                            where)))
+                if preempted():
+                    self.sim.stop_base()
+                    return ActionResult(SimStatus.PREEMPTED, "preempted at (%.3f, %.3f, %.3f) "
+                                        "in odom" % pose)
+                step = ctrl.update(pose, now)
+                if step.status == RUNNING:
+                    self.sim.command_base(step.vx, step.vy, step.wz)
+                elif step.status == REACHED:
+                    self.sim.command_base(0.0, 0.0, 0.0)
+                else:
+                    self.sim.stop_base()
+                    return ActionResult(SimStatus.TOLERANCE_VIOLATED, (
+                        "timeout: %.1f s and still %.3f m, %.3f rad from the %s"
+                        % (params.timeout, step.xy_error, step.yaw_error, where)))
+            if feedback is not None:
+                feedback(pose)
+            if step.status == REACHED:
+                break
+            self.wait(POLL)
+        else:
+            with self.lock:
+                self.sim.stop_base()
+            return None
+        end = self.time() + BASE_SETTLE
+        while self.base_status().moving and self.time() < end and not self.is_shutdown():
+            self.wait(POLL)
+        with self.lock:
+            self.sim.stop_base()
+            dist, yaw_err, _ = ctrl.errors(self.sim.base_pose())
+        return ActionResult(SimStatus.SUCCESS, "reached the %s within %.4f m, %.4f rad"
+                            % (where, dist, abs(yaw_err)), final_error=dist)
+
     def follow_trajectory(self, traj, tolerance=0.0, settle=0.0, preempted=lambda: False,
                           feedback=None):
         """Execute `traj` and supervise it until it ends (see the module docstring);
@@ -304,7 +406,8 @@ class SimDriver:
     # ------------------------------------------------------------------ services
     def reset(self, poses, arm_pose="", arm_positions=(), remove_objects=False,
               table_height=0.0, table_width=0.0, table_depth=0.0):
-        """(code, message): the arm to a named pose of `poses` (default resting) or to
+        """(code, message): the base home (the world/odom origin, at rest), the arm to a
+        named pose of `poses` (default resting) or to
         arm_positions (rad, tests only), objects removed on request, the table rebuilt with
         table_height / table_width / table_depth (m; 0 = keep each; a change needs
         remove_objects). INVALID_REQUEST with the reason, nothing changed, when refused."""
@@ -357,7 +460,7 @@ class SimDriver:
 
     def spawn_box(self, name, size, position, quaternion):
         """(code, message): a static box of full edges `size` (m) at position / quaternion
-        (x, y, z, w; normalised here) in base_link."""
+        (x, y, z, w; normalised here) in world (= base_link at the start pose)."""
         quat = np.array(quaternion, dtype=float)
         norm = float(np.linalg.norm(quat))
         values = np.r_[list(position), quat, list(size)]
@@ -389,7 +492,8 @@ class SimDriver:
 
     def ground_truth(self, names):
         """(code, message, names, object poses, true hand_tool pose, true camera pose, sim
-        time) of the named objects (all: empty)."""
+        time) of the named objects (all: empty); poses in world (= odom, the table's frame;
+        base_link only while the base is at its start pose)."""
         with self.lock:
             names = list(names) or self.sim.object_names()
             missing = [n for n in names if n not in self.sim.object_names()]

@@ -1,8 +1,16 @@
 """PyBullet simulation of the MBot-like robot with its Kinova j2s6s300 arm, head camera and table.
 
 `Simulator` owns its PyBullet client (DIRECT by default, GUI on request) and addresses bodies by
-name. The world frame is the true `base_link` of the robot (the base is fixed). The robot is the
-TRUE model: calibration errors exist only in what the control stack believes.
+name. The robot is the TRUE model: calibration errors exist only in what the control stack believes.
+
+Frames: every pose in and out of this class is in the WORLD frame (m), the table's fixed frame,
+unless a name says otherwise. world = odom = the robot's base_link (= base_footprint) at its
+start pose, so while the base has not moved world poses are base_link poses, as they were when
+the base was bolted down. The mobile base (`sim.base`: holonomic, limited, a 0.5 s command
+timeout) moves the robot body kinematically every physics step (`command_base`, `base_pose`,
+`world_T_base`, `link_pose_in_base`); a step that would bring the base's body (base_link, head,
+camera; not the arm) within `config.base_collision_margin` of the table, an object or a box is
+undone and the base stopped (`base_status` counts these). `reset` brings the base home.
 
 Control, as on the real robot: arm joint velocities (rad/s, expire after `velocity_timeout` s like
 the Kinova driver's watchdog), joint trajectories, finger positions (0 open .. 100 closed, force
@@ -38,6 +46,7 @@ from vs_grasping.sim.objects import OBJECTS, TableSpec
 from vs_grasping.robot.poses import load_named_poses
 from vs_grasping.sim.tag_textures import write_tag_textures
 from vs_grasping.robot.trajectory import JointTrajectory
+from vs_grasping.sim.base import BaseLimits, BaseState, HolonomicBase
 
 
 
@@ -61,6 +70,9 @@ class SimConfig:
     contact_every: int = 1                  # physics steps between contact-record samples (0 = off)
     touch_distance: float = 0.0             # m, a contact point this close (or penetrating) counts
     seed: int = 0
+    base: BaseLimits = field(default_factory=BaseLimits)   # the mobile base's limits
+    base_collision_margin: float = 0.01     # m: a base step ending closer than this to the table,
+                                            # an object or a box (and closer than before) is undone
 
     def validate(self):
         if not 0.0 < self.time_step <= 0.02:
@@ -76,12 +88,16 @@ class SimConfig:
             raise ValueError("contact_every must be >= 0 steps (0 = no contact record)")
         if not -0.01 <= self.touch_distance <= 0.01:
             raise ValueError("touch_distance must be in [-0.01, 0.01] m")
+        self.base.validate()
+        if not 0.0 <= self.base_collision_margin <= 0.1:
+            raise ValueError("base_collision_margin must be in [0, 0.1] m")
         return self
 
     @property
     def grid_origin(self):
-        """base_link xy (m) of the table grid frame's origin: TableSpec.grid_origin (0.14 m
-        behind the table's near edge, on its centre line; (0.50, -0.10) for the default table)."""
+        """World xy (m; = base_link at the start pose) of the table grid frame's origin:
+        TableSpec.grid_origin (0.14 m behind the table's near edge, on its centre line;
+        (0.50, -0.10) for the default table)."""
         return self.table.grid_origin
 
 
@@ -98,6 +114,26 @@ class Contact:
     last_time: float
     samples: int
     min_distance: float
+
+
+@dataclass
+class BaseStatus:
+    """The mobile base: pose (x, y, yaw; m, rad, world = odom), twist (vx, vy, wz; m/s, rad/s,
+    base frame), moving; collisions: base steps refused since the start (or the last reset)
+    because the base's body would have come within the margin of `last_collision_body` (with
+    its link `last_collision_link`, at sim time `last_collision_time` s, -1 = none)."""
+    pose: tuple
+    twist: tuple
+    moving: bool
+    collisions: int
+    last_collision_body: str
+    last_collision_link: str
+    last_collision_time: float
+
+
+# The robot's own body that the base carries and that must not hit the table: the base and
+# mast (base_link's shapes), the head and the camera; the arm is the grasp stack's business.
+BASE_BODY_LINKS = ("base_link", "head_pan_link", "camera_link")
 
 
 @dataclass
@@ -174,6 +210,9 @@ class Simulator:
         self._steps = 0
         self.time = 0.0
         self._resting = load_named_poses()["resting"]
+        self.base = HolonomicBase(self.config.base)
+        self._base_collisions = 0
+        self._last_base_collision = ("", "", -math.inf)
         self._build_world(urdf_xml)
         self.reset()
 
@@ -218,6 +257,8 @@ class Simulator:
         self.head_idx = self.joint_index[HEAD_JOINT]
         self.arm_max_velocity = np.array([self._max_velocity[n] for n in ARM_JOINTS])
         self.camera_link = self.link_index["camera_rgb_optical_frame"]
+        self._base_body_links = [-1 if n == self._link_names[-1] else self.link_index[n]
+                                 for n in BASE_BODY_LINKS]
         self.hand_tool_link = self.link_index["hand_tool"]
         # Rigid bodies everywhere; friction so that the finger pads can hold objects.
         for link in range(-1, c.getNumJoints(self.robot)):
@@ -299,7 +340,9 @@ class Simulator:
 
     # ------------------------------------------------------------------ objects
     def grid_to_base(self, x, y):
-        """Table grid frame (x to the robot's left, y away from it; m) -> base_link xy (m)."""
+        """Table grid frame (x to the robot's left, y away from it; m) -> world xy (m): the
+        base_link xy at the start pose (the name is from the bolted-down base); the grid is
+        the table's and does not move with the base."""
         gx, gy = self.config.table.grid_origin
         return gx + y, gy + x
 
@@ -355,7 +398,7 @@ class Simulator:
     def spawn_box(self, name: str, half_extents: Sequence[float], pose: np.ndarray,
                   rgba: Sequence[float] = (0.2, 0.6, 0.2, 1.0)) -> str:
         """Add a static (fixed, mass 0) box named `name`: half edges `half_extents` (3 values, m),
-        centre and orientation `pose` (4x4, base_link; rotation part orthonormal), colour `rgba`
+        centre and orientation `pose` (4x4, world; rotation part orthonormal), colour `rgba`
         (4 values in [0, 1]). Collides with the robot and objects and shows in the camera.
         Removed by `remove_object(name)` and `reset(remove_objects=True)`; `body_pose(name)` is
         its centre. Raises ValueError for a taken or empty name, non-positive or non-finite
@@ -414,7 +457,8 @@ class Simulator:
         return self._object_ids[name]
 
     def body_pose(self, name) -> np.ndarray:
-        """Ground truth: 4x4 pose of body `name` (its bottom-centre frame for objects) in base_link."""
+        """Ground truth: 4x4 pose of body `name` (its bottom-centre frame for objects) in world
+        (the robot's own: its base_link's world pose)."""
         if name not in self.bodies:
             raise KeyError("no body named '%s'" % name)
         pos, orn = self.client.getBasePositionAndOrientation(self.bodies[name])
@@ -425,16 +469,101 @@ class Simulator:
 
     # ------------------------------------------------------------------ state
     def link_pose(self, link_name) -> np.ndarray:
-        """Ground truth: 4x4 pose of a robot link frame in base_link (m)."""
+        """Ground truth: 4x4 pose of a robot link frame in world (m); = in base_link while the
+        base is at its start pose (see `link_pose_in_base`)."""
         s = self.client.getLinkState(self.robot, self.link_index[link_name],
                                      computeForwardKinematics=True)
         return pose_matrix(s[4], s[5])
 
+    def link_pose_in_base(self, link_name) -> np.ndarray:
+        """Ground truth: 4x4 pose of a robot link frame in the true base_link (m), wherever the
+        base stands."""
+        return np.linalg.inv(self.world_T_base()) @ self.link_pose(link_name)
+
     def hand_tool_pose(self):
+        """Ground truth: the true hand_tool frame in world (4x4, m)."""
         return self.link_pose("hand_tool")
 
     def camera_pose(self):
+        """Ground truth: the true camera_rgb_optical_frame in world (4x4, m)."""
         return self.link_pose("camera_rgb_optical_frame")
+
+    # ------------------------------------------------------------------ mobile base
+    def base_pose(self):
+        """(x, y, yaw) of base_link (= base_footprint) in world = odom (m, rad)."""
+        return tuple(float(v) for v in self.base.state.pose)
+
+    def world_T_base(self) -> np.ndarray:
+        """4x4 pose of the true base_link in world."""
+        x, y, yaw = self.base.state.pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        m = np.eye(4)
+        m[:2, :2] = [[c, -s], [s, c]]
+        m[:2, 3] = (x, y)
+        return m
+
+    def command_base(self, vx: float, vy: float, wz: float):
+        """Base twist goal (base frame: m/s forward, m/s left, rad/s), limited by
+        `config.base`; held for its `cmd_timeout` s (then the base brakes to rest).
+        ValueError for a non-finite value."""
+        self.base.command(vx, vy, wz, self.time)
+
+    def stop_base(self):
+        """Stop the base at once (no ramp) and drop its command."""
+        self.base.stop()
+
+    def base_status(self) -> BaseStatus:
+        s = self.base.state
+        body, link, t = self._last_base_collision
+        return BaseStatus(s.pose, s.twist, s.moving, self._base_collisions, body, link,
+                          t if math.isfinite(t) else -1.0)
+
+    def _place_base(self, state: BaseState):
+        self.client.resetBasePositionAndOrientation(
+            self.robot, [state.x, state.y, 0.0],
+            self.client.getQuaternionFromEuler([0.0, 0.0, state.yaw]))
+
+    def _base_clearance(self, margin):
+        """(distance m, body, robot link) of the closest pair within `margin` m of the robot
+        and what the base must not push it into: any robot link (the arm too: carried by the
+        base, a wrist in the resting pose hits the table edge) and the table or a box; the
+        base's body (BASE_BODY_LINKS) and an object (the hand's contacts with objects are the
+        grasp's). (inf, "", "") when none."""
+        best = (math.inf, "", "")
+        queries = [(name, None) for name in ["table"] + list(self._boxes)]
+        queries += [(name, link) for name in self._object_ids for link in self._base_body_links]
+        for name, link in queries:
+            kw = {} if link is None else {"linkIndexA": link}
+            for p in self.client.getClosestPoints(self.robot, self.bodies[name], margin, **kw):
+                if p[8] < best[0]:
+                    best = (p[8], name, self._link_names.get(p[3], str(p[3])))
+        return best
+
+    def _step_base(self, dt):
+        """Move the base one physics step (kinematically); undo a step into an obstacle."""
+        if not self.base.state.moving and self.base.commanded(self.time) == (0.0, 0.0, 0.0):
+            return
+        before = self.base.state
+        margin = self.config.base_collision_margin
+        clearance_before = self._base_clearance(margin)[0]
+        after = self.base.step(dt, self.time)
+        if after.pose == before.pose:
+            return
+        self._place_base(after)
+        distance, body, link = self._base_clearance(margin)
+        # a step that gets closer than the margin is refused; one that moves away from an
+        # obstacle already within it (spawned there, say) is not, so the base can get clear
+        if distance < margin and distance < clearance_before - 1e-6:
+            self.base.state = before
+            self._place_base(before)
+            self.base.stop()
+            if self.time - self._last_base_collision[2] > 1.0:   # not every step of a push
+                self.log.warning("base stopped at (%.3f, %.3f, %.3f): its %s would come within "
+                                 "%.3f m of %s", before.x, before.y, before.yaw, link, distance,
+                                 body)
+            self._base_collisions += 1
+            self._last_base_collision = (body, link, self.time)
+            return
 
     def joint_state(self) -> JointState:
         names = ARM_JOINTS + FINGER_JOINTS + FINGER_TIP_JOINTS + (HEAD_JOINT,)
@@ -504,17 +633,21 @@ class Simulator:
         self._contacts = {}
 
     def save_state(self):
-        """Snapshot of physics and controller state; restore with `restore_state`."""
-        return (self.client.saveState(), self.time, dict(self._ctrl))
+        """Snapshot of physics, controller and base state; restore with `restore_state`."""
+        return (self.client.saveState(), self.time, dict(self._ctrl), self.base.state)
 
     def restore_state(self, snapshot):
-        state_id, self.time, ctrl = snapshot
+        state_id, self.time, ctrl, base = snapshot
         self.client.restoreState(stateId=state_id)
         self._ctrl = dict(ctrl)
+        self.base.stop()
+        self.base.state = base
+        self._place_base(base)
 
     def reset(self, arm_positions: Optional[Sequence[float]] = None, remove_objects=False):
-        """Teleport the arm to `arm_positions` (rad; default: the resting pose), open the fingers,
-        centre the head and hold everything still."""
+        """Teleport the base home (its start pose, world = odom origin, at rest; the collision
+        count cleared), the arm to `arm_positions` (rad; default: the resting pose), open the
+        fingers, centre the head and hold everything still."""
         if remove_objects:
             for name in list(self._object_ids) + list(self._boxes):
                 self.remove_object(name)
@@ -522,6 +655,9 @@ class Simulator:
             arm_positions = self._resting
         q = self._check_arm_positions(arm_positions)
         c = self.client
+        self.base.reset()
+        self._place_base(self.base.state)
+        self._base_collisions, self._last_base_collision = 0, ("", "", -math.inf)
         for i, j in enumerate(self.arm_idx):
             c.resetJointState(self.robot, j, q[i], 0.0)
         for j in self.finger_idx + self.tip_idx:
@@ -641,6 +777,7 @@ class Simulator:
     def step(self, n: int = 1):
         """Advance physics by n steps of `time_step` s, applying the current commands."""
         for _ in range(n):
+            self._step_base(self.config.time_step)
             self._apply_controls()
             self.client.stepSimulation()
             self.time += self.config.time_step
