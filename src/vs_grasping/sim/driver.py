@@ -102,6 +102,7 @@ class BridgeParams:
             self.table()
         except ValueError as e:
             raise ValueError("~table_height/~table_width/~table_depth: %s" % e)
+        self.base.validate()
         return self
 
     def table(self) -> TableSpec:
