@@ -41,7 +41,8 @@ RESULT_KEYS = ("object", "class", "position", "yaw", "visual_feedback", "arm_mou
 
 
 def center_point(position, quaternion_xyzw, object_id) -> Tuple[float, float, float]:
-    """Middle of the object's axis (m, base_link) from the pose of its bottom-centre frame."""
+    """Middle of the object's axis (m, in the ground truth's world frame: odom, the table's, =
+    base_link at the robot's start pose) from the pose of its bottom-centre frame."""
     qx, qy, qz, qw = quaternion_xyzw
     axis = (2.0 * (qx * qz + qy * qw), 2.0 * (qy * qz - qx * qw), 1.0 - 2.0 * (qx * qx + qy * qy))
     half = OBJECTS[object_id].height / 2.0
@@ -49,8 +50,9 @@ def center_point(position, quaternion_xyzw, object_id) -> Tuple[float, float, fl
 
 
 def center_height(position, quaternion_xyzw, object_id) -> float:
-    """Height (m, base_link z) of the middle of the object's axis, given the pose of its
-    bottom-centre frame: tipping over lowers it, lifting raises it."""
+    """Height (m, world z = base_link z: the base moves in the plane) of the middle of the
+    object's axis, given the pose of its bottom-centre frame: tipping over lowers it, lifting
+    raises it."""
     return center_point(position, quaternion_xyzw, object_id)[2]
 
 
@@ -67,8 +69,8 @@ def is_lifted(lift: float, threshold: float) -> bool:
 
 def ground_truth_sample(sim_time, position, quaternion_xyzw, hand_position, object_id):
     """One ground-truth sample of the target: sim_time (s), its bottom centre x, y, z (m,
-    base_link), its centre's height (m) and the distance (m) from the true hand point (hand_tool)
-    to its centre."""
+    world = odom, the table's frame; base_link at the start pose), its centre's height (m)
+    and the distance (m) from the true hand point (hand_tool) to its centre."""
     c = center_point(position, quaternion_xyzw, object_id)
     hand = math.sqrt(sum((h - ci) ** 2 for h, ci in zip(hand_position, c)))
     return (sim_time,) + tuple(float(p) for p in position) + (c[2], hand)
@@ -120,7 +122,7 @@ def axis_angle_between(q0, q1) -> float:
 
 def distractor_motion(initial, final, lift=0.0, success_lift=0.02) -> dict:
     """How one distractor moved: initial / final poses [x, y, z, qx, qy, qz, qw] (bottom centre,
-    m, base_link); lift: its highest rise (m). Returns moved_m, tipped_deg, lift_m, disturbed."""
+    m, world = odom); lift: its highest rise (m). Returns moved_m, tipped_deg, lift_m, disturbed."""
     moved = math.sqrt(sum((a - b) ** 2 for a, b in zip(initial[:3], final[:3])))
     tipped = axis_angle_between(initial[3:7], final[3:7])
     lift = float(lift or 0.0)
@@ -189,9 +191,10 @@ def make_result(trial: Trial, raw: dict) -> dict:
     """The results.json record of one trial from the worker's raw measurements `raw`:
 
     grasp (the /grasp_object response as a dict, or None), abort (harness message or None),
-    lift_height (m), time_to_lift (s sim), initial_position (m, base_link), sim_time and
-    wall_time (s), log and plot (paths relative to DIR), worker, calibration (the stack's
-    calibrate_arm_mount JSON or None). Success is decided here, from the lift alone."""
+    lift_height (m), time_to_lift (s sim), initial_position (m, world = odom = base_link at
+    the start pose), sim_time and wall_time (s), log and plot (paths relative to DIR), worker,
+    calibration (the stack's calibrate_arm_mount JSON or None). Success is decided here, from
+    the lift alone."""
     g = raw.get("grasp") or {}
     abort = raw.get("abort")
     lift = _finite_or_none(raw.get("lift_height"))
