@@ -97,3 +97,19 @@ execution:
   arrival_tolerance: 0.03      # rad, max |q - q_pregrasp| from /joint_states after execution
   approach_retract: 0.06       # m, the path goes to this far behind the pregrasp along the approach, then straight in (the map near the target is left out, so a free path could sweep the open fingers into the object); 0 = straight to the pregrasp
   ready_seed: true             # seed IK with the 'ready' pose of config/arm_poses.yaml
+
+standing_pose:                 # where the mobile base should stand for an object out of comfortable reach (pregrasp_planner ~choose_standing_pose; planning/standing_pose.py): poses parallel to the perceived table near edge, the most qualifying pregrasp candidates
+  standoff_min: 0.30           # m, base_link origin to the table's near edge line, closest: >= footprint_radius + footprint_margin
+  standoff_max: 0.60           # m, farthest
+  standoff_step: 0.10          # m, between the standoffs tried (on steps through the one that puts the object at sweet_spot; the current one and the range's ends too)
+  footprint_radius: 0.25       # m, the MBot base's collision cylinder about base_link (urdf/mbot_kinova.urdf.xacro; torso and arm mount lie inside it)
+  footprint_margin: 0.05       # m, kept free between that footprint and the table edge
+  lateral_range: 0.50          # m, slides along the edge, this far either side of where the base stands
+  lateral_step: 0.10           # m, between the slides tried (on steps through the one that puts the object at sweet_spot)
+  max_move: 0.70               # m, largest base_link translation considered
+  min_gain: 2                  # qualifying candidates a move must add to the count from here, else STAY
+  candidates_cap: 5            # qualifying candidates counted per pose at most (a pose with this many is as good as any)
+  candidates_max: 40           # candidates IK-checked per pose at most, by deviation from the reference rule
+  sweet_spot: [0.60, -0.10]    # m, base_link xy where the object is best placed (the reach grid's middle): poses bringing it closer are counted first
+  max_poses: 30                # poses counted at most, the current one included
+  time_budget: 5.0             # s wall, no new pose is counted after this (the one being counted finishes)

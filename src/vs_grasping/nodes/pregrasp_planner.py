@@ -10,8 +10,13 @@ Interfaces (relative names, remappable):
   action  ~move_to_joints vs_grasping/MoveToJoints   plan (RRT-Connect against the whole map) and
           execute a move to a joint goal: a named pose of config/arm_poses.yaml or positions;
           nothing moves without a map (NO_MAP) or a path (PLANNING_FAILED). The grasp
-          pipeline's moves to named poses (resting, tag_view) come this way. One request at a
-          time across the three (another meanwhile: INVALID_REQUEST, busy)
+          pipeline's moves to named poses (resting, tag_view) come this way
+  service ~choose_standing_pose vs_grasping/ChooseStandingPose   where the mobile base should
+          stand for the object (planning/standing_pose.py over the pregrasp choice's count of
+          qualifying candidates, the table's plane and near edge from the surface service):
+          base_goal in the current base_link; nothing moves (the grasp pipeline sends it to
+          move_base). One request at a time across the four (another meanwhile:
+          INVALID_REQUEST, busy)
   uses    octomap_builder/get (vs_grasping/OctomapGet), param ~octomap_service
           octomap_builder/get_support_surface (vs_grasping/GetSupportSurface), param
           ~pregrasp/surface_service ("" = none): the table under the object point; without an
@@ -28,7 +33,8 @@ Interfaces (relative names, remappable):
           (/joint_states age and rate), "clock"
 A plan_and_execute goal whose client node is gone (killed, or restarted) is preempted: its
 trajectory is cancelled and the arm stopped (nodes.client_watch).
-Parameters: the collision, pregrasp, planner and execution sections of config/planning.yaml in
+Parameters: the collision, pregrasp, planner, execution and standing_pose sections of
+config/planning.yaml in
 the private namespace plus ~octomap_service, ~aim_head and ~camera_frame (the head camera's
 optical frame, a URDF link below the head pan joint; default camera_rgb_optical_frame), read
 once and validated (planning.params.PregraspPlannerParams); ~diagnostics/* (vs_grasping.
@@ -38,7 +44,7 @@ import numpy as np
 import rospy
 import actionlib
 import tf2_ros
-from geometry_msgs.msg import PointStamped, PoseStamped
+from geometry_msgs.msg import Pose2D, PointStamped, PoseStamped
 from sensor_msgs.msg import CameraInfo
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
@@ -61,12 +67,14 @@ from vs_grasping.planning.params import PregraspPlannerParams
 from vs_grasping.planning.pregrasp import PregraspSelector
 from vs_grasping.planning.pregrasp_pipeline import (JointGoalRequest, MapSnapshot,
                                                     MapUnavailable, PregraspPipeline,
-                                                    PregraspRequest, SceneMap)
+                                                    PregraspRequest, SceneMap,
+                                                    StandingPoseRequest)
 from vs_grasping.robot.arm_calibration import urdf_with_arm_correction
 from vs_grasping.robot.camera import CameraIntrinsics
 from vs_grasping.robot.names import BASE_FRAME, HAND_FRAME
 from vs_grasping.robot.poses import load_named_poses
-from vs_grasping.srv import GetSupportSurface, OctomapGet, PlanPregrasp, PlanPregraspResponse
+from vs_grasping.srv import (ChooseStandingPose, ChooseStandingPoseResponse, GetSupportSurface,
+                             OctomapGet, PlanPregrasp, PlanPregraspResponse)
 
 NAME = "pregrasp_planner"
 
@@ -152,6 +160,7 @@ class PregraspPlannerNode:
             corrected_models=lambda c: models(urdf_with_arm_correction(urdf, c)),
             named_poses=poses)
         rospy.Service("~plan", PlanPregrasp, self.on_plan)
+        rospy.Service("~choose_standing_pose", ChooseStandingPose, self.on_choose_standing_pose)
         self.action = actionlib.SimpleActionServer("~plan_and_execute",
                                                    PlanAndExecutePregraspAction,
                                                    execute_cb=self.on_action, auto_start=False)
@@ -258,6 +267,19 @@ class PregraspPlannerNode:
     def on_plan(self, req):
         r = self._serve(self.pipeline.serve, self._request(req))
         return PlanPregraspResponse(**self._fields(r))
+
+    def on_choose_standing_pose(self, req):
+        p = req.target.point
+        r = self.pipeline.serve_standing_pose(StandingPoseRequest(
+            target=(p.x, p.y, p.z), frame=req.target.header.frame_id,
+            object_class=req.object_class, arm_correction=goal_correction(req)))
+        x, y, theta = r.goal
+        return ChooseStandingPoseResponse(code=r.code, message=r.message,
+                                          base_goal=Pose2D(x=x, y=y, theta=theta),
+                                          candidates_here=r.count_here,
+                                          candidates_there=r.count_there,
+                                          poses_evaluated=r.poses_evaluated,
+                                          planning_time=r.planning_time)
 
     def on_action(self, goal):
         def feedback(state, message):

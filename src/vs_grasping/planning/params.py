@@ -2,9 +2,9 @@
 filled by vs_grasping.params.fill_dataclass (unknown or mistyped keys are refused by their full
 name). ROS-free; the nodes read them with nodes.ros_io.read_params.
 
-  PregraspPlannerParams  pregrasp_planner's private namespace: the collision, pregrasp, planner
-                         and execution sections plus the launch file's octomap_service, aim_head,
-                         camera_frame
+  PregraspPlannerParams  pregrasp_planner's private namespace: the collision, pregrasp, planner,
+                         execution and standing_pose sections plus the launch file's
+                         octomap_service, aim_head, camera_frame
   PlanningParams         the whole file (load_params / load_yaml), octomap section included: the
                          octomap section is octomap_builder's (mapping.octomap_core.OctomapConfig
                          plus the node's own keys, OctomapSection)
@@ -21,6 +21,7 @@ from vs_grasping.planning.collision import CollisionConfig
 from vs_grasping.planning.motion_planner import PlannerConfig
 from vs_grasping.planning.object_shape import ObjectShapeConfig
 from vs_grasping.planning.pregrasp import PregraspConfig
+from vs_grasping.planning.standing_pose import StandingPoseParams
 from vs_grasping.robot.names import CAMERA_OPTICAL_FRAME
 
 
@@ -104,6 +105,7 @@ class PlannerSections:
     pregrasp: PregraspSection = field(default_factory=PregraspSection)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     execution: ExecutionParams = field(default_factory=ExecutionParams)
+    standing_pose: StandingPoseParams = field(default_factory=StandingPoseParams)   # issue 19
 
     @property
     def half_depth(self):

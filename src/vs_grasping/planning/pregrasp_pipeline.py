@@ -16,7 +16,13 @@ start cleared around the arm as above, RRT-Connect, execution, the arrival check
 pipeline goes to rest this way (the MoveToJoints action), so the hand does not sweep through the
 table or the object as the straight joint move can.
 
-Every reply carries a vs_grasping/PlanningStatus code and a message. The robot, the map, the
+The same pipeline chooses where the mobile base should stand for an object out of the arm's
+comfortable reach (choose_standing_pose: planning.standing_pose over the selector's
+count_qualifying, the table's plane and near edge from the surface port; nothing moves), under
+the same one-request-at-a-time rule.
+
+Every reply carries a vs_grasping/PlanningStatus code and a message (the standing-pose choice:
+ChooseStandingPose's codes). The robot, the map, the
 clock and the logger are injected ports (nodes/pregrasp_planner.py wires them to ROS; the tests
 use fakes):
   arm        PlannerArm: joint_positions(), continuous, execute(trajectory, goal_tolerance,
@@ -42,6 +48,7 @@ Frames and units: base_link, m, rad, s.
 """
 import logging
 import threading
+import time
 from dataclasses import dataclass, field
 from typing import Optional, Sequence
 
@@ -51,6 +58,7 @@ from vs_grasping.msg import PlanningStatus
 from vs_grasping.planning.arm_motion import shortest_goal
 from vs_grasping.planning.object_shape import measure_object_shape
 from vs_grasping.planning.pregrasp import HorizontalPlane, centre_height_from_map
+from vs_grasping.planning import standing_pose
 from vs_grasping.robot.names import ARM_JOINTS, BASE_FRAME
 
 SETTLE_AFTER_MOVE = 0.2      # s after the trajectory, before the approach and the arrival check
@@ -91,6 +99,15 @@ class JointGoalRequest:
     """A move to a joint goal (the MoveToJoints action's fields): a named pose or positions."""
     pose_name: str = ""                   # a named pose; "" = positions
     positions: Sequence[float] = ()       # rad, ARM_JOINTS order (with no pose_name)
+    arm_correction: Optional[np.ndarray] = None   # 4x4 base_link, real arm = C x model; None
+
+
+@dataclass
+class StandingPoseRequest:
+    """One standing-pose request (the ChooseStandingPose service's fields)."""
+    target: Sequence[float]               # m, the object point g in `frame`
+    frame: str = BASE_FRAME               # "" = base_link
+    object_class: str = ""
     arm_correction: Optional[np.ndarray] = None   # 4x4 base_link, real arm = C x model; None
 
 
@@ -182,6 +199,15 @@ class PregraspPipeline:
         """move_to_joints() under the same one-request-at-a-time rule as serve()."""
         return self._one_at_a_time(self.move_to_joints, JointGoalReply, req, feedback, preempted)
 
+    def serve_standing_pose(self, req: StandingPoseRequest):
+        """choose_standing_pose() under the same one-request-at-a-time rule as serve(): while
+        another request runs (an arm that moves would change the answer) it is answered at once,
+        INVALID_REQUEST, busy."""
+        def busy(code, message):
+            return standing_pose.StandingPoseChoice(standing_pose.INVALID_REQUEST, message)
+        return self._one_at_a_time(lambda r, _f, _p: self.choose_standing_pose(r), busy, req,
+                                   None, None)
+
     def _one_at_a_time(self, handler, reply_type, req, feedback, preempted):
         if not self._busy.acquire(blocking=False):
             return reply_type(code=PlanningStatus.INVALID_REQUEST,
@@ -190,6 +216,66 @@ class PregraspPipeline:
             return handler(req, feedback, preempted)
         finally:
             self._busy.release()
+
+    def choose_standing_pose(self, req: StandingPoseRequest):
+        """Where base_link should stand to grasp the object at req.target: a
+        standing_pose.StandingPoseChoice (goal in the current base_link). The table's plane and
+        near edge come from the surface port (none, or a plane without an edge: NO_SURFACE; the
+        prior table height has no edge); the object's centre height from the map when it has
+        one; each pose's count is the selector's count_qualifying (for the corrected arm when the
+        request carries a correction), capped at standing_pose.candidates_cap over the first
+        candidates_max candidates."""
+        t0 = time.monotonic()
+        params = self.params.standing_pose
+
+        def fail(code, message):
+            self.log.warning("standing pose: %s", message)
+            return standing_pose.StandingPoseChoice(code, message,
+                                                    planning_time=time.monotonic() - t0)
+        try:
+            selector = self.models_for(req.arm_correction)[0]
+        except ValueError as e:
+            return fail(standing_pose.INVALID_REQUEST, str(e))
+        g = np.array(req.target, dtype=float).reshape(3)
+        if not np.all(np.isfinite(g)):
+            return fail(standing_pose.INVALID_REQUEST, "target point is not finite")
+        frame = req.frame or BASE_FRAME
+        if frame != BASE_FRAME:
+            try:
+                t = self.frames(frame)
+            except LookupError as e:
+                return fail(standing_pose.INVALID_REQUEST, "target frame: %s" % e)
+            g = t[:3, :3] @ g + t[:3, 3]
+        if self.surface_source is None:
+            return fail(standing_pose.NO_SURFACE, "no support surface port")
+        try:
+            surface = self.surface_source(g)
+        except LookupError as e:
+            return fail(standing_pose.NO_SURFACE, "support surface: %s" % e)
+        edge = getattr(surface, "near_edge", None)
+        if surface is None or edge is None:
+            return fail(standing_pose.NO_SURFACE, "no support surface with a near edge under "
+                        "the object")
+        half_depth = self.params.half_depth_for(req.object_class)
+        try:
+            snapshot = self.scene_map.get()
+            occ = np.asarray(snapshot.occupied, dtype=float).reshape(-1, 3)
+            height = centre_height_from_map(occ, selector.object_centre(g, half_depth),
+                                            half_depth + 0.02, surface, snapshot.resolution)
+            if height is not None:
+                g[2] = height
+        except MapUnavailable as e:
+            self.log.info("standing pose: no map for the object's centre height (%s); the "
+                          "object point's height is used", e)
+
+        def count(point, plane):
+            return selector.count_qualifying(point, half_depth, plane,
+                                             cap=params.candidates_cap,
+                                             max_evaluated=params.candidates_max)[0]
+        choice = standing_pose.choose_standing_pose(g, surface, edge[0], edge[1], count, params)
+        choice.planning_time = time.monotonic() - t0
+        self.log.info("standing pose: %s", choice.message)
+        return choice
 
     def models_for(self, correction):
         """(selector, checker, planner) for an arm correction C (None: the believed model's);

@@ -2,13 +2,20 @@
 most qualifying pregrasp candidates, ties to the smallest move, STAY, the base's footprint; and
 the real pregrasp selector's count for an object beside the grid and one too close."""
 import math
+import os
 import time
 from dataclasses import replace
 
 import numpy as np
 import pytest
+import yaml
 
+from vs_grasping import PACKAGE_ROOT
+from vs_grasping.params import fill_dataclass
 from vs_grasping.planning import standing_pose as sp
+from vs_grasping.planning.params import PregraspPlannerParams
+from vs_grasping.planning.pregrasp_pipeline import (MapUnavailable, PregraspPipeline, SceneMap,
+                                                    StandingPoseRequest)
 from vs_grasping.planning.pregrasp import (HorizontalPlane, Plane, PregraspConfig,
                                            PregraspSelector)
 from vs_grasping.planning.standing_pose import (NO_POSE, NO_SURFACE, STAY, SUCCESS,
@@ -229,3 +236,80 @@ def test_real_selector_count_agrees_with_the_choice(selector):
     far = bottle_point(selector, 0.40, 0.10)
     n, evaluated, why = selector.count_qualifying(far, 0.0325, PLANE, cap=3, max_evaluated=20)
     assert n == 0 and evaluated == 20 and sum(why.values()) >= 20
+
+
+# --- the pipeline's request (pregrasp_planner's ~choose_standing_pose) ---------------------
+class TableTop(Plane):
+    """The support surface port's answer: the table's plane with its near edge (base_link)."""
+
+    def __init__(self, height=TABLE.height, edge=EDGE):
+        super().__init__([0.0, 0.0, 1.0], height)
+        self.near_edge = np.array(edge, float)
+
+
+class NoMap(SceneMap):
+    def get(self):
+        raise MapUnavailable("no map yet")
+
+
+def standing_pipeline(selector, surface_source=lambda g: TableTop(), frames=None):
+    with open(os.path.join(PACKAGE_ROOT, "config", "planning.yaml")) as f:
+        d = yaml.safe_load(f)
+    d.pop("octomap")
+    p = fill_dataclass(PregraspPlannerParams, d, "pregrasp_planner")
+    kw = {} if frames is None else {"frames": frames}
+    return PregraspPipeline(p, selector, None, None, None, NoMap(), sleep=lambda s: None,
+                            surface_source=surface_source, **kw)
+
+
+def test_shipped_parameters_read_the_standing_pose_section():
+    with open(os.path.join(PACKAGE_ROOT, "config", "planning.yaml")) as f:
+        section = yaml.safe_load(f)["standing_pose"]
+    p = fill_dataclass(StandingPoseParams, section, "standing_pose")
+    assert p.standoff_min >= p.footprint_radius + p.footprint_margin
+    with pytest.raises(ValueError, match="standing_pose.standof_min"):
+        fill_dataclass(StandingPoseParams, {"standof_min": 0.3}, "standing_pose")
+
+
+def test_the_pipeline_answers_in_base_link_for_a_target_in_another_frame(selector):
+    odom = np.eye(4)
+    odom[:3, 3] = (0.1, 0.0, 0.0)                 # base_link 10 cm ahead of the odom origin
+    g = bottle_point(selector, 0.40, 0.10)
+    asked = []
+
+    def surface(point):
+        asked.append(np.array(point))
+        return TableTop()
+    pipe = standing_pipeline(selector, surface, frames=lambda f: np.linalg.inv(odom))
+    choice = pipe.serve_standing_pose(StandingPoseRequest(
+        target=odom[:3, :3] @ g + odom[:3, 3], frame="odom", object_class="bottle"))
+    assert choice.code == SUCCESS, choice.message
+    np.testing.assert_allclose(asked[0], g, atol=1e-9)       # asked under the base_link point
+    assert choice.goal[1] > 0.1 and choice.count_there > choice.count_here == 0
+    assert choice.planning_time > 0.0
+
+
+def test_the_pipeline_refuses_without_a_table_edge_or_while_busy(selector):
+    g = bottle_point(selector, 0.40, 0.10)
+    req = StandingPoseRequest(target=g, object_class="bottle")
+    plane_only = standing_pipeline(selector, lambda p: Plane([0, 0, 1], 0.74))
+    assert plane_only.serve_standing_pose(req).code == NO_SURFACE
+
+    def lost(point):
+        raise LookupError("no plane below the point")
+    assert standing_pipeline(selector, lost).serve_standing_pose(req).code == NO_SURFACE
+    assert standing_pipeline(selector, None).serve_standing_pose(req).code == NO_SURFACE
+    pipe = standing_pipeline(selector)
+    with pipe._busy:                             # a pregrasp request in progress
+        busy = pipe.serve_standing_pose(req)
+    assert busy.code == sp.INVALID_REQUEST and "busy" in busy.message
+
+    def unknown(frame):
+        raise LookupError("frame 'odom' does not exist")
+    r = standing_pipeline(selector, frames=unknown).serve_standing_pose(
+        StandingPoseRequest(target=g, frame="odom"))
+    assert r.code == sp.INVALID_REQUEST and "odom" in r.message
+    c = np.eye(4)
+    c[:3, 3] = (0.0, 0.01, 0.0)
+    r = pipe.serve_standing_pose(StandingPoseRequest(target=g, arm_correction=c))
+    assert r.code == sp.INVALID_REQUEST and "cannot apply arm corrections" in r.message
