@@ -29,6 +29,8 @@ Scenario YAML (every length in m, angle in rad, time in s)::
                                        # before its trials; the stack then runs corrected
     online_correction: true            # false = without the grasp pipeline's online arm
                                        # correction from the wrist tags (visual servoing)
+    base_motion: true                  # false = the mobile base stays where it starts (the
+                                       # launch arg base_motion:=false): no repositioning
     # placement defaults (a group or a trial may override):
     yaw: 0.0                      # rad, or "random" (uniform in [-pi, pi) from the trial seed)
     position_jitter: 0.0          # m, uniform in [-j, j] on x and y of an explicit position
@@ -107,7 +109,8 @@ from vs_grasping.sim.objects import footprint_radius as objects_footprint_radius
 SCENARIO_DIR = os.path.join(PACKAGE_ROOT, "config", "scenarios")   # the built-in scenarios
 
 STACK_FIELDS = ("arm_mount_error", "camera_mount_error", "visual_feedback", "target_tracking",
-                "stopping_distance", "servo_gain", "calibrate", "online_correction")
+                "stopping_distance", "servo_gain", "calibrate", "online_correction",
+                "base_motion")
 WORLD_FIELDS = ("table_height", "table_size")
 PLACEMENT_FIELDS = ("yaw", "position_jitter", "region", "distractors")
 SCENARIO_FIELDS = ("name", "description", "seed", "repetitions", "success_lift",
@@ -143,7 +146,8 @@ DEFAULTS = {
     "seed": 0, "repetitions": 1, "success_lift": 0.02, "settle_time": 0.5,
     "trial_timeout": 600.0, "arm_mount_error": (0.0,) * 6, "camera_mount_error": (0.0,) * 6,
     "visual_feedback": True, "target_tracking": False, "stopping_distance": 0.005,
-    "servo_gain": "", "calibrate": False, "online_correction": True, "yaw": 0.0, "position_jitter": 0.0, "region": REACHABLE_REGION,
+    "servo_gain": "", "calibrate": False, "online_correction": True, "base_motion": True,
+    "yaw": 0.0, "position_jitter": 0.0, "region": REACHABLE_REGION,
     "distractors": (),
 }
 
@@ -257,7 +261,8 @@ def _position_or_random(v, path):
 def _stack_value(name, v, path):
     if name in ("arm_mount_error", "camera_mount_error"):
         return check_pose6(v, path)
-    if name in ("visual_feedback", "target_tracking", "calibrate", "online_correction"):
+    if name in ("visual_feedback", "target_tracking", "calibrate", "online_correction",
+                "base_motion"):
         return check_bool(v, path)
     if name == "stopping_distance":
         return check_number(v, path, 0.001, 0.1)

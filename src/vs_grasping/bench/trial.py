@@ -22,6 +22,8 @@ class StackConfig:
                                 # the stack with its correction (launch_args leaves it out)
     online_correction: bool = True   # the grasp pipeline's online arm correction (visual
                                      # servoing only); false to measure without it
+    base_motion: bool = True         # the grasp pipeline may move the mobile base to a better
+                                     # standing pose (issue 19); false: the base stays put
 
     def launch_args(self) -> List[str]:
         """`name:=value` arguments for sim_grasp.launch."""
@@ -35,6 +37,7 @@ class StackConfig:
             args.append("servo_gain:=%s" % self.servo_gain)
         if not self.online_correction:
             args.append("online_correction:=false")
+        args.append("base_motion:=%s" % str(self.base_motion).lower())
         return args
 
 
@@ -99,4 +102,6 @@ class Trial:
             d["stack"].pop("calibrate")      # keys of results from before the field stay valid
         if d["stack"]["online_correction"]:
             d["stack"].pop("online_correction")   # the same, for the default
+        if d["stack"]["base_motion"]:
+            d["stack"].pop("base_motion")         # the same
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]

@@ -224,6 +224,7 @@ def test_calibrate_is_a_stack_field_that_keeps_old_keys():
     d.pop("trial_timeout")
     d["stack"].pop("calibrate")
     d["stack"].pop("online_correction")
+    d["stack"].pop("base_motion")
     assert plain.key() == hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
     assert cal.key() != plain.key()
     with pytest.raises(ValueError, match="calibrate: expected true or false"):
@@ -241,6 +242,57 @@ def test_online_correction_is_a_stack_field_off_only_when_asked():
     assert off.key() != on.key() and Trial.from_dict(json.loads(json.dumps(off.to_dict()))) == off
     with pytest.raises(ValueError, match="online_correction: expected true or false"):
         parse({"online_correction": 3, "trials": [{"object": "orange", "position": [0, 0.1]}]})
+
+
+def test_base_motion_is_a_stack_field_passed_to_the_launch_and_kept_out_of_old_keys():
+    s = parse({"base_motion": False, "groups": [
+        {"name": "fixed", "trials": [{"object": "orange", "position": [0, 0.1]}]},
+        {"name": "mobile", "base_motion": True, "trials": [
+            {"object": "orange", "position": [0, 0.1]},
+            {"object": "orange", "position": [0, 0.2], "base_motion": False}]}]})
+    fixed, mobile, trial_off = s.trials
+    assert not fixed.stack.base_motion and mobile.stack.base_motion
+    assert not trial_off.stack.base_motion
+    assert "base_motion:=false" in fixed.stack.launch_args()
+    assert "base_motion:=true" in mobile.stack.launch_args()
+    assert fixed.stack != mobile.stack           # a fixed-base stack is not shared
+    assert Trial.from_dict(json.loads(json.dumps(fixed.to_dict()))) == fixed
+    # a default trial's fingerprint is what it was before the field existed
+    d = mobile.to_dict()
+    d.pop("trial_timeout")
+    for k in ("calibrate", "online_correction", "base_motion"):
+        d["stack"].pop(k)
+    assert mobile.key() == hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+    assert fixed.key() != parse({"trials": [{"object": "orange", "position": [0, 0.1]}]}
+                                ).trials[0].key()
+    # a record from before the field (no base_motion in its stack) reads as base motion on
+    old = mobile.to_dict()
+    old["stack"].pop("base_motion")
+    assert Trial.from_dict(old).stack.base_motion
+    with pytest.raises(ValueError, match="base_motion: expected true or false"):
+        parse({"base_motion": "yes", "trials": [{"object": "orange", "position": [0, 0.1]}]})
+
+
+def test_wide_table_scenarios_draw_the_same_trials_with_and_without_base_motion():
+    wide = load_scenario(os.path.join(SCENARIOS, "wide_table.yaml"), ORIGIN)
+    fixed = load_scenario(os.path.join(SCENARIOS, "wide_table_fixed_base.yaml"), ORIGIN)
+    assert len(wide.trials) >= 30 and {t.object for t in wide.trials} == set(BENCHMARK_OBJECTS)
+    assert all(t.stack.base_motion for t in wide.trials)
+    assert not any(t.stack.base_motion for t in fixed.trials)
+    assert [(t.object, t.position, t.yaw) for t in wide.trials] == \
+        [(t.object, t.position, t.yaw) for t in fixed.trials]
+    assert {t.table_size for t in wide.trials} == {(1.60, 0.80)}
+    assert {t.table_height for t in wide.trials} == {0.74}
+    xs = [t.position[0] for t in wide.trials]
+    ys = [t.position[1] for t in wide.trials]
+    # over the 1.0 x 0.5 m region in front of the start pose (base_link y 0 is grid x 0.10)
+    assert min(xs) >= -0.40 and max(xs) <= 0.60 and max(xs) - min(xs) > 0.7
+    assert min(ys) >= -0.10 and max(ys) <= 0.40 and max(ys) - min(ys) > 0.35
+    # most outside the 25 x 20 cm grid reached from one standing point (erl_grasping's)
+    outside = [t for t in wide.trials
+               if not (-0.125 <= t.position[0] <= 0.125 and 0.0 <= t.position[1] <= 0.20)]
+    assert len(outside) > len(wide.trials) / 2
+    assert len({round(t.yaw, 3) for t in wide.trials}) == len(wide.trials)     # random yaw
 
 
 def test_household_and_camera_error_scenarios_load():
