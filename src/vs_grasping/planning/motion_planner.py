@@ -18,11 +18,15 @@ reduction, partial shortcuts, corner cutting; see there), then every edge of the
 sampled timed trajectory are checked; if that fails, the vertex-reduced path (all of its edges
 checked whole) is tried, then RRT-Connect runs again: a path that fails is never executed.
 
-Timing: the path is densified (<= `dense_step` rad per segment) and timed with a trapezoidal
-profile along its length so that no joint exceeds speed_scale x the Kinova limits (36 deg/s
-j1-j3, 48 deg/s j4-j6, from the URDF) and the path parameter accelerates in `accel_time` s; the
-interpolated (cubic Hermite) velocity is sampled and time stretched where it would peak above a
-limit.
+Timing: the path is densified (<= `dense_step` rad per segment) and timed time-optimally
+(`timing: time_optimal`, TOPP-RA through JointTrajectory.time_optimal) so that no joint exceeds
+speed_scale x the Kinova limits (36 deg/s j1-j3, 48 deg/s j4-j6, from the URDF) nor the
+acceleration that reaches that speed in `accel_time` s. `timing: trapezoid` (and the fallback
+when TOPP-RA finds no parametrisation) is the older profile: trapezoidal along the path length,
+the path parameter accelerating in `accel_time` s, the interpolated (cubic Hermite) velocity
+sampled and time stretched uniformly where it would peak above a limit; it runs every joint
+below its limit wherever another joint is the slowest, so it takes longer (about 1.2 x on the
+pregrasp paths). Either way the sampled trajectory is collision-checked before it is returned.
 """
 import logging
 import math
@@ -38,6 +42,7 @@ from vs_grasping.robot.trajectory import JointTrajectory
 SUCCESS = PlanningStatus.SUCCESS                  # PlanResult.code: vs_grasping/PlanningStatus
 PLANNING_FAILED = PlanningStatus.PLANNING_FAILED
 _SEEDED = False
+TIMINGS = ("time_optimal", "trapezoid")
 
 
 @dataclass
@@ -47,6 +52,7 @@ class PlannerConfig:
     round (0 = vertex reduction only; see `simplify`). smooth_steps: corner-cutting passes.
     speed_scale: fraction of the
     joint speed limits. accel_time: s to reach full speed. dense_step: rad between timed points.
+    timing: "time_optimal" (TOPP-RA) or "trapezoid" (see the module doc).
     attempts: RRT-Connect runs if the final check rejects a path. seed: OMPL RNG seed.
     start_escape: rad, largest change per joint to a free configuration when the model calls the
     arm's start in collision (where the real arm stands: a stale voxel, a conservative shape);
@@ -62,6 +68,7 @@ class PlannerConfig:
     attempts: int = 3
     seed: int = 1
     start_escape: float = 0.15
+    timing: str = "time_optimal"
 
     def validate(self):
         if not 0.01 <= self.timeout <= 60.0:
@@ -82,6 +89,9 @@ class PlannerConfig:
             raise ValueError("simplify_steps must be in [0, 1000], smooth_steps in [0, 20]")
         if not 1 <= self.attempts <= 20:
             raise ValueError("attempts must be in [1, 20]")
+        if self.timing not in TIMINGS:
+            raise ValueError("timing must be one of %s, got %r" % (", ".join(TIMINGS),
+                                                                   self.timing))
         return self
 
 
@@ -107,11 +117,7 @@ def time_path(path, max_velocity, accel_time=0.5, dense_step=0.05):
     """JointTrajectory through the (K, n) waypoints, trapezoidal along the path, no joint above
     max_velocity (rad/s). Zero velocity at both ends."""
     path = np.asarray(path, float)
-    steps = np.maximum(1, np.ceil(np.max(np.abs(np.diff(path, axis=0)), axis=1, initial=0.0)
-                                  / dense_step).astype(int)) if len(path) > 1 else []
-    dense = np.concatenate([path[:1]] + [
-        a + np.linspace(0, 1, n + 1)[1:, None] * (b - a)
-        for a, b, n in zip(path[:-1], path[1:], steps)])
+    dense = densify(path, dense_step)
     if len(dense) < 2:
         return JointTrajectory([0.0, 0.5], [path[0], path[0]])
     vmax = np.asarray(max_velocity, float)
@@ -166,6 +172,31 @@ def time_path(path, max_velocity, accel_time=0.5, dense_step=0.05):
         f = peak * 1.001
         traj = JointTrajectory(times * f, dense, vel / f)
     return traj
+
+
+def densify(path, dense_step):
+    """(K, n) waypoints -> the same polyline with no joint changing more than dense_step rad
+    between consecutive points."""
+    path = np.asarray(path, float)
+    if len(path) < 2:
+        return path
+    steps = np.maximum(1, np.ceil(np.max(np.abs(np.diff(path, axis=0)), axis=1) / dense_step)
+                       .astype(int))
+    return np.concatenate([path[:1]] + [a + np.linspace(0, 1, n + 1)[1:, None] * (b - a)
+                                        for a, b, n in zip(path[:-1], path[1:], steps)])
+
+
+def time_path_optimal(path, max_velocity, accel_time=0.5, dense_step=0.05):
+    """The time-optimal JointTrajectory (TOPP-RA) along the densified path within max_velocity
+    (rad/s) and max_velocity / accel_time (rad/s^2), at rest at both ends; time_path's profile
+    when TOPP-RA finds none."""
+    dense = _dedupe(densify(path, dense_step))
+    vmax = np.asarray(max_velocity, float)
+    if len(dense) >= 2:
+        traj = JointTrajectory.time_optimal(dense, vmax, vmax / accel_time)
+        if traj is not None:
+            return traj
+    return time_path(path, max_velocity, accel_time, dense_step)
 
 
 def sample_trajectory(traj, times):
@@ -466,13 +497,11 @@ class JointSpacePlanner:
         """Plan from q_free and prepend the short move q_start -> q_free, which is the one part
         of the trajectory not collision-checked (the model says the arm is already in
         collision there)."""
-        cfg = self.config
         res = self.plan(q_free, q_goal, timeout)
         if not res.success:
             return res
         path = np.vstack([q_start, res.path])
-        traj = time_path(path, self.kin.max_velocity * cfg.speed_scale, cfg.accel_time,
-                         cfg.dense_step)
+        traj = self._time(path)
         step = float(np.max(np.abs(q_free - q_start)))
         return PlanResult(SUCCESS, "start in collision: left it by %.3f rad first; %s"
                           % (step, res.message), path=path, trajectory=traj,
@@ -480,15 +509,29 @@ class JointSpacePlanner:
                           total_time=time.perf_counter() - t_begin,
                           checks=self.checker.n_checks - checks0)
 
+    def _timings(self):
+        """The configured timing first; the trapezoid after it (its cubic pieces stay closer to
+        the checked polyline than TOPP-RA's spline through the dense points)."""
+        return (time_path_optimal, time_path) if self.config.timing == "time_optimal" \
+            else (time_path,)
+
+    def _time(self, path):
+        cfg = self.config
+        return self._timings()[0](path, self.kin.max_velocity * cfg.speed_scale,
+                                  cfg.accel_time, cfg.dense_step)
+
     def _finish(self, path, t_plan, t_begin, checks0, message):
         cfg = self.config
-        traj = time_path(path, self.kin.max_velocity * cfg.speed_scale, cfg.accel_time,
-                         cfg.dense_step)
-        # The timed points lie on the checked path; the cubic pieces between them may cut corners
-        # by a hair: check the trajectory sampled at 4 x the point density too.
-        samples = sample_trajectory(traj, np.linspace(0.0, traj.duration,
-                                                      4 * len(traj.times)))[0]
-        if not np.all(self.checker.valid_batch(samples)):
+        for timing in self._timings():
+            traj = timing(path, self.kin.max_velocity * cfg.speed_scale, cfg.accel_time,
+                          cfg.dense_step)
+            # The timed points lie on the checked path; the curve between them may cut
+            # corners by a hair: check the trajectory sampled at 4 x the point density too.
+            samples = sample_trajectory(traj, np.linspace(0.0, traj.duration,
+                                                          4 * len(traj.times)))[0]
+            if np.all(self.checker.valid_batch(samples)):
+                break
+        else:
             return PlanResult(PLANNING_FAILED, "timed trajectory left the checked path",
                               path=path, planning_time=t_plan)
         return PlanResult(SUCCESS, message, path=path, trajectory=traj, planning_time=t_plan,

@@ -7,7 +7,8 @@ import pytest
 
 from vs_grasping.planning.collision import ArmCollisionChecker
 from vs_grasping.planning.motion_planner import (PLANNING_FAILED, SUCCESS, JointSpacePlanner,
-                                                 PlannerConfig, sample_trajectory, time_path)
+                                                 PlannerConfig, sample_trajectory, time_path,
+                                                 time_path_optimal)
 from vs_grasping.robot.trajectory import JointTrajectory
 from vs_grasping.sim.objects import TableSpec
 from vs_grasping.robot.poses import load_named_poses
@@ -75,6 +76,42 @@ def test_time_path_respects_speed_limits(kin):
         assert np.all(np.abs(v) <= vmax * 1.1)
     # the slowest possible time: longest joint at full speed
     assert traj.duration >= np.max(np.abs(np.diff(path, axis=0)).sum(axis=0) / vmax) - 1e-6
+
+
+def test_time_optimal_path_timing_keeps_the_limits_and_the_path_and_is_faster(kin):
+    """TOPP-RA along a bent path: every joint within its speed and acceleration limits, on
+    the polyline (within a few mrad: a spline through points dense_step apart), at rest at both
+    ends, and shorter than the trapezoid along the path (which runs every joint below its
+    limit wherever another joint is the slowest)."""
+    rest = np.array(POSES["resting"])       # a bend like a pregrasp path's (up, then over)
+    path = np.array([rest, rest + [0.0, 0.5, -0.1, 0.0, -0.1, 0.4],
+                     rest + [0.4, -0.3, -0.8, 1.9, -1.2, 1.1]])
+    vmax, accel_time = kin.max_velocity * 0.95, 0.25
+    fast = time_path_optimal(path, vmax, accel_time=accel_time, dense_step=0.05)
+    slow = time_path(path, vmax, accel_time=accel_time, dense_step=0.05)
+    t = np.linspace(0.0, fast.duration, 2000)
+    q, v = sample_trajectory(fast, t)
+    assert np.all(np.abs(v) <= vmax * 1.02)
+    acc = np.diff(fast.velocities, axis=0) / np.diff(fast.times)[:, None]
+    assert np.all(np.abs(acc) <= vmax / accel_time * 1.1)     # TOPP-RA grid: +6% seen
+    np.testing.assert_allclose(fast.positions[0], path[0], atol=1e-9)
+    np.testing.assert_allclose(fast.positions[-1], path[-1], atol=1e-9)
+    assert np.all(fast.velocities[[0, -1]] == 0.0)
+    dense = np.concatenate([a + np.linspace(0, 1, 200)[:, None] * (b - a)
+                            for a, b in zip(path[:-1], path[1:])])
+    off = [np.min(np.max(np.abs(dense - p), axis=1)) for p in q]
+    assert max(off) < 0.01, "left the path by %.4f rad" % max(off)
+    assert fast.duration < 0.92 * slow.duration, (fast.duration, slow.duration)
+    assert fast.duration >= np.max(np.abs(np.diff(path, axis=0)).sum(axis=0) / vmax) - 1e-6
+
+
+def test_the_trapezoid_timing_can_still_be_chosen(kin, checker):
+    planner = JointSpacePlanner(kin, checker, PlannerConfig(timing="trapezoid"))
+    path = np.array([POSES["resting"], POSES["ready"]])
+    expected = time_path(path, kin.max_velocity * 0.8, 0.5, 0.05)
+    assert planner._time(path).duration == pytest.approx(expected.duration)
+    with pytest.raises(ValueError, match="timing"):
+        PlannerConfig(timing="fastest").validate()
 
 
 def test_plans_around_the_box_to_pregrasp_targets(kin, checker):
