@@ -20,10 +20,12 @@ debug_image: false              # bool, publish marker_tracker/debug_image (rgb8
 
 # --- the tracker core (HandTrackerConfig) ---------------------------------------------------
 tracker:
+  tag_backend: aruco            # aruco (OpenCV) | apriltag (AprilTag 3 library, python3-apriltag, aruco with a warning where missing; ~0.7x the whole-frame time, misses tags > ~65 deg off face-on)
+  apriltag_decimate: 2.0        # 1, apriltag backend: quads are found on the image shrunk by this factor, decoded at full size (1 = full size .. 4)
   corner_refinement: edges      # edges (sub-pixel edge lines) | subpix (cv2.cornerSubPix) | none
   min_tag_side_px: 10.0         # px, smaller tags are ignored
   min_tag_aspect: 0.3           # 1, tags more foreshortened than this (~cos of the viewing angle; 0.3 = 72 deg) are ignored
-  threshold_window_min_px: 5    # px, smallest adaptive threshold window of the tag detector (odd)
+  threshold_window_min_px: 5    # px, aruco backend: smallest adaptive threshold window (odd)
   threshold_window_max_px: 15   # px, largest one (windows are tried in 10 px steps)
   max_view_angle: 1.4835        # rad (85 deg), a pose that shows a seen tag more obliquely (or from behind) is impossible
   max_reprojection_error: 1.5   # px, RMS over the corners above which the pose is REJECTED

@@ -47,7 +47,8 @@ import cv2
 import numpy as np
 
 from vs_grasping.perception.tag_bundle import TagBundle, square_corners
-from vs_grasping.perception.tag_detector import REFINEMENTS, FAMILIES, TagDetection, TagDetector
+from vs_grasping.perception.tag_detector import (BACKENDS, FAMILIES, REFINEMENTS, TagDetection,
+                                                 TagDetector)
 
 
 class TrackingStatus:
@@ -65,11 +66,18 @@ class HandTrackerConfig:
     """Settings of the hand tracker (SI units, px where named). Validated by `validate()`.
 
     tag_family: AprilTag family of the bundle's tags ("36h11").
+    tag_backend: the tag detector's quad finder and decoder, "aruco" (OpenCV) or "apriltag"
+        (the AprilTag 3 library, python3-apriltag; where it cannot be imported, aruco is used
+        with one warning). See perception.tag_detector: apriltag at decimate 2 searches a whole
+        frame in about 0.7 of aruco's time but misses tags seen more than ~65 deg off face-on,
+        so aruco stays the default (README, issue 18).
+    apriltag_decimate: the AprilTag library's quad_decimate (quads found on the image shrunk by
+        this factor, decoded at full size; 1 = full size), apriltag backend only.
     corner_refinement: "edges" (sub-pixel edge fit), "subpix" (cv2.cornerSubPix) or "none".
     min_tag_side_px: tags smaller than this in the image are ignored, px.
     min_tag_aspect: tags more foreshortened than this (~cos of the viewing angle) are ignored.
-    threshold_window_min_px, threshold_window_max_px: adaptive threshold windows of the tag
-        detector (aruco), tried in 10 px steps, px.
+    threshold_window_min_px, threshold_window_max_px: adaptive threshold windows of the aruco
+        backend, tried in 10 px steps, px.
     max_view_angle: a pose hypothesis that shows a detected tag from behind or more obliquely
         than this is impossible, rad.
     max_reprojection_error: RMS reprojection error above which the pose is REJECTED, px.
@@ -88,12 +96,14 @@ class HandTrackerConfig:
         pose's prediction by more than this (median), the pose is REJECTED, m.
     roi_tracking: search first in a window around the previous pose's projection.
     roi_margin: the window is the projected bundle's box grown by this fraction on each side.
-    first_pass_decimate: a whole-image search first looks for tag-like quadrilaterals in the
-        image shrunk by this factor, then decodes only around them at full size (1 = off; see
-        perception.tag_detector). Off by default: with OpenCV on one thread it measured no
-        faster on the rendered wrist views (README, issue 18).
+    first_pass_decimate: aruco backend: a whole-image search first looks for tag-like
+        quadrilaterals in the image shrunk by this factor, then decodes only around them at full
+        size (1 = off; see perception.tag_detector). Off by default: with OpenCV on one thread it
+        measured no faster on the rendered wrist views (README, issue 18).
     """
     tag_family: str = "36h11"
+    tag_backend: str = "aruco"
+    apriltag_decimate: float = 2.0
     corner_refinement: str = "edges"
     min_tag_side_px: float = 10.0
     min_tag_aspect: float = 0.3
@@ -118,6 +128,9 @@ class HandTrackerConfig:
         if self.tag_family not in FAMILIES:
             raise ValueError("tag_family must be one of %s, got %r" % (sorted(FAMILIES),
                                                                       self.tag_family))
+        if self.tag_backend not in BACKENDS:
+            raise ValueError("tag_backend must be one of %s, got %r" % (BACKENDS,
+                                                                       self.tag_backend))
         if self.corner_refinement not in REFINEMENTS:
             raise ValueError("corner_refinement must be one of %s, got %r"
                              % (REFINEMENTS, self.corner_refinement))
@@ -133,7 +146,8 @@ class HandTrackerConfig:
                   ("max_depth_normal_error", 0.01, math.pi / 2),
                   ("prior_max_age", 0.0, 60.0), ("ambiguity_ratio", 1.0, 1000.0),
                   ("ambiguity_tolerance", 0.0, 1.0), ("max_depth_discrepancy", 0.0, 1.0),
-                  ("roi_margin", 0.0, 10.0), ("first_pass_decimate", 1, 4)]
+                  ("roi_margin", 0.0, 10.0), ("first_pass_decimate", 1, 4),
+                  ("apriltag_decimate", 1.0, 4.0)]
         for name, lo, hi in checks:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
@@ -225,7 +239,10 @@ class HandTracker:
                                     min_aspect=self.config.min_tag_aspect,
                                     threshold_windows_px=(self.config.threshold_window_min_px,
                                                           self.config.threshold_window_max_px),
-                                    decimate=int(self.config.first_pass_decimate))
+                                    decimate=int(self.config.first_pass_decimate),
+                                    backend=self.config.tag_backend,
+                                    apriltag_decimate=float(self.config.apriltag_decimate),
+                                    logger=self.log)
         self._square = square_corners(bundle.tag_size)
         # bundle geometry used for every frame (bundle frame, m)
         self._corners_in_bundle = {i: bundle.object_points(i) for i in bundle.ids}

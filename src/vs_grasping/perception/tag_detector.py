@@ -1,23 +1,43 @@
-"""AprilTag (36h11) corner detection with OpenCV's aruco module, plus sub-pixel edge refinement.
+"""AprilTag (36h11) corner detection, plus sub-pixel edge refinement.
+
+Two quad finders and decoders (`backend`):
+
+* "aruco" (the default): OpenCV's aruco module (its AprilTag dictionaries).
+* "apriltag": the AprilTag 3 C library's detector (Debian's python3-apriltag, `import apriltag`)
+  on one thread, with its quad_decimate (`apriltag_decimate`): the black-white segmentation and
+  the quad fit run on the image shrunk by that factor, the quads are snapped to the full-size
+  gradients (refine_edges) and decoded at full size. Measured on the rendered 640x480 wrist
+  views (bench_perception, README issue 18): at decimate 2 a whole frame takes about 0.7 of
+  aruco's time, with the same tags facing the camera and the same corner accuracy after the
+  edge refinement below, but it misses tags seen 66-71 deg off face-on (5 px wide at half
+  size) that aruco finds; at decimate 1.5 it finds those but is no faster than aruco. Hence not
+  the default. The library reports corners with the top-left pixel's corner at (0, 0) and in
+  the order left-bottom, right-bottom, right-top, left-top of its y-up tag frame; they are
+  shifted by -0.5 px and reordered to the convention below. Where `import apriltag` fails (e.g.
+  a Noetic machine without the package) or the library lacks the family (36h10), aruco is used
+  instead, with one warning.
 
 Image coordinates are pixels with the centre of the top-left pixel at (0, 0) (OpenCV and
 sensor_msgs/CameraInfo convention). Corners come in OpenCV's aruco order (top-left, top-right,
 bottom-right, bottom-left of the tag image) and are the corners of the tag's black square.
 
-Two things on top of plain `cv2.aruco.detectMarkers`:
+Two things on top of either backend's corners:
 
 * Plate outlines. A tag printed with a white margin on a dark body (the wrist tags) has a second
   quadrilateral, the plate's outer edge, that aruco can decode as the same id (its border test
-  tolerates the 1.25-cell sampling) and may keep instead of the black square. Each detection's
+  tolerates the 1.25-cell sampling) and may keep instead of the black square (the AprilTag
+  library decodes only the black square, as its border test is strict). Each detection's
   polarity is checked (the black square is darker inside its edges than outside); a plate outline
   is mapped to its black square through the plate's known margin.
 * Edge refinement. Each of the four edges is located to sub-pixel precision by intensity
   profiles across it (half-way crossing between the dark border and the white margin), a line is
   fitted to each edge and the corners are the intersections of neighbouring lines (as AprilTag's
   own edge refinement does). On 25-40 px tags this is several times more accurate than corner
-  windows, which see too few pixels. `refinement="subpix"` uses cv2.cornerSubPix instead.
+  windows, which see too few pixels, and than the AprilTag library's own corners (0.095 ->
+  0.023 px median corner error on the rendered wrist views: its edge snapping works on a
+  quad fitted at half size). `refinement="subpix"` uses cv2.cornerSubPix instead.
 
-* A decimated first pass (`decimate`, as AprilTag's quad_decimate): on a whole frame, aruco
+* A decimated first pass for the aruco backend (`decimate`, as AprilTag's quad_decimate): aruco
   first runs on the image shrunk by `decimate`; only the windows around the quadrilaterals it
   finds there (decoded or not: a 25 px tag is too small to decode at half size, not to be seen
   as a quadrilateral) are searched at full resolution. When those windows cover most of the
@@ -26,6 +46,7 @@ Two things on top of plain `cv2.aruco.detectMarkers`:
 Works with OpenCV 4.6 (cv2.aruco.detectMarkers) and >= 4.7 (cv2.aruco.ArucoDetector).
 No ROS here.
 """
+import logging
 from dataclasses import dataclass
 from typing import List, Optional, Sequence
 
@@ -34,7 +55,12 @@ import numpy as np
 
 FAMILIES = {"36h11": "DICT_APRILTAG_36h11", "25h9": "DICT_APRILTAG_25h9",
             "16h5": "DICT_APRILTAG_16h5", "36h10": "DICT_APRILTAG_36h10"}
+APRILTAG_FAMILIES = {"36h11": "tag36h11", "25h9": "tag25h9", "16h5": "tag16h5"}
+BACKENDS = ("apriltag", "aruco")
 REFINEMENTS = ("edges", "subpix", "none")
+# the AprilTag library's corner k (lb, rb, rt, lt of its y-up tag frame) is corner
+# _APRILTAG_ORDER[k] of aruco's order (tl, tr, br, bl of the tag image, y down)
+_APRILTAG_ORDER = [1, 0, 3, 2]
 TAG_CELLS = 8                      # black square of a 36h11 tag: 6 data cells + 2 border cells
 
 # edge refinement sampling: _M profiles per edge (fractions _ALONG of it, corners left out) of
@@ -94,6 +120,33 @@ class _Aruco:
         if self._detector is not None:
             return self._detector.detectMarkers(gray)
         return cv2.aruco.detectMarkers(gray, self.dictionary, parameters=self.params)
+
+
+class _AprilTag:
+    """The AprilTag 3 library's detector (python3-apriltag) on one thread; detect() gives
+    [(id, 4x2 corners px in aruco order, pixel-centre convention)]."""
+
+    def __init__(self, module, family, decimate, max_hamming):
+        self._detector = module.apriltag(APRILTAG_FAMILIES[family], threads=1,
+                                         maxhamming=int(max_hamming), decimate=float(decimate),
+                                         blur=0.0, refine_edges=True)
+
+    def detect(self, gray):
+        found = self._detector.detect(np.ascontiguousarray(gray))
+        return [(int(d["id"]), np.asarray(d["lb-rb-rt-lt"], dtype=np.float64)[_APRILTAG_ORDER]
+                 - 0.5) for d in found]
+
+
+def _import_apriltag():
+    """The python3-apriltag module, or (None, why) when it cannot be used."""
+    try:
+        import apriltag
+    except ImportError as e:
+        return None, "import apriltag failed (%s)" % e
+    if not hasattr(apriltag, "apriltag"):       # another package of that name (pip's apriltag)
+        return None, "the apriltag module found (%s) is not the AprilTag 3 library's" % (
+            getattr(apriltag, "__file__", "?"),)
+    return apriltag, ""
 
 
 def _detector_parameters():
@@ -211,6 +264,20 @@ def refine_edges(gray_f, corners, max_shift_px=None):
     return out, inside, outside
 
 
+_fallback_warned = False
+
+
+def _warn_fallback(logger, why):
+    """One warning per process that the aruco backend replaces the AprilTag library."""
+    global _fallback_warned
+    if _fallback_warned:
+        return
+    _fallback_warned = True
+    (logger if logger is not None else logging.getLogger(__name__)).warning(
+        "tag detector: %s; using OpenCV's aruco instead (install python3-apriltag for the "
+        "faster AprilTag backend)" % why)
+
+
 class TagDetector:
     """Finds the black-square corners of AprilTags of one family.
 
@@ -226,18 +293,32 @@ class TagDetector:
         tag cut by the border has no reliable corners), px.
     threshold_windows_px: (smallest, largest) window of aruco's adaptive thresholding, tried in
         steps of 10 px; (5, 15) finds the same tags as aruco's (3, 23) on 20-60 px tags in ~20%
-        less time.
-    decimate: shrink factor of the first pass on large images (1 = none; see the module doc).
+        less time (aruco backend only).
+    decimate: shrink factor of the aruco backend's first pass on large images (1 = none; see
+        the module doc).
+    backend: "aruco" (OpenCV) or "apriltag" (the AprilTag 3 library), which falls back to
+        "aruco" with one warning where the library is missing (see the module doc). The one in
+        use is `self.backend`.
+    apriltag_decimate: the AprilTag library's quad_decimate (1 = full size .. 4).
+    max_hamming: bit errors the AprilTag library corrects (0 .. 2; aruco: its own default).
+    logger: logging.Logger-like for the fallback warning.
     With refinement "edges", a detection whose edges cannot be fitted is dropped too.
     """
 
     def __init__(self, ids: Sequence[int], family="36h11", plate_margin_cells=1.0,
                  refinement="edges", min_side_px=10.0, min_contrast=30.0, min_aspect=0.3,
-                 border_px=3.0, threshold_windows_px=(5, 15), decimate=1):
+                 border_px=3.0, threshold_windows_px=(5, 15), decimate=1, backend="aruco",
+                 apriltag_decimate=2.0, max_hamming=1, logger=None):
         if family not in FAMILIES:
             raise ValueError("unknown tag family %r (known: %s)" % (family, ", ".join(FAMILIES)))
         if refinement not in REFINEMENTS:
             raise ValueError("refinement must be one of %s, got %r" % (REFINEMENTS, refinement))
+        if backend not in BACKENDS:
+            raise ValueError("backend must be one of %s, got %r" % (BACKENDS, backend))
+        if not 1.0 <= float(apriltag_decimate) <= 4.0:
+            raise ValueError("apriltag_decimate must be in [1, 4], got %r" % (apriltag_decimate,))
+        if int(max_hamming) not in (0, 1, 2):
+            raise ValueError("max_hamming must be 0, 1 or 2, got %r" % (max_hamming,))
         if plate_margin_cells < 0:
             raise ValueError("plate_margin_cells must be >= 0")
         win_lo, win_hi = (int(v) for v in threshold_windows_px)
@@ -256,12 +337,23 @@ class TagDetector:
         self.border_px = float(border_px)
         cells = TAG_CELLS + 2.0 * plate_margin_cells
         self._plate_inner = plate_margin_cells / cells if plate_margin_cells > 0 else None
-        self._aruco = _Aruco(family)
-        # corners are refined here; keep nested candidates (plate outline and black square are
-        # ~10% apart) instead of letting aruco merge them
-        self._aruco.set(cornerRefinementMethod=cv2.aruco.CORNER_REFINE_NONE,
-                        minMarkerDistanceRate=0.02, adaptiveThreshWinSizeMin=win_lo,
-                        adaptiveThreshWinSizeMax=win_hi, adaptiveThreshWinSizeStep=10)
+        self._apriltag = None
+        if backend == "apriltag":
+            module, why = _import_apriltag()
+            if module is not None and family not in APRILTAG_FAMILIES:
+                module, why = None, "the AprilTag library has no family %s" % family
+            if module is None:
+                _warn_fallback(logger, why)
+            else:
+                self._apriltag = _AprilTag(module, family, apriltag_decimate, max_hamming)
+        self.backend = "apriltag" if self._apriltag is not None else "aruco"
+        self._aruco = _Aruco(family) if self._apriltag is None else None
+        if self._aruco is not None:
+            # corners are refined here; keep nested candidates (plate outline and black square
+            # are ~10% apart) instead of letting aruco merge them
+            self._aruco.set(cornerRefinementMethod=cv2.aruco.CORNER_REFINE_NONE,
+                            minMarkerDistanceRate=0.02, adaptiveThreshWinSizeMin=win_lo,
+                            adaptiveThreshWinSizeMax=win_hi, adaptiveThreshWinSizeStep=10)
 
     def detect(self, gray, roi=None, offset=(0, 0), image_size=None) -> List[TagDetection]:
         """Tags in a uint8 grey image (HxW). Returns one detection per wanted id (the strongest),
@@ -284,7 +376,8 @@ class TagDetector:
         if image_size is None:
             image_size = (gray.shape[1] + ox, gray.shape[0] + oy)
         found = {}
-        windows = self._first_pass(view) if self.decimate > 1 else None
+        windows = (self._first_pass(view) if self.decimate > 1 and self._aruco is not None
+                   else None)
         for wx0, wy0, wx1, wy1 in (windows if windows is not None
                                    else [(0, 0, view.shape[1], view.shape[0])]):
             self._search(gray, view[wy0:wy1, wx0:wx1], (x0 + wx0, y0 + wy0), (ox, oy),
@@ -327,27 +420,32 @@ class TagDetector:
         return [tuple(b) for b in merged]
 
     def _search(self, gray, view, at, offset, image_size, found):
-        """aruco at full resolution in `view` (a window of `gray` whose top-left pixel is `at`
-        (x, y) in `gray`); the wanted ids' black squares into `found` {id: the strongest}."""
+        """The backend in `view` (a window of `gray` whose top-left pixel is `at` (x, y) in
+        `gray`); the wanted ids' black squares into `found` {id: the strongest}."""
         if view.size == 0:
             return
-        # aruco's size limits are relative to the image: keep the absolute minimum fixed
-        self._aruco.set(minMarkerPerimeterRate=min(
-            1.0, 4.0 * self.min_side_px / max(view.shape) * 0.9))
-        corners, ids, _ = self._aruco.detect(view)
-        if ids is None:
-            return
-        for quad, tag_id in zip(corners, ids.ravel()):
-            tag_id = int(tag_id)
+        for tag_id, quad in self._quads(view):
             if tag_id not in self.ids:
                 continue
-            det = self.square_of(gray, quad.reshape(4, 2).astype(np.float64) + at, tag_id,
-                                 offset, image_size)
+            det = self.square_of(gray, quad + at, tag_id, offset, image_size)
             if det is None:
                 continue
             best = found.get(tag_id)
             if best is None or det.contrast > best.contrast:
                 found[tag_id] = det
+
+    def _quads(self, view):
+        """[(id, 4x2 outline px in `view`, aruco order)] of every tag the backend decodes."""
+        if self._apriltag is not None:
+            return self._apriltag.detect(view)
+        # aruco's size limits are relative to the image: keep the absolute minimum fixed
+        self._aruco.set(minMarkerPerimeterRate=min(
+            1.0, 4.0 * self.min_side_px / max(view.shape) * 0.9))
+        corners, ids, _ = self._aruco.detect(view)
+        if ids is None:
+            return []
+        return [(int(tag_id), quad.reshape(4, 2).astype(np.float64))
+                for quad, tag_id in zip(corners, ids.ravel())]
 
     def square_of(self, gray, quad, tag_id, offset=(0, 0), image_size=None
                   ) -> Optional[TagDetection]:
