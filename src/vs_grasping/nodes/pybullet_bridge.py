@@ -18,7 +18,8 @@ base_footprint -> base_link static (identity; robot_state_publisher publishes fr
 down), and the move_base action (move_base_msgs/MoveBaseAction: target_pose in odom, or in
 base_link / base_footprint = relative to the base when the goal arrives; SUCCEEDED within the
 controller's tolerances, ABORTED with the cause in the text: collision, timeout, unknown frame,
-not finite; PREEMPTED on cancel, the base stopped at once; feedback base_position in odom).
+not finite, a sim/reset during the move; PREEMPTED on cancel, the base stopped at once;
+feedback base_position in odom).
 sim/reset also homes the base. The world frame of the simulator and of every sim/* pose (ground
 truth, spawn_box) is odom: the table's fixed frame, = base_link at the base's start pose.
 

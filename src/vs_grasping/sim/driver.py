@@ -16,8 +16,8 @@ and the fingers' goals until they end, as the Kinova driver's actions do:
   base moves (move_base): SUCCESS once within the pose controller's tolerances (the base
     stopped); INVALID_REQUEST for a goal in an unknown frame or not finite; TOLERANCE_VIOLATED
     (the base stopped) after a collision (the simulator refused a base step into the table, a
-    box or an object) or the controller's timeout, the message naming the cause; PREEMPTED
-    (the base stopped at once) when cancelled.
+    box or an object), the controller's timeout or a sim/reset during the move (the base is
+    home), the message naming the cause; PREEMPTED (the base stopped at once) when cancelled.
 Codes are vs_grasping/SimStatus's (the generated class's constants). The simulator's services
 (reset, which also rebuilds the table and homes the base, spawn_object, spawn_box,
 get_contacts, get_ground_truth) answer (code, message, ...).
@@ -292,6 +292,7 @@ class SimDriver:
         with self.lock:
             start, t0 = self.sim.base_pose(), self.sim.time
             collisions0 = self.sim.base_status().collisions
+            teleports0 = self.sim.base_teleports
             limits = self.sim.config.base
         try:
             goal = goal_in_odom(frame_id, x, y, yaw, start)
@@ -303,6 +304,10 @@ class SimDriver:
         while not self.is_shutdown():
             with self.lock:
                 now, pose, st = self.sim.time, self.sim.base_pose(), self.sim.base_status()
+                if self.sim.base_teleports != teleports0:
+                    self.sim.stop_base()
+                    return ActionResult(SimStatus.TOLERANCE_VIOLATED, "the simulator was reset "
+                                        "during the move (sim/reset): the base is home, stopped")
                 if st.collisions > collisions0:
                     self.sim.stop_base()
                     return ActionResult(SimStatus.TOLERANCE_VIOLATED, (

@@ -211,6 +211,7 @@ class Simulator:
         self.time = 0.0
         self._resting = load_named_poses()["resting"]
         self.base = HolonomicBase(self.config.base)
+        self.base_teleports = 0     # resets and restores so far: a base goal in progress is void
         self._base_collisions = 0
         self._last_base_collision = ("", "", -math.inf)
         self._build_world(urdf_xml)
@@ -642,6 +643,7 @@ class Simulator:
         self._ctrl = dict(ctrl)
         self.base.stop()
         self.base.state = base
+        self.base_teleports += 1
         self._place_base(base)
 
     def reset(self, arm_positions: Optional[Sequence[float]] = None, remove_objects=False):
@@ -656,6 +658,7 @@ class Simulator:
         q = self._check_arm_positions(arm_positions)
         c = self.client
         self.base.reset()
+        self.base_teleports += 1
         self._place_base(self.base.state)
         self._base_collisions, self._last_base_collision = 0, ("", "", -math.inf)
         for i, j in enumerate(self.arm_idx):

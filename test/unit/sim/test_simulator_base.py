@@ -186,3 +186,14 @@ def test_move_base_results(driver):
     x = driver.sim.base_pose()[0]
     driver.wait(0.3)
     assert driver.sim.base_pose()[0] == x
+    # a reset during a move ends it: the base stays home
+    done = []
+    mover = threading.Thread(target=lambda: done.append(
+        driver.move_base("base_link", -0.5, 0.0, 0.0, params)), daemon=True)
+    mover.start()
+    driver.wait(0.5)
+    assert driver.reset(POSES)[0] == SimStatus.SUCCESS
+    mover.join(10.0)
+    assert done and done[0].code == SimStatus.TOLERANCE_VIOLATED and "reset" in done[0].message
+    driver.wait(0.3)
+    assert driver.sim.base_pose() == (0.0, 0.0, 0.0)
