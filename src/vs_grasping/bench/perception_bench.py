@@ -24,17 +24,33 @@ Keys (units in the names):
   hand_track_cpu_ms_640x480_full_median     CPU time of that (less sensitive to other load), ms
   hand_track_ms_640x480_roi_median/_p95     same when the previous pose gives a search window
   hand_track_cpu_ms_640x480_roi_median      (the steady state of a stream), ms
-  hand_detect_ms_640x480_median       tag detection alone (aruco + edge refinement), whole image, ms
+  hand_detect_ms_640x480_median       tag detection alone (quads, decoding, edge refinement),
+                                      whole image, ms
+  hand_tag_backend                    the tag detector backend in use (config/hand_tracker.yaml's
+                                      tracker.tag_backend, or aruco where apriltag is missing)
+  hand_tag_corner_error_px_median/_p95  per detected facing tag, the largest of its 4 corners'
+                                      distances from the projected true corners, px (whole image)
   hand_node_latency_ms_median/_p95    the node's callback path without transport: Image
                                       messages -> arrays (nodes.ros_io) -> HandStream (the
                                       node's per-image core) -> PoseStamped/status, in a
                                       stream (search window from the previous frame), ms
+Tag backends (--tag-backends, default aruco,apriltag): the same views through one tracker per
+backend (config/hand_tracker.yaml with tracker.tag_backend replaced), interleaved view by view:
+  tag_<backend>_in_use                the backend that ran (aruco where apriltag is missing)
+  tag_<backend>_detect_ms_640x480_median, _track_ms_640x480_full_median,
+  _track_cpu_ms_640x480_full_median, _track_ms_640x480_roi_median, _track_cpu_ms_640x480_roi_median,
+  _detection_rate_facing, _ok_rate, _false_pose_rate, _position_error_mm_median/_p95,
+  _rotation_error_deg_median, _corner_error_px_median/_p95     as the hand_* keys above
+  tag_apriltag_over_aruco_detect_ratio_median, _track_cpu_full_ratio_median   median over the
+                                      views of the per-view time ratio (both ran on it back to back)
+  tag_apriltag_over_aruco_track_cpu_roi_ratio   ratio of the search-window CPU medians
 Times: each view is run --repeats times and its fastest run kept (other load on the machine only
 adds time); medians and p95s are over the views.
   opencv_threads                      OpenCV threads during the timings (--threads, default 1)
   load_average_1min                   the machine's 1-minute load average when timing started
                                       (2 cores: above ~1.5 other work inflates the times)
-Usage: rosrun vs_grasping bench_perception [--repeats N] [--threads N]
+Usage: rosrun vs_grasping bench_perception [--repeats N] [--threads N] [--hand-only]
+                                           [--tag-backends aruco,apriltag]
 """
 import argparse
 import json
@@ -223,8 +239,75 @@ class _Sink:
         pass
 
 
-def hand_tracker_figures(repeats=3):
-    """The hand-tracker keys of the benchmark (see the module doc)."""
+def tag_corners_truth(camera, tag_pose, tag_size=0.04):
+    """4x2 px: the true black-square corners (aruco order) of a tag at `tag_pose` (4x4 in the
+    camera optical frame, m), projected by `camera` (sim CameraConfig)."""
+    from vs_grasping.perception.tag_bundle import square_corners
+    pts = square_corners(tag_size) @ tag_pose[:3, :3].T + tag_pose[:3, 3]
+    return camera.project(pts)
+
+
+def _tracker_stats(trackers, rendered, camera, repeats):
+    """Accuracy and timings of each tracker in `trackers` ({name: HandTracker}) over the same
+    rendered views, interleaved view by view (so that other load on the machine hits them
+    alike). Returns {name: dict of per-view lists and counts}."""
+    stats = {name: dict(pos=[], rot=[], ok=0, facing_ok=0, false_pose=0, full_ms=[],
+                        full_cpu=[], roi_ms=[], roi_cpu=[], detect_ms=[], corner_px=[])
+             for name in trackers}
+    grays = [cv2.cvtColor(r[0], cv2.COLOR_RGB2GRAY) for r in rendered]
+    for i, (rgb, depth, truth) in enumerate(rendered):
+        for name, tracker in trackers.items():
+            st = stats[name]
+            tracker.reset()
+            result = tracker.process(rgb, depth, stamp=float(i))
+            if result.ok:
+                st["ok"] += 1
+                st["facing_ok"] += bool(truth["facing"])
+                e_pos, e_rot = pose_errors(result.pose, truth["tool"])
+                st["pos"].append(e_pos * 1000.0)
+                st["rot"].append(math.degrees(e_rot))
+                st["false_pose"] += e_pos > 0.015
+            # Timings: `repeats` runs, keeping the fastest (other load only ever adds time)
+            wall, cpu = [], []
+            for _ in range(repeats):
+                tracker.reset()
+                result = tracker.process(rgb, depth, stamp=float(i))
+                wall.append(result.time_ms)
+                cpu.append(result.cpu_ms)
+            st["full_ms"].append(min(wall))
+            st["full_cpu"].append(min(cpu))
+            if truth["facing"] and result.ok:
+                # steady state: the same view again right after, searched around the last pose
+                wall, cpu = [], []
+                for _ in range(repeats):
+                    again = tracker.process(rgb, depth, stamp=float(i) + 0.066)
+                    if again.searched_roi:
+                        wall.append(again.time_ms)
+                        cpu.append(again.cpu_ms)
+                if wall:
+                    st["roi_ms"].append(min(wall))
+                    st["roi_cpu"].append(min(cpu))
+            times = []
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                found = tracker.detector.detect(grays[i])
+                times.append((time.perf_counter() - t0) * 1000.0)
+            st["detect_ms"].append(min(times))
+            for det in found:
+                if det.tag_id in truth["facing"]:
+                    err = det.corners - tag_corners_truth(camera, truth["tags"][det.tag_id])
+                    st["corner_px"].append(float(np.linalg.norm(err, axis=1).max()))
+    return stats
+
+
+def _pct(a, q):
+    return float(np.percentile(a, q)) if len(a) else float("nan")
+
+
+def hand_tracker_figures(repeats=3, tag_backends=("aruco", "apriltag")):
+    """The hand-tracker keys of the benchmark (see the module doc): the hand_* keys with the
+    configured tag backend, the tag_<backend>_* keys for each of `tag_backends`, measured in
+    the same pass."""
     from vs_grasping.planning.kinematics import ArmKinematics
     from vs_grasping.robot.model import load_robot_urdf
     from vs_grasping.sim.simulator import SimConfig, Simulator
@@ -234,96 +317,104 @@ def hand_tracker_figures(repeats=3):
     with Simulator(SimConfig(depth_noise=True, seed=1), urdf_xml=urdf) as sim:
         views = pregrasp_views(sim, kin)
         rendered = [render_view(sim, v) for v in views]
-        k = sim.config.camera.matrix()
+        camera = sim.config.camera
+    k = camera.matrix()
     stream = load_hand_stream(urdf)
     stream.set_camera(k)
-    tracker = stream.tracker
+    configured = stream.tracker.config.tag_backend
+    trackers = {configured: stream.tracker}
+    for backend in tag_backends:
+        if backend not in trackers:
+            trackers[backend] = load_hand_tracker(urdf, k, tag_backend=backend)
     load = os.getloadavg()[0]
-    pos, rot, ok, facing_ok, facing, false_pose = [], [], 0, 0, 0, 0
-    for i, (rgb, depth, truth) in enumerate(rendered):
-        tracker.reset()
-        result = tracker.process(rgb, depth, stamp=float(i))
-        facing += bool(truth["facing"])
-        if result.ok:
-            ok += 1
-            facing_ok += bool(truth["facing"])
-            e_pos, e_rot = pose_errors(result.pose, truth["tool"])
-            pos.append(e_pos * 1000.0)
-            rot.append(math.degrees(e_rot))
-            false_pose += e_pos > 0.015
-    # Timings: every view `repeats` times, keeping its fastest run (other load on the machine
-    # only ever adds time), then median / p95 over the views.
-    full_ms, full_cpu, roi_ms, roi_cpu, detect_ms = [], [], [], [], []
-    grays = [cv2.cvtColor(r[0], cv2.COLOR_RGB2GRAY) for r in rendered]
-    for i, (rgb, depth, truth) in enumerate(rendered):
-        wall, cpu = [], []
-        for _ in range(repeats):
-            tracker.reset()
-            result = tracker.process(rgb, depth, stamp=float(i))
-            wall.append(result.time_ms)
-            cpu.append(result.cpu_ms)
-        full_ms.append(min(wall))
-        full_cpu.append(min(cpu))
-        if truth["facing"] and result.ok:
-            # steady state: the same view again right after, searched around the last pose
-            wall, cpu = [], []
-            for _ in range(repeats):
-                again = tracker.process(rgb, depth, stamp=float(i) + 0.066)
-                if again.searched_roi:
-                    wall.append(again.time_ms)
-                    cpu.append(again.cpu_ms)
-            if wall:
-                roi_ms.append(min(wall))
-                roi_cpu.append(min(cpu))
-        times = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            tracker.detector.detect(grays[i])
-            times.append((time.perf_counter() - t0) * 1000.0)
-        detect_ms.append(min(times))
+    stats = _tracker_stats(trackers, rendered, camera, repeats)
     latency = _node_latency(stream, [(r[0], r[1]) for r in rendered if r[2]["facing"]], repeats)
     n = len(rendered)
-    pct = lambda a, q: float(np.percentile(a, q)) if len(a) else float("nan")
+    facing = sum(bool(r[2]["facing"]) for r in rendered)
+    st = stats[configured]
+    pos, rot = st["pos"], st["rot"]
     out = {
         "hand_views": n,
         "hand_tag_facing_views": facing,
-        "hand_detection_rate_facing": facing_ok / max(facing, 1),
-        "hand_ok_rate": ok / n,
-        "hand_false_pose_rate": false_pose / n,
-        "hand_position_error_mm_median": pct(pos, 50),
-        "hand_position_error_mm_p95": pct(pos, 95),
+        "hand_tag_backend": stream.tracker.detector.backend,
+        "hand_detection_rate_facing": st["facing_ok"] / max(facing, 1),
+        "hand_ok_rate": st["ok"] / n,
+        "hand_false_pose_rate": st["false_pose"] / n,
+        "hand_position_error_mm_median": _pct(pos, 50),
+        "hand_position_error_mm_p95": _pct(pos, 95),
         "hand_position_error_mm_max": float(np.max(pos)) if pos else float("nan"),
-        "hand_rotation_error_deg_median": pct(rot, 50),
-        "hand_rotation_error_deg_p95": pct(rot, 95),
-        "hand_track_ms_640x480_full_median": pct(full_ms, 50),
-        "hand_track_ms_640x480_full_p95": pct(full_ms, 95),
-        "hand_track_cpu_ms_640x480_full_median": pct(full_cpu, 50),
-        "hand_track_ms_640x480_roi_median": pct(roi_ms, 50),
-        "hand_track_ms_640x480_roi_p95": pct(roi_ms, 95),
-        "hand_track_cpu_ms_640x480_roi_median": pct(roi_cpu, 50),
-        "hand_detect_ms_640x480_median": pct(detect_ms, 50),
-        "hand_node_latency_ms_median": pct(latency, 50),
-        "hand_node_latency_ms_p95": pct(latency, 95),
-        "opencv_threads": cv2.getNumThreads(),
-        "load_average_1min": load,
+        "hand_rotation_error_deg_median": _pct(rot, 50),
+        "hand_rotation_error_deg_p95": _pct(rot, 95),
+        "hand_tag_corner_error_px_median": _pct(st["corner_px"], 50),
+        "hand_tag_corner_error_px_p95": _pct(st["corner_px"], 95),
+        "hand_track_ms_640x480_full_median": _pct(st["full_ms"], 50),
+        "hand_track_ms_640x480_full_p95": _pct(st["full_ms"], 95),
+        "hand_track_cpu_ms_640x480_full_median": _pct(st["full_cpu"], 50),
+        "hand_track_ms_640x480_roi_median": _pct(st["roi_ms"], 50),
+        "hand_track_ms_640x480_roi_p95": _pct(st["roi_ms"], 95),
+        "hand_track_cpu_ms_640x480_roi_median": _pct(st["roi_cpu"], 50),
+        "hand_detect_ms_640x480_median": _pct(st["detect_ms"], 50),
+        "hand_node_latency_ms_median": _pct(latency, 50),
+        "hand_node_latency_ms_p95": _pct(latency, 95),
     }
+    for backend in tag_backends:
+        st = stats[backend]
+        key = "tag_%s_" % backend
+        out.update({
+            key + "in_use": trackers[backend].detector.backend,
+            key + "detect_ms_640x480_median": _pct(st["detect_ms"], 50),
+            key + "track_ms_640x480_full_median": _pct(st["full_ms"], 50),
+            key + "track_cpu_ms_640x480_full_median": _pct(st["full_cpu"], 50),
+            key + "track_ms_640x480_roi_median": _pct(st["roi_ms"], 50),
+            key + "track_cpu_ms_640x480_roi_median": _pct(st["roi_cpu"], 50),
+            key + "detection_rate_facing": st["facing_ok"] / max(facing, 1),
+            key + "ok_rate": st["ok"] / n,
+            key + "false_pose_rate": st["false_pose"] / n,
+            key + "position_error_mm_median": _pct(st["pos"], 50),
+            key + "position_error_mm_p95": _pct(st["pos"], 95),
+            key + "rotation_error_deg_median": _pct(st["rot"], 50),
+            key + "corner_error_px_median": _pct(st["corner_px"], 50),
+            key + "corner_error_px_p95": _pct(st["corner_px"], 95),
+        })
+    if "aruco" in stats and "apriltag" in stats:
+        # the same views ran on both back to back: per-view time ratios, then their median
+        a, b = stats["apriltag"], stats["aruco"]
+        for what, name in (("detect_ms", "detect"), ("full_cpu", "track_cpu_full")):
+            out["tag_apriltag_over_aruco_%s_ratio_median" % name] = _pct(
+                np.asarray(a[what]) / np.asarray(b[what]), 50)
+        # (the search-window views can differ: the ratio of the medians)
+        out["tag_apriltag_over_aruco_track_cpu_roi_ratio"] = (
+            _pct(a["roi_cpu"], 50) / _pct(b["roi_cpu"], 50))
+    out.update({"opencv_threads": cv2.getNumThreads(), "load_average_1min": load})
     return out
 
 
-def measure(repeats=3, threads=1):
-    from vs_grasping.bench.detector_bench import measure_detector
-    result = measure_detector()
+def measure(repeats=3, threads=1, hand_only=False, tag_backends=("aruco", "apriltag")):
+    result = {}
+    if not hand_only:
+        from vs_grasping.bench.detector_bench import measure_detector
+        result.update(measure_detector())
     cv2.setNumThreads(threads)
-    result.update(hand_tracker_figures(repeats))
+    result.update(hand_tracker_figures(repeats, tag_backends))
     return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in result.items()}
 
 
 def main(argv=None):
+    from vs_grasping.perception.tag_detector import BACKENDS
     parser = argparse.ArgumentParser(description="Perception benchmark (JSON on stdout).")
     parser.add_argument("--repeats", type=int, default=3, help="timing passes over the views")
     parser.add_argument("--threads", type=int, default=1,
                         help="OpenCV threads (negative: OpenCV's default)")
+    parser.add_argument("--hand-only", action="store_true",
+                        help="only the hand tracker's keys (skip the object detector's)")
+    parser.add_argument("--tag-backends", default=",".join(BACKENDS[::-1]),
+                        help="comma-separated tag detector backends to compare (tag_<backend>_* "
+                             "keys; %s)" % " | ".join(BACKENDS))
     args, _ = parser.parse_known_args(argv)
     if args.threads == 0:
         parser.error("--threads must be >= 1 (or negative for OpenCV's default)")
-    print(json.dumps(measure(max(1, args.repeats), args.threads)))
+    backends = tuple(b for b in args.tag_backends.split(",") if b)
+    unknown = [b for b in backends if b not in BACKENDS]
+    if unknown:
+        parser.error("unknown --tag-backends %s (known: %s)" % (unknown, ", ".join(BACKENDS)))
+    print(json.dumps(measure(max(1, args.repeats), args.threads, args.hand_only, backends)))
