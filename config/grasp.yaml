@@ -5,7 +5,7 @@
 # ROS time (= sim time in simulation).
 
 # --- sweep and aim (reference Algorithm 1: sweep_head, turn_head_to_object)
-sweep_pans: [-0.6, -0.2, 0.2]   # rad, head pans of the mapping sweep (the table spans about -0.5..0.3)
+sweep_pans: [-0.6, -0.2, 0.2]   # rad, head pans of the mapping sweep (the table spans about -0.5..0.3), visited in order from the end nearer the head's pan
 sweep_dwell: 0.25               # s at each pan, after head_settle: the OctoMap integrates depth meanwhile (issue 18: 0.5 -> 0.25)
 head_settle: 0.2                # s after the head reached a pan before images count (0.3 -> 0.2)
 observe_frames: 5               # detections averaged (median) for g after aiming at the object
@@ -48,6 +48,8 @@ max_correction_angle: 0.35      # rad, nor one that turns it more (0.35 rad = 20
 min_correction: 0.005           # m, a correction that moves the hand less than this...
 min_correction_angle: 0.0175    # rad, ...and turns it less than this (1 deg) is the tags' noise: the model is kept as it is
 correction_frames: 3            # tag poses averaged for the correction (the arm stands still at the pregrasp)
+base_motion: true               # no pregrasp qualifies from where the robot stands (out of reach, or the object so close that the wrist tags would leave the view): REPOSITION_BASE moves the mobile base (move_base action) to a standing pose parallel to the perceived table edge with more qualifying candidates (pregrasp_planner/choose_standing_pose), then sweeps again. false: a fixed base (a robot in a tight space; a request can also ask for it: fixed_base)
+max_repositions: 1              # base moves per request
 tag_view_pose: tag_view         # named pose (config/arm_poses.yaml) where the wrist tags stay in view with the arm up to ~10 cm off: when no pregrasp showed the tags and no correction is known, the hand goes there once (SHOW_TAGS) to measure it; "" = never
 
 # --- per-state timeouts, s (a state past its timeout ends the request with its failure code)
@@ -56,6 +58,7 @@ state_timeouts:
   TURN_HEAD_TO_OBJECT: 15.0
   RESWEEP: 120.0                # the arm to rest, then the whole sweep again
   SHOW_TAGS: 90.0               # raise, the move to the tag_view pose, the looks at the hand
+  REPOSITION_BASE: 120.0        # the standing-pose choice and the base's move (the sweep after it is SWEEP_HEAD's)
   MOVE_TO_PREGRASP: 90.0
   CHECK_TAGS: 20.0
   VISUAL_SERVO: 60.0

@@ -16,6 +16,7 @@
   <arg name="visual_feedback" default="true" doc="false = the reference's open-loop baseline (no servo)"/>
   <arg name="use_rotation" default="true" doc="servo the hand orientation too (6-DoF PBVS)"/>
   <arg name="online_correction" default="true" doc="with visual_feedback: correct the arm's believed pose from the wrist tags for the rest of each episode (config/grasp.yaml online_correction)"/>
+  <arg name="base_motion" default="true" doc="a pregrasp out of reach from where the robot stands moves the mobile base through the move_base action (config/grasp.yaml base_motion); false: a fixed base"/>
   <arg name="log_dir" default="~/.ros/vs_grasping/episodes" doc="episode logs and plots; empty = none"/>
   <arg name="grasp_config" default="$(find vs_grasping)/config/grasp.yaml" doc="grasp_manager parameters"/>
   <arg name="output" default="screen" doc="screen | log, for the perception and servo nodes"/>
@@ -54,6 +55,7 @@
     <param name="visual_feedback" value="$(arg visual_feedback)"/>
     <param name="use_rotation" value="$(arg use_rotation)"/>
     <param name="online_correction" value="$(arg online_correction)"/>
+    <param name="base_motion" value="$(arg base_motion)"/>
     <param name="target_tracking" value="$(arg target_tracking)"/>
     <param name="stopping_distance" value="$(arg stopping_distance)"/>
     <param name="log_dir" value="$(arg log_dir)"/>

@@ -22,6 +22,7 @@
   <arg name="camera_mount_error" default="0 0 0 0 0 0" doc="'x y z roll pitch yaw' (m, rad): the measured camera mount minus the xacro's"/>
   <arg name="arm_mount_correction" default="" doc="a calibrate_arm_mount --out YAML whose arm_mount_correction the believed model takes (in front of arm_mount_error); empty = none"/>
   <arg name="visual_feedback" default="true" doc="false = the reference's open-loop baseline"/>
+  <arg name="base_motion" default="false" doc="true: move the mobile base through the team's move_base (its action server must run, goals in base_link) when the object is out of the arm's reach"/>
   <arg name="log_dir" default="~/.ros/vs_grasping/episodes" doc="episode logs and plots; empty = none"/>
   <arg name="rviz" default="false" doc="RViz with the stack's view (config/grasp_stack.rviz)"/>
   <!-- any other camera stops the launch here (KeyError naming it) -->
@@ -87,6 +88,7 @@
 
   <include file="$(find vs_grasping)/launch/grasp_stack.launch">
     <arg name="visual_feedback" value="$(arg visual_feedback)"/>
+    <arg name="base_motion" value="$(arg base_motion)"/>
     <arg name="log_dir" value="$(arg log_dir)"/>
     <arg name="rviz" value="$(arg rviz)"/>
     <arg name="camera_frame" value="$(arg camera_frame)"/>

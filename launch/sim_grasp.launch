@@ -21,6 +21,7 @@
   <arg name="visual_feedback" default="true" doc="false = the reference's open-loop baseline"/>
   <arg name="use_rotation" default="true" doc="servo the hand orientation too"/>
   <arg name="online_correction" default="true" doc="with visual_feedback: the online arm correction from the wrist tags"/>
+  <arg name="base_motion" default="true" doc="the simulated mobile base moves when the object is out of reach from where it stands (REPOSITION_BASE); false: a fixed base"/>
   <arg name="real_time_factor" default="1.0" doc="sim time per wall time; 0 = as fast as possible"/>
   <arg name="log_dir" default="~/.ros/vs_grasping/episodes" doc="episode logs and plots; empty = none"/>
   <arg name="output" default="screen" doc="screen | log, for the perception and servo nodes"/>
@@ -56,6 +57,7 @@
     <arg name="visual_feedback" value="$(arg visual_feedback)"/>
     <arg name="use_rotation" value="$(arg use_rotation)"/>
     <arg name="online_correction" value="$(arg online_correction)"/>
+    <arg name="base_motion" value="$(arg base_motion)"/>
     <arg name="log_dir" value="$(arg log_dir)"/>
     <arg name="output" value="$(arg output)"/>
     <arg name="rviz" value="$(arg rviz)"/>

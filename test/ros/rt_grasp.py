@@ -5,7 +5,7 @@ driven only through /grasp_object and /grasp, scored from simulator ground truth
 
 `--cases a,b,...` (the .test file's args) selects the test cases one launch runs; only those
 are loaded (no skipped tests): unknown_class, not_detected, bottle_and_busy, orange, cancel,
-bottle, bottle_corrected, open_loop_miss.
+bottle, bottle_corrected, open_loop_miss, bottle_beside_grid.
 """
 import sys
 import math
@@ -86,8 +86,9 @@ class GraspCases(unittest.TestCase):
             rospy.sleep(0.1)
 
     # ------------------------------------------------------------------ helpers
-    def place(self, object_id, x, y):
-        reply = self.reset(arm_pose="", arm_positions=[], remove_objects=True)
+    def place(self, object_id, x, y, table_width=0.0):
+        reply = self.reset(arm_pose="", arm_positions=[], remove_objects=True,
+                           table_width=table_width)
         self.assertEqual(reply.status.code, 0, reply.status.message)
         if object_id:
             reply = self.spawn(object_id=object_id, name="", x=x, y=y, yaw=0.0)
@@ -259,6 +260,45 @@ class GraspCases(unittest.TestCase):
                       1000 * np.linalg.norm(reported[:3, 3] - truth[:3, 3]), angle)
         self.assertLess(np.linalg.norm(reported[:3, 3] - truth[:3, 3]), 0.01)
         self.assertLess(angle, 1.0)
+
+    def base_in_world(self):
+        """4x4 base_link in the world (= odom: the start pose), from tf."""
+        return transform_to_matrix(self.tf.lookup_transform("odom", "base_link", rospy.Time(0),
+                                                            rospy.Duration(2)))
+
+    def test_bottle_beside_grid(self):
+        """Issue 19: a bottle 40 cm to the left of the grid (on a 1.6 m table) is out of the
+        arm's reach from the start pose. A request with fixed_base answers NO_PREGRASP and the
+        base stays; with base motion the stack moves the base (REPOSITION_BASE) and grasps it,
+        and the reply's object_position (base_link where it grasped) is the bottle's."""
+        x, y = 0.125 + 0.40, 0.10
+        self.place("water_bottle", x, y, table_width=1.6)
+        start = self.base_in_world()
+        reply = self.grasp(object_class="bottle", fixed_base=True)
+        self.assertEqual(reply.code, R.NO_PREGRASP, reply.message)
+        self.assertNotIn("REPOSITION_BASE", self.states)
+        self.assertLess(np.linalg.norm(self.base_in_world()[:2, 3] - start[:2, 3]), 0.005)
+
+        self.place("water_bottle", x, y, table_width=1.6)
+        reply, rise = self.grasp_and_track_height("bottle")
+        self.assertEqual(reply.code, R.SUCCESS, reply.message)
+        self.assertGreater(rise, SUCCESS_LIFT, "the object rose only %.3f m" % rise)
+        self.assertIn("REPOSITION_BASE", self.states)
+        self.assertLess(self.states.index("REPOSITION_BASE"), self.states.index("VISUAL_SERVO"))
+        self.assertTrue(any("base moved by" in line for line in reply.recovery_log),
+                        reply.recovery_log)
+        base = self.base_in_world()
+        moved = np.linalg.norm(base[:2, 3] - start[:2, 3])
+        rospy.loginfo("base moved %.3f m to (%.3f, %.3f), yaw %.1f deg", moved, base[0, 3],
+                      base[1, 3], math.degrees(math.atan2(base[1, 0], base[0, 0])))
+        self.assertGreater(moved, 0.05)
+        true = np.linalg.inv(base) @ np.append(
+            self.object_start + [0.0, 0.0, OBJECTS["water_bottle"].height / 2.0], 1.0)
+        p = reply.object_position
+        self.assertLess(np.linalg.norm(np.array([p.x, p.y, p.z]) - true[:3]), POSITION_TOL)
+        # a reset brings the base home
+        self.place("", 0.0, 0.0)
+        self.assertLess(np.linalg.norm(self.base_in_world()[:2, 3]), 0.005)
 
     def test_open_loop_miss(self):
         """visual_feedback:=false with the arm mount 8 cm off: the hand misses the object."""

@@ -123,6 +123,9 @@ class GraspRobotCore(GraspRobot):
     def head_pan_towards(self, point, offset):
         return self.head_model.pan_towards(point, offset)
 
+    def current_head_pan(self):
+        return self.head_pan
+
     def hand_model_error(self):
         """m between the last wrist-tag hand (camera frame, put in base_link through the
         believed camera) and the arm model's hand (forward kinematics); NaN when either is

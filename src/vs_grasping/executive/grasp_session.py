@@ -90,15 +90,15 @@ class GraspSession:
     def busy_reply(self):
         return grasp_reply(BUSY, "busy with another grasp", 0.0)
 
-    def run(self, object_class, locked=False, feedback=None):
+    def run(self, object_class, locked=False, feedback=None, fixed_base=False):
         """Serve one request; returns the reply fields. locked: try_begin() succeeded already.
-        feedback(state, message): called at each transition."""
+        feedback(state, message): called at each transition. fixed_base: never move the base."""
         t_start = self.clock()
         if not locked and not self.try_begin():
             return self.busy_reply()
         self.feedback = feedback
         try:
-            return self._run_locked(object_class, t_start)
+            return self._run_locked(object_class, t_start, fixed_base)
         finally:
             self.feedback = None
             self.busy.release()
@@ -111,7 +111,7 @@ class GraspSession:
             machine.request_preempt()
             self.robot.stop_arm()
 
-    def _run_locked(self, object_class, t_start):
+    def _run_locked(self, object_class, t_start, fixed_base=False):
         object_class = (object_class or "").strip()
         known = self.robot.known_classes()
         if object_class not in known:
@@ -119,7 +119,7 @@ class GraspSession:
                                "%s)" % (shown_name(object_class), ", ".join(known) or
                                         "nothing yet: is object_localizer running?"), 0.0)
         wall0 = self.wall_clock()
-        ud = new_userdata(object_class)
+        ud = new_userdata(object_class, fixed_base)
         self.userdata = ud
         self.episode = EpisodeLog(t_start)
         machine = build_grasp_machine(self.robot, self.config, clock=self.clock,

@@ -12,6 +12,12 @@ Recoveries (each logged in userdata 'recoveries' and counted in the result):
     `tag_view_pose` to measure one, then the candidates are planned for the corrected arm;
   - the servo stuck at a joint limit / singularity, or out of time: the next candidate;
   - a path or its execution failing: the next candidate;
+  - no pregrasp candidate qualifies from where the robot stands (out of reach, or so close that
+    the wrist tags would leave the view): REPOSITION_BASE asks for a standing pose parallel to
+    the perceived table edge with more qualifying candidates, moves the base there and the
+    pipeline starts again at SWEEP_HEAD (map and object measured anew from there;
+    `max_repositions` per request; never when `base_motion` is off or the request asks for a
+    fixed base);
   - the grasp not verified (fingers closed on nothing, object dropped in the lift): open, back
     off, re-measure the object and retry from a pregrasp, `max_regrasps` times. A failed grasp
     may have moved the object (pushed, flung, dropped): when it is not seen where it was, RESWEEP
@@ -94,6 +100,7 @@ class StateTimeouts:
     OPEN_FOR_RETRY: float = 20.0
     RETRY_BACK_OFF: float = 60.0
     RESWEEP: float = 120.0                # the arm to rest, then the sweep
+    REPOSITION_BASE: float = 120.0        # the standing-pose choice and the base's move
     SHOW_TAGS: float = 90.0               # raise, the move to tag_view, the looks
 
     def get(self, state_name, default=None):
@@ -168,6 +175,10 @@ class GraspConfig:
     tag_view_pose: str = "tag_view"       # named arm pose where the tags stay in view for large
                                           # arm errors: shown there once per request when no
                                           # pregrasp showed them ("" = never)
+    base_motion: bool = True              # a pregrasp out of reach from here moves the mobile
+                                          # base (REPOSITION_BASE); False: a fixed base (a robot
+                                          # in a tight space, or no move_base)
+    max_repositions: int = 1              # base moves per request
     state_timeouts: StateTimeouts = field(default_factory=StateTimeouts)   # s per state
 
     def validate(self):
@@ -209,6 +220,7 @@ class GraspConfig:
         check("min_correction_angle", 0.0 <= self.min_correction_angle <
               self.max_correction_angle, "in [0, max_correction_angle) rad")
         check("correction_frames", 1 <= int(self.correction_frames) <= 30, "in [1, 30]")
+        check("max_repositions", 0 <= int(self.max_repositions) <= 5, "in [0, 5]")
         if isinstance(self.state_timeouts, dict):       # GraspConfig(state_timeouts={...})
             self.state_timeouts = fill_dataclass(StateTimeouts, self.state_timeouts,
                                                  "state_timeouts")
@@ -291,7 +303,19 @@ class ServoOutcome:
 class MotionOutcome:
     success: bool
     message: str
-    positions: tuple = ()                      # fingers: closure reached, 0..100 each
+    positions: tuple = ()                      # fingers: closure reached, 0..100 each; the
+                                               # base: (x, y, yaw) m, rad it moved by
+
+
+@dataclass
+class StandingPoseOutcome:
+    """Reply of GraspRobot.choose_standing_pose: where the base should stand to grasp the
+    object, (x, y, yaw) m, rad relative to the current base_link, or None when no pose is
+    better than here (message says why); qualifying pregrasp candidates here and there."""
+    goal: Optional[tuple]
+    message: str
+    candidates_here: int = 0
+    candidates_there: int = 0
 
 
 class GraspRobot:
@@ -306,6 +330,7 @@ class GraspRobot:
     def start_mapping(self): raise NotImplementedError          # clears, then integrates depth
     def stop_mapping(self): raise NotImplementedError
     def turn_head(self, pan, ctx): raise NotImplementedError    # rad; returns when commanded
+    def current_head_pan(self): raise NotImplementedError       # rad, last reported, or None
     def head_pan_towards(self, point, offset): raise NotImplementedError   # rad, clipped
     def detections_since(self, t):                               # [Observation] seen since t
         raise NotImplementedError
@@ -336,7 +361,15 @@ class GraspRobot:
     def move_hand_relative(self, offset, ctx): raise NotImplementedError   # -> MotionOutcome
     def set_fingers(self, closure, ctx): raise NotImplementedError     # -> MotionOutcome
     def go_to_named_pose(self, name, ctx): raise NotImplementedError   # -> MotionOutcome
-    def stop_arm(self): raise NotImplementedError
+    def choose_standing_pose(self, target, object_class, ctx):
+        """StandingPoseOutcome: a base pose (parallel to the perceived table edge) from which
+        more pregrasp candidates for g = `target` (base_link m) qualify."""
+        raise NotImplementedError
+    def move_base(self, goal, ctx):
+        """Move the mobile base by goal = (x, y, yaw) (m, rad, relative to the current
+        base_link) -> MotionOutcome (positions: the move made, when known)."""
+        raise NotImplementedError
+    def stop_arm(self): raise NotImplementedError                # the arm and the base
 
 
 def shown_name(name, limit=40):
@@ -346,9 +379,10 @@ def shown_name(name, limit=40):
     return name if len(name) <= limit else "%s... (%d characters)" % (name[:limit], len(name))
 
 
-def new_userdata(object_class):
-    """The blackboard one request starts with."""
-    return {"object_class": object_class, "target": None, "detections": [],
+def new_userdata(object_class, fixed_base=False):
+    """The blackboard one request starts with. fixed_base: never move the base for it."""
+    return {"object_class": object_class, "fixed_base": bool(fixed_base), "repositions": 0,
+            "no_pregrasp_message": "", "target": None, "detections": [],
             "approach": None, "grasp_pose": None, "head_pan": 0.0, "excluded": [],
             "recoveries": [], "reaims": 0, "regrasps": 0, "pending_code": None,
             "look_again": False, "resweeps": 0, "grasp_failure": "", "objects_seen": 0,
@@ -419,7 +453,7 @@ class SweepHead(GraspState):
         self.robot.start_mapping()
         t0 = ctx.now()
         try:
-            for pan in self.cfg.sweep_pans:
+            for pan in sweep_order(self.cfg.sweep_pans, self.robot.current_head_pan()):
                 self.robot.turn_head(pan, ctx)
                 ctx.sleep(self.cfg.head_settle + self.cfg.sweep_dwell)
         finally:
@@ -506,7 +540,7 @@ class TurnHeadToObject(GraspState):
 class MoveToPregrasp(GraspState):
     """Choose a pregrasp (skipping tried approaches), plan and move there."""
     name = "MOVE_TO_PREGRASP"
-    outcomes = ("reached", "no_pregrasp", "planning_failed", "exhausted")
+    outcomes = ("reached", "no_pregrasp", "planning_failed", "exhausted", "reposition")
 
     def execute(self, ud, ctx):
         while True:
@@ -529,6 +563,9 @@ class MoveToPregrasp(GraspState):
                 if ud["excluded"]:
                     return self._exhausted(ud, out.message)
                 self.fail(ud, NO_PREGRASP, out.message)
+                if self._may_reposition(ud):
+                    ud["no_pregrasp_message"] = out.message
+                    return "reposition"
                 return "no_pregrasp"
             if out.code in (PlanningStatus.PLANNING_FAILED, PlanningStatus.EXECUTION_FAILED) \
                     and out.approach:
@@ -539,11 +576,59 @@ class MoveToPregrasp(GraspState):
             self.fail(ud, PLANNING_FAILED, out.message)
             return "planning_failed"
 
+    def _may_reposition(self, ud):
+        return self.cfg.base_motion and not ud["fixed_base"] and \
+            ud["repositions"] < self.cfg.max_repositions
+
     def _exhausted(self, ud, why):
         code = ud["pending_code"] if ud["pending_code"] is not None else NO_PREGRASP
         self.fail(ud, code, "%s after recoveries (%s): %s" % (
             CODE_NAMES[code], "; ".join(ud["recoveries"]) or "none", why))
         return "exhausted"
+
+
+class RepositionBase(GraspState):
+    """No pregrasp qualifies from where the robot stands: choose a standing pose (parallel to
+    the perceived table edge) with more qualifying candidates, move the base there (the arm at
+    rest, the localizer restarted: its choice and votes are in the old base_link), then the
+    pipeline measures the world again from SWEEP_HEAD. Nothing better, or no base motion to be
+    had: the request ends NO_PREGRASP with both reasons."""
+    name, outcomes = "REPOSITION_BASE", ("moved", "stay")
+
+    def execute(self, ud, ctx):
+        ud["repositions"] += 1
+        why = ud["no_pregrasp_message"] or "no pregrasp qualifies"
+        choice = self.robot.choose_standing_pose(ud["target"], ud["object_class"], ctx)
+        if choice.goal is None:
+            self.fail(ud, NO_PREGRASP, "%s; base repositioning: %s" % (why, choice.message))
+            return "stay"
+        if ud["tags_shown"]:        # SHOW_TAGS left the hand up: not through the room like that
+            rest = self.robot.go_to_named_pose(self.cfg.resting_pose, ctx)
+            if not rest.success:
+                self.fail(ud, NO_PREGRASP, "%s; the arm did not reach '%s' before the base "
+                          "move: %s" % (why, self.cfg.resting_pose, rest.message))
+                return "stay"
+        x, y, yaw = (float(v) for v in choice.goal)
+        ctx.log.info("standing pose: %d qualifying candidates there, %d here: moving the base "
+                     "by (%.3f m, %.3f m, %.1f deg)", choice.candidates_there,
+                     choice.candidates_here, x, y, math.degrees(yaw))
+        self.robot.stop_localizer()
+        try:
+            moved = self.robot.move_base((x, y, yaw), ctx)
+        finally:
+            self.robot.start_localizer(ud["object_class"])
+        if not moved.success and not moved.positions:
+            self.fail(ud, NO_PREGRASP, "%s; the base move by (%.2f m, %.2f m, %.0f deg) failed: "
+                      "%s" % (why, x, y, math.degrees(yaw), moved.message))
+            return "stay"
+        done = moved.positions or (x, y, yaw)
+        self.recover(ud, ctx, why, "base moved by (%.3f m, %.3f m, %.1f deg)%s for %d "
+                     "qualifying candidates (%d here)" % (
+                         done[0], done[1], math.degrees(done[2]),
+                         "" if moved.success else " (short: %s)" % moved.message,
+                         choice.candidates_there, choice.candidates_here), NO_PREGRASP)
+        ud["target"], ud["grasp_pose"], ud["look_again"] = None, None, False
+        return "moved"
 
 
 class CheckTags(GraspState):
@@ -836,6 +921,15 @@ class GoToResting(GraspState):
         return "done"
 
 
+def sweep_order(pans, head_pan):
+    """The sweep's pans from the end nearer the head's pan (rad; None: as given): the head
+    turns over the range once instead of first crossing it."""
+    pans = sorted(float(p) for p in pans)
+    if head_pan is not None and abs(head_pan - pans[-1]) < abs(head_pan - pans[0]):
+        pans.reverse()
+    return pans
+
+
 def _empty(positions, threshold):
     return len(positions) > 0 and min(positions) >= threshold
 
@@ -883,7 +977,10 @@ def build_grasp_machine(robot: GraspRobot, config: GraspConfig, clock, sleep, lo
            dict(common, detected="TURN_HEAD_TO_OBJECT", not_detected="grasp_failed"))
     sm.add("MOVE_TO_PREGRASP", MoveToPregrasp(robot, c),
            dict(common, reached="CHECK_TAGS", no_pregrasp="no_pregrasp",
-                planning_failed="planning_failed", exhausted="recovery_exhausted"))
+                planning_failed="planning_failed", exhausted="recovery_exhausted",
+                reposition="REPOSITION_BASE"))
+    sm.add("REPOSITION_BASE", RepositionBase(robot, c),
+           dict(common, moved="SWEEP_HEAD", stay="no_pregrasp"))
     sm.add("CHECK_TAGS", CheckTags(robot, c),
            dict(common, visible=approach, next_candidate="BACK_OFF"))
     sm.add("BACK_OFF", BackOff(robot, c, "BACK_OFF", c.back_off),

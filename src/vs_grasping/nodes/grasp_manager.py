@@ -145,21 +145,24 @@ class GraspManagerNode:
         return out
 
     def on_service(self, req):
-        return GraspObjectResponse(**self._fields(self.session.run(req.object_class)))
+        return GraspObjectResponse(**self._fields(self.session.run(req.object_class,
+                                                                   fixed_base=req.fixed_base)))
 
     def on_goal(self, gh):
-        object_class = gh.get_goal().object_class
+        goal = gh.get_goal()
         if not self.session.try_begin():
             gh.set_rejected(GraspObjectResult(**self._fields(self.session.busy_reply())), "busy")
             return
         gh.set_accepted()
-        threading.Thread(target=self._run_goal, args=(gh, object_class), daemon=True).start()
+        threading.Thread(target=self._run_goal, args=(gh, goal.object_class, goal.fixed_base),
+                         daemon=True).start()
 
-    def _run_goal(self, gh, object_class):
+    def _run_goal(self, gh, object_class, fixed_base):
         def feedback(state, message):
             gh.publish_feedback(GraspObjectFeedback(state=state, servo_error=self.servo_error,
                                                     message=message))
-        r = self.session.run(object_class, locked=True, feedback=feedback)
+        r = self.session.run(object_class, locked=True, feedback=feedback,
+                             fixed_base=fixed_base)
         result = GraspObjectResult(**self._fields(r))
         if r["code"] == PREEMPTED:
             gh.set_canceled(result, r["message"])

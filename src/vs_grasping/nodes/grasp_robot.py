@@ -11,7 +11,10 @@ in executive.grasp_robot_core.GraspRobotCore. Relative names:
   /joint_states, marker_tracker/status (in), pregrasp_planner/plan_and_execute,
   pregrasp_planner/move_to_joints and visual_servo (actions; the planner's goals carry the online
   arm correction when one is in force), arm/joint_velocity_command (zero on stop), the arm and
-  fingers via KinovaManipulation.
+  fingers via KinovaManipulation; the mobile base: pregrasp_planner/choose_standing_pose
+  (service) and move_base (move_base_msgs/MoveBaseAction, the navigation stack's: a goal in
+  base_link, relative to where the base stands; cancelled with the arm's goals on a stop), tf
+  odom -> base_footprint (REP-105) for the move it made.
 Moves to a named pose (resting, tag_view) are planned: pregrasp_planner/move_to_joints, RRT-
 Connect against the OctoMap; when the planner cannot answer (no map, no path, not running, the
 request refused, no result) the straight joint move of KinovaManipulation.go_to_pose is made
@@ -28,13 +31,15 @@ import actionlib
 from actionlib_msgs.msg import GoalStatus
 import tf2_ros
 from geometry_msgs.msg import PointStamped
+from move_base_msgs.msg import MoveBaseAction, MoveBaseGoal
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool
 
 from vs_grasping.diagnostics import constant_names
 from vs_grasping.executive.grasp_robot_core import POLL, GraspRobotCore
-from vs_grasping.executive.grasp_states import MotionOutcome, PregraspOutcome, ServoOutcome
+from vs_grasping.executive.grasp_states import (MotionOutcome, PregraspOutcome, ServoOutcome,
+                                                StandingPoseOutcome)
 from vs_grasping.executive.state_machine import Preempted
 from vs_grasping.msg import (HandTracking, MoveToJointsAction, MoveToJointsGoal, ObjectDetection,
                              PlanAndExecutePregraspAction, PlanAndExecutePregraspGoal,
@@ -44,7 +49,7 @@ from vs_grasping.nodes.ros_io import RosLogger, matrix_to_pose, pose_to_matrix, 
 from vs_grasping.planning.pregrasp import HeadModel
 from vs_grasping.robot.names import (ARM_JOINTS, BASE_FRAME, CAMERA_OPTICAL_FRAME, HAND_FRAME,
                                      HEAD_JOINT)
-from vs_grasping.srv import OctomapClear
+from vs_grasping.srv import ChooseStandingPose, ChooseStandingPoseResponse, OctomapClear
 
 TARGET_SETTLE = 0.2    # s, a changed servo goal reaches servo_node (3 target periods at 15 Hz)
 SERVER_SILENCE = 2.0   # s of sim time and SERVER_SILENCE_WALL of wall time: an action server
@@ -56,6 +61,9 @@ PLANNED_MOVE_SERVER_WAIT = 1.0   # s, wait for pregrasp_planner/move_to_joints b
 # planned-move replies after which the straight joint move is made instead: nothing moved
 STRAIGHT_FALLBACK = (PlanningStatus.NO_MAP, PlanningStatus.PLANNING_FAILED,
                      PlanningStatus.INVALID_REQUEST)
+BASE_SERVER_WAIT = 1.0   # s, wait for move_base / choose_standing_pose before "not running"
+ODOM_FRAME, FOOTPRINT_FRAME = "odom", "base_footprint"     # REP-105
+STANDING_CODES = constant_names(ChooseStandingPoseResponse)
 
 
 class RosGraspRobot(GraspRobotCore):
@@ -86,6 +94,9 @@ class RosGraspRobot(GraspRobotCore):
                              (self.servo, "visual_servo")):
             if not client.wait_for_server(rospy.Duration(action_timeout)):
                 raise RuntimeError("action %s not available" % name)
+        self.base = actionlib.SimpleActionClient("move_base", MoveBaseAction)   # optional
+        self.standing_pose = rospy.ServiceProxy("pregrasp_planner/choose_standing_pose",
+                                                ChooseStandingPose)
         self.map_clear = rospy.ServiceProxy("octomap_builder/clear", OctomapClear)
         self.map_enable = rospy.ServiceProxy("octomap_builder/enable", SetBool)
         rospy.Timer(rospy.Duration(1.0 / 15.0), self._publish_held)
@@ -227,6 +238,63 @@ class RosGraspRobot(GraspRobotCore):
         return MotionOutcome(r.status.code == PlanningStatus.SUCCESS,
                              "planned move: %s" % r.status.message), ""
 
+    def choose_standing_pose(self, target, object_class, ctx):
+        try:
+            self.standing_pose.wait_for_service(BASE_SERVER_WAIT)
+        except rospy.ROSException:
+            return StandingPoseOutcome(None, "pregrasp_planner/choose_standing_pose is not "
+                                       "running")
+        req = self.standing_pose.request_class(object_class=object_class)
+        req.target.header.frame_id, req.target.header.stamp = BASE_FRAME, rospy.Time.now()
+        req.target.point.x, req.target.point.y, req.target.point.z = map(float, target)
+        self._carry_correction(req)
+        try:
+            r = self.standing_pose(req)
+        except rospy.ServiceException as e:
+            return StandingPoseOutcome(None, "choose_standing_pose: %s" % e)
+        ctx.check_preempt()
+        text = "%s (%s, %d poses in %.1f s)" % (r.message, STANDING_CODES.get(r.code, r.code),
+                                                r.poses_evaluated, r.planning_time)
+        goal = (r.base_goal.x, r.base_goal.y, r.base_goal.theta) \
+            if r.code == ChooseStandingPoseResponse.SUCCESS else None
+        return StandingPoseOutcome(goal, text, r.candidates_here, r.candidates_there)
+
+    def move_base(self, goal, ctx):
+        if not self.base.wait_for_server(rospy.Duration(BASE_SERVER_WAIT)):
+            return MotionOutcome(False, "move_base is not running (no mobile base, or its "
+                                 "navigation is not started)")
+        x, y, yaw = (float(v) for v in goal)
+        target = MoveBaseGoal()
+        target.target_pose.header.frame_id = BASE_FRAME
+        target.target_pose.header.stamp = rospy.Time.now()
+        target.target_pose.pose.position.x, target.target_pose.pose.position.y = x, y
+        target.target_pose.pose.orientation.z = math.sin(yaw / 2.0)
+        target.target_pose.pose.orientation.w = math.cos(yaw / 2.0)
+        start = self._base_in_odom()
+        self.base.send_goal(target)
+        why = self._wait(self.base, ctx, self.action_timeout)
+        state = self.base.get_state()
+        end = self._base_in_odom()
+        made = ()
+        if start is not None and end is not None:   # the move made, in the start's base frame
+            d = np.linalg.solve(start, end)
+            made = (float(d[0, 3]), float(d[1, 3]), math.atan2(d[1, 0], d[0, 0]))
+        if not why and state == GoalStatus.SUCCEEDED:
+            return MotionOutcome(True, "", made)
+        text = self.base.get_goal_status_text() if not why else why
+        self.base.cancel_all_goals()
+        return MotionOutcome(False, "move_base: %s (%s)" % (
+            text or "no reason given", constant_names(GoalStatus).get(state, state)),
+            made if made and (math.hypot(made[0], made[1]) > 0.005 or abs(made[2]) > 0.01)
+            else ())
+
+    def _base_in_odom(self):
+        """4x4 base_footprint in odom, or None (no odometry)."""
+        try:
+            return self._transform(ODOM_FRAME, FOOTPRINT_FRAME, timeout=0.5)
+        except tf2_ros.TransformException:
+            return None
+
     def model_hand_pose(self):
         return self._transform(BASE_FRAME, HAND_FRAME, timeout=1.0)
 
@@ -254,7 +322,7 @@ class RosGraspRobot(GraspRobotCore):
         return ServoOutcome(r.code, r.code_name, r.message, r.final_error, r.duration)
 
     def stop_arm(self):
-        for client in (self.servo, self.planner, self.joint_mover):
+        for client in (self.servo, self.planner, self.joint_mover, self.base):
             client.cancel_all_goals()
         self.arm.stop()
         zero = JointState(name=list(ARM_JOINTS), velocity=[0.0] * len(ARM_JOINTS))

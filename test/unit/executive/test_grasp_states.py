@@ -9,8 +9,8 @@ import pytest
 from vs_grasping.executive import grasp_states as gs
 from vs_grasping.executive.grasp_states import (GraspConfig, GraspRobot, MotionOutcome,
                                                 Observation, PregraspOutcome, ServoOutcome,
-                                                build_grasp_machine, new_userdata, result_code)
-from vs_grasping.executive.state_machine import Preempted
+                                                StandingPoseOutcome, build_grasp_machine,
+                                                new_userdata, result_code)
 from vs_grasping.msg import PlanningStatus, ServoStatus
 from vs_grasping.params import fill_dataclass
 from vs_grasping.robot.arm_calibration import matrix_from_pose6
@@ -56,6 +56,9 @@ class FakeRobot(GraspRobot):
         self.model_error = 0.003                  # m, the tags' hand to the arm model's
         self.measured_correction = None           # 4x4 the tags show at CHECK_TAGS, or None
         self.correction = None                    # 4x4 in force
+        # standing-pose replies and base moves ("ok", "fail": nothing moved, "short": half)
+        self.standing = [StandingPoseOutcome((-0.15, 0.35, 0.1), "better there", 0, 40)]
+        self.base_moves = ["ok"]
 
     def move_object(self, point, seen_at):
         """The object is now at `point`, detected at the pans `seen_at` (() = gone)."""
@@ -98,6 +101,9 @@ class FakeRobot(GraspRobot):
 
     def head_pan_towards(self, point, offset):
         return float(np.arctan2(point[1], point[0]) + offset)
+
+    def current_head_pan(self):
+        return self.pan
 
     def detections_since(self, t):
         return [Observation(p, 1) for ts, p in self.detections if ts >= t]
@@ -198,6 +204,23 @@ class FakeRobot(GraspRobot):
         self.calls.append(("go_to_named_pose", name))
         return MotionOutcome(self.rest_ok, "" if self.rest_ok else "goal missed by 0.115 rad")
 
+    def choose_standing_pose(self, target, object_class, ctx):
+        self.calls.append(("choose_standing_pose", tuple(np.round(target, 3)), object_class))
+        return self._next(self.standing)
+
+    def move_base(self, goal, ctx):
+        ctx.check_preempt()
+        self.calls.append(("move_base", tuple(np.round(goal, 3))))
+        kind = self._next(self.base_moves)
+        if kind == "fail":
+            return MotionOutcome(False, "move_base is not running")
+        x, y, yaw = (v / 2 for v in goal) if kind == "short" else goal
+        c, s = np.cos(yaw), np.sin(yaw)            # the object in the new base_link
+        d = self.obj - [x, y, 0.0]
+        self.obj = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]])
+        return MotionOutcome(kind == "ok", "" if kind == "ok" else "stopped: bumped the table",
+                             (x, y, yaw))
+
     def stop_arm(self):
         self.calls.append(("stop_arm",))
 
@@ -205,12 +228,12 @@ class FakeRobot(GraspRobot):
         return [c[0] for c in self.calls]
 
 
-def run(robot, clock, object_class="bottle", **config):
+def run(robot, clock, object_class="bottle", fixed_base=False, **config):
     cfg = GraspConfig(**config).validate()
     sm = build_grasp_machine(robot, cfg, clock=clock.now, sleep=clock.sleep)
     states = []
     sm.set_transition_callback(lambda a, o, b, ud: states.append(b))
-    ud = new_userdata(object_class)
+    ud = new_userdata(object_class, fixed_base)
     outcome = sm.execute(ud)
     code, message = result_code(outcome, ud)
     return code, message, ud, states
@@ -233,7 +256,8 @@ def test_happy_path_follows_algorithm_1(clock):
     # the head swept every pan with the map on, and the map was off before the arm moved
     sweep = robot.calls[:robot.names().index("stop_mapping")]
     pans = [c[1] for c in sweep if c[0] == "turn_head"]
-    assert pans == [round(p, 3) for p in GraspConfig().sweep_pans]
+    # the head starts at 0: the sweep begins at its nearer end
+    assert pans == [round(p, 3) for p in sorted(GraspConfig().sweep_pans, reverse=True)]
     assert robot.names().index("stop_mapping") < robot.names().index("move_to_pregrasp")
     # servo goals: first on the approach line before the grasp point (the grasp pose's z is
     # base z here), then the grasp point, g moved by the grasp pose's offset; rotation servoed
@@ -368,8 +392,89 @@ def test_planning_failure_moves_on_to_the_next_candidate(clock):
 
 def test_no_pregrasp_at_all(clock):
     robot = FakeRobot(clock, plan=("none",))
-    code, message, _, _ = run(robot, clock)
+    code, message, ud, states = run(robot, clock)
     assert code == gs.NO_PREGRASP and "qualifies" in message
+    assert states.count("REPOSITION_BASE") == 1 == ud["repositions"]   # max_repositions: 1
+
+
+def test_no_pregrasp_here_moves_the_base_and_measures_again(clock):
+    robot = FakeRobot(clock, plan=("none", "ok"))
+    code, message, ud, states = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    assert states[:7] == ["START_LOCALIZER", "SWEEP_HEAD", "TURN_HEAD_TO_OBJECT",
+                          "MOVE_TO_PREGRASP", "REPOSITION_BASE", "SWEEP_HEAD",
+                          "TURN_HEAD_TO_OBJECT"]
+    names = robot.names()
+    choose = names.index("choose_standing_pose")
+    assert robot.calls[choose][1] == tuple(np.round(G, 3))    # for g as measured for the plan
+    # the localizer restarted around the move (its votes were in the old base_link), the map
+    # rebuilt after it, and the plan made for g measured from the new pose
+    assert names[choose + 1:choose + 4] == ["stop_localizer", "move_base", "start_localizer"]
+    assert names[choose + 4] == "start_mapping"
+    assert robot.calls[choose + 2] == ("move_base", (-0.15, 0.35, 0.1))
+    plans = [i for i, n in enumerate(names) if n == "move_to_pregrasp"]
+    assert len(plans) == 2 and plans[1] > choose
+    assert np.allclose(ud["target"], robot.obj, atol=0.002)
+    assert len(ud["recoveries"]) == 1 and "base moved by (-0.150 m, 0.350 m, 5.7 deg)" in \
+        ud["recoveries"][0] and "40 qualifying" in ud["recoveries"][0]
+
+
+@pytest.mark.parametrize("how", ["parameter", "request"])
+def test_a_fixed_base_never_moves(clock, how):
+    robot = FakeRobot(clock, plan=("none", "ok"))
+    if how == "parameter":
+        code, message, _, states = run(robot, clock, base_motion=False)
+    else:
+        code, message, _, states = run(robot, clock, fixed_base=True)
+    assert code == gs.NO_PREGRASP and "REPOSITION_BASE" not in states
+    assert "choose_standing_pose" not in robot.names() and "move_base" not in robot.names()
+
+
+def test_no_better_standing_pose_ends_no_pregrasp_with_both_reasons(clock):
+    robot = FakeRobot(clock, plan=("none", "ok"))
+    robot.standing = [StandingPoseOutcome(None, "no table edge in the map")]
+    code, message, _, states = run(robot, clock)
+    assert code == gs.NO_PREGRASP and states[-2:] == ["REPOSITION_BASE", "no_pregrasp"]
+    assert "qualifies" in message and "no table edge in the map" in message
+    assert "move_base" not in robot.names()
+
+
+def test_a_base_move_that_went_nowhere_ends_no_pregrasp(clock):
+    robot = FakeRobot(clock, plan=("none", "ok"))
+    robot.base_moves = ["fail"]
+    code, message, _, states = run(robot, clock)
+    assert code == gs.NO_PREGRASP and "move_base is not running" in message
+    names = robot.names()
+    assert names.index("start_localizer", names.index("move_base")) > names.index("move_base")
+    assert states.count("SWEEP_HEAD") == 1
+
+
+def test_a_short_base_move_still_measures_again_from_where_it_stopped(clock):
+    robot = FakeRobot(clock, plan=("none", "ok"))
+    robot.base_moves = ["short"]
+    code, message, ud, states = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    assert states.count("SWEEP_HEAD") == 2 and "short: stopped: bumped" in ud["recoveries"][0]
+
+
+def test_the_hand_goes_to_rest_before_the_base_moves_after_showing_the_tags(clock):
+    """SHOW_TAGS left the hand up at tag_view: the state alone, with that userdata."""
+    robot = FakeRobot(clock)
+    cfg = GraspConfig().validate()
+    ud = new_userdata("bottle")
+    ud.update(target=G, tags_shown=True, no_pregrasp_message="no pregrasp qualifies")
+
+    class Ctx:
+        state_name = "REPOSITION_BASE"
+        log = __import__("logging").getLogger("test")
+
+        @staticmethod
+        def check_preempt():
+            pass
+    assert gs.RepositionBase(robot, cfg).execute(ud, Ctx()) == "moved"
+    names = robot.names()
+    assert names.index("go_to_named_pose") < names.index("move_base")
+    assert robot.calls[names.index("go_to_named_pose")] == ("go_to_named_pose", "resting")
 
 
 def test_empty_fingers_retry_once_from_a_pregrasp(clock):
@@ -420,12 +525,19 @@ def test_clutter_the_localizers_final_choice_is_grasped_not_an_earlier_nearer_on
     # the localizer chose a nearer object at the first pan (seen 3 times: steady), then dropped
     # it (most views called it another class) and published only G: G is grasped
     robot = FakeRobot(clock)
+    robot.pan = -0.6                          # the sweep starts there
     dropped = (0.40, -0.30, 0.82)
     robot.others = [(dropped, (-0.6,))] * 3
     code, message, ud, _ = run(robot, clock)
     assert code == gs.SUCCESS, message
     assert ud["objects_seen"] == 2
     np.testing.assert_allclose(ud["target"], G, atol=0.002)
+
+
+def test_the_sweep_starts_at_the_end_nearer_the_head():
+    assert gs.sweep_order((-0.6, -0.2, 0.2), 0.0) == [0.2, -0.2, -0.6]
+    assert gs.sweep_order((0.2, -0.6, -0.2), -0.4) == [-0.6, -0.2, 0.2]
+    assert gs.sweep_order((-0.6, -0.2, 0.2), None) == [-0.6, -0.2, 0.2]
 
 
 def test_chosen_object_is_the_last_detections_when_steady():
