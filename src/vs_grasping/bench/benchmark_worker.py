@@ -59,7 +59,8 @@ class ServiceFailure(Exception):
 
 @dataclass(frozen=True)
 class GroundTruth:
-    """sim/get_ground_truth for one object, as plain numbers (m, base_link)."""
+    """sim/get_ground_truth for one object, as plain numbers (m, the world frame: base_link at
+    the mobile base's start pose)."""
     status_code: int                                    # 0 = ok
     status_message: str = ""
     sim_time: float = 0.0                               # s
