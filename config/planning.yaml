@@ -112,4 +112,4 @@ standing_pose:                 # where the mobile base should stand for an objec
   candidates_max: 40           # candidates IK-checked per pose at most, by deviation from the reference rule
   sweet_spot: [0.60, -0.10]    # m, base_link xy where the object is best placed (the reach grid's middle): poses bringing it closer are counted first
   max_poses: 30                # poses counted at most, the current one included
-  time_budget: 5.0             # s wall, no new pose is counted after this (the one being counted finishes)
+  time_budget: 3.0             # s of the choosing thread's CPU time, no new pose is counted after this (the one being counted finishes; CPU time as the IK and RRT-Connect budgets: load does not change the answer)

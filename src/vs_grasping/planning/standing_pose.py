@@ -21,13 +21,15 @@ the pregrasp choice except the map's collision check, as the map was made from t
 pose; capped at StandingPoseParams.candidates_cap). The pose with the most wins, ties to the
 smallest move (translation, then turn); moving must gain at least min_gain over here, else STAY.
 
-Evaluation order and budget (a count costs ~0.05-2 s of IK on this machine: few for a pose that
-reaches the cap early, the most for one where nothing qualifies): the current pose first (at the
-cap: STAY at once); then the poses by how close they bring the object to `sweet_spot` (where the
-object is best placed relative to base_link: the middle of the reachable grid), so a good pose
-is usually found in the first few; once a pose reaches the cap only poses with a smaller move
-are still counted (they could tie with it), and counting stops after `max_poses` poses or
-`time_budget` s (the pose being counted finishes).
+Evaluation order and budget (a count costs ~0.05-0.7 s of IK on this machine: little for a
+pose that reaches the cap early, the most for one where nothing qualifies): the current pose
+first (at the cap: STAY at once); then the poses by how close they bring the object to
+`sweet_spot` (where the object is best placed relative to base_link: the middle of the reachable
+grid), so a good pose is usually found in the first few; once a pose reaches the cap only poses
+with a smaller move are still counted (they could tie with it), and counting stops after
+`max_poses` poses or `time_budget` s of the choosing thread's CPU time (the pose being counted
+finishes; CPU time as the IK and RRT-Connect budgets: a loaded machine takes longer but gives
+the same answer).
 """
 import math
 import time
@@ -67,8 +69,8 @@ class StandingPoseParams:
       (by deviation from the reference rule: the ones the pregrasp choice prefers).
     sweet_spot: m, base_link (x, y) where the object is best placed: poses that bring it closer
       are counted first.
-    max_poses: poses counted at most, the current one included; time_budget: s wall, no new
-      pose is counted after it.
+    max_poses: poses counted at most, the current one included; time_budget: s of the choosing
+      thread's CPU time, no new pose is counted after it.
     """
     standoff_min: float = 0.30
     standoff_max: float = 0.60
@@ -83,7 +85,7 @@ class StandingPoseParams:
     candidates_max: int = 40
     sweet_spot: Sequence[float] = (0.60, -0.10)
     max_poses: int = 30
-    time_budget: float = 5.0
+    time_budget: float = 3.0
 
     def validate(self):
         def need(ok, what):
@@ -256,14 +258,15 @@ def candidate_poses(params: StandingPoseParams, edge_start, edge_end,
 
 def choose_standing_pose(object_point, plane, edge_start, edge_end,
                          count_qualifying: Callable[[np.ndarray, Plane], int],
-                         params: StandingPoseParams = None, clock=time.monotonic):
+                         params: StandingPoseParams = None, clock=time.thread_time):
     """Choose the standing pose (see the module docstring). object_point: g (3,) m, current
     base_link; plane: the support plane (normal, offset: e.g. mapping.support_surface.
     SupportSurface) in it; edge_start / edge_end: the table's near edge (its end points, m);
     count_qualifying(object point, plane) -> qualifying candidates, both in a pose's base_link;
-    clock: s (wall). Returns a StandingPoseChoice (never raises for bad input)."""
+    clock: s, what time_budget is measured in (the thread's CPU time). Returns a
+    StandingPoseChoice (never raises for bad input); its planning_time is wall time."""
     p = (params or StandingPoseParams()).validate()
-    t0 = clock()
+    t0, wall0 = clock(), time.monotonic()
     g = np.asarray(object_point, float).reshape(-1)
     if g.shape != (3,) or not np.all(np.isfinite(g)):
         return StandingPoseChoice(INVALID_REQUEST, "object point is not a finite (x, y, z)")
@@ -293,14 +296,15 @@ def choose_standing_pose(object_point, plane, edge_start, edge_end,
             stopped = "; stopped at max_poses %d" % p.max_poses
             break
         if clock() - t0 > p.time_budget:
-            stopped = "; stopped at the time budget %.1f s" % p.time_budget
+            stopped = "; stopped at the time budget %.1f s CPU" % p.time_budget
             break
         evaluated.append(pose)
         if count(pose) > best.count or (pose.count == best.count and
                                         (pose.move, abs(pose.yaw)) < (best.move, abs(best.yaw))):
             best = pose
-    elapsed = clock() - t0
-    summary = "%d poses counted in %.2f s%s" % (len(evaluated), elapsed, stopped)
+    elapsed = time.monotonic() - wall0
+    summary = "%d poses counted in %.2f s (%.2f s CPU)%s" % (len(evaluated), elapsed,
+                                                            clock() - t0, stopped)
     result = dict(count_here=here.count, evaluated=evaluated, planning_time=elapsed)
     if best.count == 0:
         return StandingPoseChoice(NO_POSE, "no standing pose gives a qualifying pregrasp "

@@ -200,13 +200,14 @@ def selector_count(selector, p=StandingPoseParams()):
 def test_real_selector_object_beside_the_grid_gets_a_reaching_pose(selector):
     # 40 cm to the robot's left of the grid's middle: out of the arm's comfortable reach
     g = bottle_point(selector, 0.40, 0.10)
-    t0 = time.monotonic()
+    cpu0 = time.thread_time()
     choice = choose_standing_pose(g, PLANE, *EDGE, selector_count(selector))
-    wall = time.monotonic() - t0
+    cpu = time.thread_time() - cpu0
     assert choice.code == SUCCESS, choice.message
     assert choice.count_here == 0 and choice.count_there > 0
     assert choice.goal[1] > 0.1                   # the base slides to its left
-    assert wall < 20.0, choice.message            # a few seconds on an idle machine
+    # the CPU budget holds, give or take the pose being counted when it ran out (<= 0.7 s)
+    assert cpu < StandingPoseParams().time_budget + 1.0, choice.message
     # the full pregrasp choice from there finds a pregrasp
     pose = goal_pose(choice)
     there = selector.select(transform_point(g, pose), half_depth=0.0325,
