@@ -7,9 +7,9 @@ Two quad finders and decoders (`backend`):
   on one thread, with its quad_decimate (`apriltag_decimate`): the black-white segmentation and
   the quad fit run on the image shrunk by that factor, the quads are snapped to the full-size
   gradients (refine_edges) and decoded at full size. Measured on the rendered 640x480 wrist
-  views (bench_perception, README issue 18): at decimate 2 a whole frame takes about 0.7 of
-  aruco's time, with the same tags facing the camera and the same corner accuracy after the
-  edge refinement below, but it misses tags seen 66-71 deg off face-on (5 px wide at half
+  views (bench_perception, README issue 18): at decimate 2 it detects in a whole frame in
+  about 0.57 of aruco's time (the tracker's whole frame: 0.75), with the same tags facing the
+  camera and the same corner accuracy after the edge refinement below, but it misses tags seen 66-71 deg off face-on (5 px wide at half
   size) that aruco finds; at decimate 1.5 it finds those but is no faster than aruco. Hence not
   the default. The library reports corners with the top-left pixel's corner at (0, 0) and in
   the order left-bottom, right-bottom, right-top, left-top of its y-up tag frame; they are
@@ -58,8 +58,8 @@ FAMILIES = {"36h11": "DICT_APRILTAG_36h11", "25h9": "DICT_APRILTAG_25h9",
 APRILTAG_FAMILIES = {"36h11": "tag36h11", "25h9": "tag25h9", "16h5": "tag16h5"}
 BACKENDS = ("apriltag", "aruco")
 REFINEMENTS = ("edges", "subpix", "none")
-# the AprilTag library's corner k (lb, rb, rt, lt of its y-up tag frame) is corner
-# _APRILTAG_ORDER[k] of aruco's order (tl, tr, br, bl of the tag image, y down)
+# aruco's corner k (tl, tr, br, bl of the tag image, y down) is the AprilTag library's corner
+# _APRILTAG_ORDER[k] (its lb, rb, rt, lt, named in its y-up tag frame)
 _APRILTAG_ORDER = [1, 0, 3, 2]
 TAG_CELLS = 8                      # black square of a 36h11 tag: 6 data cells + 2 border cells
 
