@@ -6,6 +6,7 @@
 
 # --- sweep and aim (reference Algorithm 1: sweep_head, turn_head_to_object)
 sweep_pans: [-0.6, -0.2, 0.2]   # rad, head pans of the mapping sweep (the table spans about -0.5..0.3), visited in order from the end nearer the head's pan
+search_pans: [-1.0, 0.6, 1.0]   # rad, further pans looked at (mapping on) only when the sweep saw none of the class: the rest of a wide table (head limits +-1.5 rad), in order from the nearer end, up to the first pan that sees one
 sweep_dwell: 0.25               # s at each pan, after head_settle: the OctoMap integrates depth meanwhile (issue 18: 0.5 -> 0.25)
 head_settle: 0.2                # s after the head reached a pan before images count (0.3 -> 0.2)
 observe_frames: 5               # detections averaged (median) for g after aiming at the object

@@ -129,6 +129,9 @@ class GraspConfig:
     Filled from a dict by vs_grasping.params.fill_dataclass (unknown or mistyped keys refused
     by name; state_timeouts given in part keep the other states' defaults)."""
     sweep_pans: Sequence[float] = (-0.6, -0.2, 0.2)   # rad, head pans of the mapping sweep
+    search_pans: Sequence[float] = (-1.0, 0.6, 1.0)   # rad, further pans looked at (mapping on)
+                                          # only when the sweep saw none of the class: the rest
+                                          # of a wide table, up to the first pan that sees one
     sweep_dwell: float = 0.5              # s at each pan (the map integrates depth meanwhile)
     head_settle: float = 0.3              # s after a head command before measuring
     observe_frames: int = 5               # detections averaged for g at the aimed pan
@@ -187,6 +190,8 @@ class GraspConfig:
                 raise ValueError("%s = %r: must be %s" % (name, getattr(self, name), what))
         check("sweep_pans", len(self.sweep_pans) > 0 and all(abs(p) <= 1.5 for p in self.sweep_pans),
               "a non-empty list of pans within +-1.5 rad")
+        check("search_pans", all(abs(p) <= 1.5 for p in self.search_pans),
+              "a list of pans within +-1.5 rad")
         check("sweep_dwell", 0.0 < self.sweep_dwell <= 10.0, "in (0, 10] s")
         check("head_settle", 0.0 <= self.head_settle <= 5.0, "in [0, 5] s")
         check("observe_frames", 1 <= int(self.observe_frames) <= 100, "in [1, 100]")
@@ -438,7 +443,8 @@ class StartLocalizer(GraspState):
 
 class SweepHead(GraspState):
     """Pan the head over sweep_pans while the map integrates depth; collect detections; g is
-    the localizer's choice (see the module doc's Clutter)."""
+    the localizer's choice (see the module doc's Clutter). When the sweep saw none of the
+    class, the head goes on over search_pans (the rest of a wide table) until one is seen."""
     name, outcomes = "SWEEP_HEAD", ("detected", "not_detected")
 
     def execute(self, ud, ctx):
@@ -446,8 +452,11 @@ class SweepHead(GraspState):
 
     def not_found(self, ud):
         self.fail(ud, NOT_DETECTED, "no '%s' detected during the head sweep (pans %s rad)"
-                  % (ud["object_class"], _pans(self.cfg.sweep_pans)))
+                  % (ud["object_class"], _pans(self.swept_pans())))
         return "not_detected"
+
+    def swept_pans(self):
+        return tuple(self.cfg.sweep_pans) + tuple(self.cfg.search_pans)
 
     def sweep(self, ud, ctx):
         self.robot.start_mapping()
@@ -456,6 +465,14 @@ class SweepHead(GraspState):
             for pan in sweep_order(self.cfg.sweep_pans, self.robot.current_head_pan()):
                 self.robot.turn_head(pan, ctx)
                 ctx.sleep(self.cfg.head_settle + self.cfg.sweep_dwell)
+            if not self.robot.detections_since(t0) and self.cfg.search_pans:
+                ctx.log.info("no '%s' in the sweep; looking further (pans %s rad)",
+                             ud["object_class"], _pans(self.cfg.search_pans))
+                for pan in sweep_order(self.cfg.search_pans, self.robot.current_head_pan()):
+                    self.robot.turn_head(pan, ctx)
+                    ctx.sleep(self.cfg.head_settle + self.cfg.sweep_dwell)
+                    if self.robot.detections_since(t0):
+                        break
         finally:
             self.robot.stop_mapping()
         seen = self.robot.detections_since(t0)
@@ -498,7 +515,7 @@ class Resweep(SweepHead):
     def not_found(self, ud):
         self.fail(ud, GRASP_FAILED, "%s; the object was not where it was, and a re-sweep of the "
                   "table (pans %s rad, the map rebuilt) found no '%s'" % (
-                      ud["grasp_failure"] or "grasp failed", _pans(self.cfg.sweep_pans),
+                      ud["grasp_failure"] or "grasp failed", _pans(self.swept_pans()),
                       ud["object_class"]))
         return "not_detected"
 

@@ -300,7 +300,9 @@ def test_absent_object_answers_not_detected_after_the_whole_sweep(clock):
     code, message, _, states = run(robot, clock)
     assert code == gs.NOT_DETECTED, message
     assert states[-1] == "not_detected"
-    assert sum(1 for c in robot.calls if c[0] == "turn_head") == len(GraspConfig().sweep_pans)
+    cfg = GraspConfig()
+    assert sum(1 for c in robot.calls if c[0] == "turn_head") == \
+        len(cfg.sweep_pans) + len(cfg.search_pans)
     assert not robot.mapping
     assert "move_to_pregrasp" not in robot.names()
 
@@ -532,6 +534,33 @@ def test_clutter_the_localizers_final_choice_is_grasped_not_an_earlier_nearer_on
     assert code == gs.SUCCESS, message
     assert ud["objects_seen"] == 2
     np.testing.assert_allclose(ud["target"], G, atol=0.002)
+
+
+def test_an_object_beyond_the_sweep_is_searched_for_further_out(clock):
+    """A wide table: the object is seen only at the head's far left. The sweep finds nothing,
+    the search pans go on from the nearer end and stop at the first one that sees it."""
+    robot = FakeRobot(clock, seen_at=(1.0,))            # in view from pan 0.6 on (the fake: 0.45)
+    code, message, ud, _ = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    pans = [c[1] for c in robot.calls if c[0] == "turn_head"]
+    assert pans[:3] == [0.2, -0.2, -0.6]              # the sweep
+    assert pans[3:5] == [-1.0, 0.6]                   # the search, nearest end first, to the
+    mapping = [c[0] for c in robot.calls if c[0] in ("start_mapping", "stop_mapping",
+                                                     "turn_head")]                # first sight
+    assert mapping[0] == "start_mapping" and mapping[6] == "stop_mapping"   # map on throughout
+    assert pans[5] != 1.0
+
+
+def test_not_detected_after_the_search_names_every_pan(clock):
+    robot = FakeRobot(clock, seen_at=())
+    code, message, _, _ = run(robot, clock)
+    assert code == gs.NOT_DETECTED
+    assert "+1.00" in message and "-1.00" in message and "-0.60" in message
+    assert len([c for c in robot.calls if c[0] == "turn_head"]) == 6
+    robot = FakeRobot(clock, seen_at=())
+    code, message, _, _ = run(robot, clock, search_pans=())
+    assert code == gs.NOT_DETECTED and "+1.00" not in message
+    assert len([c for c in robot.calls if c[0] == "turn_head"]) == 3
 
 
 def test_the_sweep_starts_at_the_end_nearer_the_head():
