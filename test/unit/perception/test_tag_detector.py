@@ -1,8 +1,9 @@
 """Tag detector backends without the AprilTag library: the choice, its validation, and the
 fallback to OpenCV's aruco when `import apriltag` fails (as on a Noetic machine without
-python3-apriltag, or under Python 3.8). The AprilTag library's own results are tested in
-test_tag_detector_apriltag.py (it needs python3-apriltag)."""
-import builtins
+python3-apriltag, or under Python 3.8). Needs neither the library nor PyKDL, but cv2.aruco
+(opencv-contrib; not in the py38 venv's opencv-python-headless wheel). The AprilTag library's own
+results and the hand tracker's use of the backends are in test_tag_detector_apriltag.py
+(python3-apriltag, PyKDL)."""
 import logging
 import math
 import sys
@@ -13,8 +14,7 @@ import numpy as np
 import pytest
 
 from vs_grasping.perception import tag_detector
-from vs_grasping.perception.hand_tracker import HandTrackerConfig
-from vs_grasping.perception.tag_detector import BACKENDS, TagDetector
+from vs_grasping.perception.tag_detector import TagDetector
 from vs_grasping.sim.tag_textures import tag_image
 
 
@@ -51,7 +51,7 @@ def rotated_square(centre, side, angle_deg, skew=0.0):
     return np.asarray(centre, float) + base @ rot.T
 
 
-class _Recorder(logging.Handler):
+class MessageRecorder(logging.Handler):
     def __init__(self):
         super().__init__()
         self.messages = []
@@ -60,25 +60,23 @@ class _Recorder(logging.Handler):
         self.messages.append(record.getMessage())
 
 
-@pytest.fixture
-def no_apriltag(monkeypatch):
-    """`import apriltag` raises ImportError, and the one-time fallback warning is armed again."""
-    real_import = builtins.__import__
-
-    def failing_import(name, *args, **kwargs):
-        if name == "apriltag":
-            raise ImportError("No module named 'apriltag' (test)")
-        return real_import(name, *args, **kwargs)
-
-    monkeypatch.delitem(sys.modules, "apriltag", raising=False)
-    monkeypatch.setattr(builtins, "__import__", failing_import)
+def make_apriltag_unimportable(monkeypatch):
+    """`import apriltag` raises ImportError (a None entry in sys.modules), and the one-time
+    fallback warning is armed again."""
+    monkeypatch.setitem(sys.modules, "apriltag", None)
     monkeypatch.setattr(tag_detector, "_fallback_warned", False)
 
 
 @pytest.fixture
+def no_apriltag(monkeypatch):
+    make_apriltag_unimportable(monkeypatch)
+
+
+@pytest.fixture
 def recorder():
+    """(logger, handler): the handler keeps the messages logged."""
     log = logging.getLogger("test_tag_detector")
-    handler = _Recorder()
+    handler = MessageRecorder()
     log.addHandler(handler)
     yield log, handler
     log.removeHandler(handler)
@@ -113,22 +111,6 @@ def test_a_family_the_library_lacks_falls_back(monkeypatch, recorder):
     monkeypatch.setattr(tag_detector, "_fallback_warned", False)
     assert TagDetector([0], family="36h10", backend="apriltag", logger=log).backend == "aruco"
     assert len(seen.messages) == 1 and "36h10" in seen.messages[0]
-
-
-def test_hand_tracker_config_fallback_and_validation(no_apriltag, recorder):
-    from vs_grasping.perception.hand_tracker import HandTracker
-    from vs_grasping.perception.tag_bundle import TagBundle
-    log, seen = recorder
-    config = HandTrackerConfig(tag_backend="apriltag")
-    tracker = HandTracker(TagBundle(0.04, {0: np.eye(4)}, np.eye(4)),
-                          np.array([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]]), config=config,
-                          logger=log)
-    assert tracker.detector.backend == "aruco" and len(seen.messages) == 1
-    assert HandTrackerConfig().tag_backend in BACKENDS
-    with pytest.raises(ValueError, match="tag_backend"):
-        HandTrackerConfig(tag_backend="visp").validate()
-    with pytest.raises(ValueError, match="apriltag_decimate"):
-        HandTrackerConfig(apriltag_decimate=0.5).validate()
 
 
 def test_backend_arguments_are_validated():

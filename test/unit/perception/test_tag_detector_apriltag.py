@@ -1,15 +1,20 @@
 """The tag detector's apriltag backend (the AprilTag 3 library, python3-apriltag): its corners in
 aruco order (tag image top-left, top-right, bottom-right, bottom-left) in the pixel-centre
 convention, the ids it reports, and the hand tracker on rendered wrist views with either backend.
-Needs python3-apriltag (Debian 12, Python 3.11) and, for the rendered views, PyKDL."""
+Needs python3-apriltag (Debian 12, Python 3.11) and PyKDL (the hand tracker)."""
+import logging
+
 import cv2
 import numpy as np
 import pytest
 
-from test_tag_detector import rotated_square, synthetic_scene
+from test_tag_detector import (MessageRecorder, make_apriltag_unimportable, rotated_square,
+                               synthetic_scene)
 from vs_grasping.bench.perception_bench import (load_hand_tracker, pose_errors, pregrasp_views,
                                                 render_view, tag_corners_truth)
-from vs_grasping.perception.tag_detector import TagDetector
+from vs_grasping.perception.hand_tracker import HandTracker, HandTrackerConfig
+from vs_grasping.perception.tag_bundle import TagBundle
+from vs_grasping.perception.tag_detector import BACKENDS, TagDetector
 from vs_grasping.sim.simulator import SimConfig, Simulator
 
 ROTATIONS_DEG = [0.0, 90.0, 180.0, 270.0, 33.0, -128.0]
@@ -108,3 +113,21 @@ def test_hand_tracker_with_either_backend(urdf, rendered, backend):
     assert in_window >= facing                        # and tracked in its window
     assert np.median(pos) < 1.0 and max(pos) < 3.0
     assert np.median(corner) < 0.06 and max(corner) < 0.3
+
+
+def test_hand_tracker_config_fallback_and_validation(monkeypatch):
+    """Without the library the hand tracker asks for apriltag and gets aruco, with a warning
+    through its logger."""
+    make_apriltag_unimportable(monkeypatch)
+    log, seen = logging.getLogger("test_tag_detector_apriltag"), MessageRecorder()
+    monkeypatch.setattr(log, "handlers", [seen])         # only for this test
+    config = HandTrackerConfig(tag_backend="apriltag")
+    tracker = HandTracker(TagBundle(0.04, {0: np.eye(4)}, np.eye(4)),
+                          np.array([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]]), config=config,
+                          logger=log)
+    assert tracker.detector.backend == "aruco" and len(seen.messages) == 1
+    assert HandTrackerConfig().tag_backend in BACKENDS
+    with pytest.raises(ValueError, match="tag_backend"):
+        HandTrackerConfig(tag_backend="visp").validate()
+    with pytest.raises(ValueError, match="apriltag_decimate"):
+        HandTrackerConfig(apriltag_decimate=0.5).validate()
