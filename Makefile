@@ -125,6 +125,9 @@ PY38_NEEDS_ROSPY_FILES := test_fault_client_watch.py test_ros_logger.py test_cam
   executive/test_planned_named_pose.py
 # - Ray (benchmark --ray): optional, not in requirements-noetic.txt (Ray 2.61 has no 3.8 wheel)
 PY38_NEEDS_RAY := bench/test_ray_runner.py
+# - cv2.aruco (the wrist-tag detector's tests): the 3.8 venv's opencv-python-headless 4.6 has no
+#   aruco module (Debian's python3-opencv and Focal's have it); the apriltag one needs PyKDL too
+PY38_NEEDS_ARUCO := perception/test_tag_detector.py perception/test_tag_detector_apriltag.py
 # - the network: make test runs it
 PY38_ELSEWHERE := test_noetic_install.py
 
@@ -148,9 +151,10 @@ py38-test: build py38-venv
 	@echo "   needs octomap-python: $(PY38_NEEDS_OCTOMAP)"
 	@echo "   needs rospy:          $(PY38_NEEDS_ROSPY) $(PY38_NEEDS_ROSPY_FILES)"
 	@echo "   needs Ray:            $(PY38_NEEDS_RAY)"
+	@echo "   needs cv2.aruco:      $(PY38_NEEDS_ARUCO)"
 	@echo "   run by make test:     $(PY38_ELSEWHERE)"
 	@cd $(ROOT) && start=$$(date +%s) && PYTHONDONTWRITEBYTECODE=1 $(VENV38)/bin/python3 -m pytest -q -rs test/unit \
-	  $(foreach f,$(PY38_NEEDS_PYKDL) $(PY38_NEEDS_OCTOMAP) $(PY38_NEEDS_ROSPY_FILES) $(PY38_NEEDS_RAY) $(PY38_ELSEWHERE),--ignore=test/unit/$(f)) \
+	  $(foreach f,$(PY38_NEEDS_PYKDL) $(PY38_NEEDS_OCTOMAP) $(PY38_NEEDS_ROSPY_FILES) $(PY38_NEEDS_RAY) $(PY38_NEEDS_ARUCO) $(PY38_ELSEWHERE),--ignore=test/unit/$(f)) \
 	  $(foreach t,$(PY38_NEEDS_ROSPY),--deselect=test/unit/$(t)); \
 	  rc=$$?; echo "== py38: pytest took $$(( $$(date +%s) - start )) s"; exit $$rc
 
