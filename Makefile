@@ -110,7 +110,7 @@ PY38_ROS_MODULES := genpy genmsg std_msgs geometry_msgs sensor_msgs actionlib_ms
 PY38_NEEDS_PYKDL := robot/test_robot.py perception/test_hand_tracker.py perception/test_localizer.py \
   planning/test_collision.py planning/test_grasp_physics.py planning/test_kinematics.py \
   planning/test_motion_planner.py planning/test_object_shape.py planning/test_pregrasp.py \
-  planning/test_pregrasp_pipeline.py sim/test_driver.py sim/test_simulator.py sim/test_simulator_base.py \
+  planning/test_pregrasp_pipeline.py sim/test_driver.py sim/test_simulator.py sim/test_simulator_base.py planning/test_standing_pose.py \
   training/test_randomisation.py test_result_codes.py robot/test_arm_calibration.py \
   robot/test_model_correction.py planning/test_calibration_poses.py planning/test_arm_motion.py \
   bench/test_calibration_check.py planning/test_tag_view_pose.py

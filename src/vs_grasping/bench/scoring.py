@@ -209,6 +209,7 @@ def make_result(trial: Trial, raw: dict) -> dict:
         "camera_mount_error": list(trial.stack.camera_mount_error),
         "target_tracking": trial.stack.target_tracking,
         "online_correction": trial.stack.online_correction,
+        "base_motion": trial.stack.base_motion,
         "stopping_distance": trial.stack.stopping_distance,
         "table_height": trial.table_height, "table_size": list(trial.table_size),
         "success_raw": bool(scored and is_lifted(lift, trial.success_lift)),
