@@ -86,7 +86,8 @@ planner:
   simplify_steps: 10           # partial-shortcut candidates per round after vertex reduction (0 = vertex reduction only)
   smooth_steps: 2              # corner-cutting passes over the simplified path
   speed_scale: 0.95            # fraction of the Kinova joint speed limits (36 / 48 deg/s)
-  accel_time: 0.5              # s, to reach full speed along the path
+  accel_time: 0.25             # s, a joint reaches full speed in this (2.4 / 3.2 rad/s^2 at 0.95 of 36 / 48 deg/s, as the arm's straight lines)
+  timing: time_optimal         # time_optimal (TOPP-RA within the speed and acceleration limits) | trapezoid (along the path, every joint held below its limit where another is the slowest)
   dense_step: 0.05             # rad, between timed trajectory points
   attempts: 3                  # replans when the final edge check rejects a path
   seed: 1                      # OMPL RNG seed
