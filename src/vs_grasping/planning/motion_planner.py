@@ -28,6 +28,7 @@ sampled and time stretched uniformly where it would peak above a limit; it runs 
 below its limit wherever another joint is the slowest, so it takes longer (about 1.2 x on the
 pregrasp paths). Either way the sampled trajectory is collision-checked before it is returned.
 """
+import importlib
 import logging
 import math
 import time
@@ -238,6 +239,8 @@ class JointSpacePlanner:
     def __init__(self, kinematics, checker, config=None, logger=None):
         import ompl.util as ou
         self.config = (config or PlannerConfig()).validate()
+        if self.config.timing == "time_optimal":
+            importlib.import_module("toppra")     # here, or the first plan pays its ~0.5 s
         self.log = logger or logging.getLogger(__name__)
         self.kin = kinematics
         self.checker = checker
@@ -522,13 +525,15 @@ class JointSpacePlanner:
 
     def _finish(self, path, t_plan, t_begin, checks0, message):
         cfg = self.config
+        # 4 samples per dense_step of the path (the checker's cost is per configuration; a
+        # time-optimal trajectory has a point every 20 ms, several per dense step)
+        n_samples = 4 * len(densify(path, cfg.dense_step))
         for timing in self._timings():
             traj = timing(path, self.kin.max_velocity * cfg.speed_scale, cfg.accel_time,
                           cfg.dense_step)
             # The timed points lie on the checked path; the curve between them may cut
-            # corners by a hair: check the trajectory sampled at 4 x the point density too.
-            samples = sample_trajectory(traj, np.linspace(0.0, traj.duration,
-                                                          4 * len(traj.times)))[0]
+            # corners by a hair: check the trajectory sampled densely too.
+            samples = sample_trajectory(traj, np.linspace(0.0, traj.duration, n_samples))[0]
             if np.all(self.checker.valid_batch(samples)):
                 break
         else:
