@@ -236,16 +236,10 @@ class PregraspPipeline:
             selector = self.models_for(req.arm_correction)[0]
         except ValueError as e:
             return fail(standing_pose.INVALID_REQUEST, str(e))
-        g = np.array(req.target, dtype=float).reshape(3)
-        if not np.all(np.isfinite(g)):
-            return fail(standing_pose.INVALID_REQUEST, "target point is not finite")
-        frame = req.frame or BASE_FRAME
-        if frame != BASE_FRAME:
-            try:
-                t = self.frames(frame)
-            except LookupError as e:
-                return fail(standing_pose.INVALID_REQUEST, "target frame: %s" % e)
-            g = t[:3, :3] @ g + t[:3, 3]
+        try:
+            g = self._target_in_base(req)
+        except ValueError as e:
+            return fail(standing_pose.INVALID_REQUEST, str(e))
         if self.surface_source is None:
             return fail(standing_pose.NO_SURFACE, "no support surface port")
         try:
@@ -276,6 +270,21 @@ class PregraspPipeline:
         choice.planning_time = time.monotonic() - t0
         self.log.info("standing pose: %s", choice.message)
         return choice
+
+    def _target_in_base(self, req):
+        """The request's target point (req.target in req.frame) in base_link, m; ValueError
+        saying why not (not finite, an unknown frame)."""
+        g = np.array(req.target, dtype=float).reshape(3)
+        if not np.all(np.isfinite(g)):
+            raise ValueError("target point is not finite")
+        frame = req.frame or BASE_FRAME
+        if frame != BASE_FRAME:
+            try:
+                t = self.frames(frame)
+            except LookupError as e:
+                raise ValueError("target frame: %s" % e)
+            g = t[:3, :3] @ g + t[:3, 3]
+        return g
 
     def models_for(self, correction):
         """(selector, checker, planner) for an arm correction C (None: the believed model's);
@@ -310,16 +319,10 @@ class PregraspPipeline:
         to_model = np.eye(3) if req.arm_correction is None else \
             np.asarray(req.arm_correction, float)[:3, :3].T
 
-        g = np.array(req.target, dtype=float).reshape(3)
-        if not np.all(np.isfinite(g)):
-            return fail(PlanningStatus.INVALID_REQUEST, "target point is not finite")
-        frame = req.frame or BASE_FRAME
-        if frame != BASE_FRAME:
-            try:
-                t = self.frames(frame)
-            except LookupError as e:
-                return fail(PlanningStatus.INVALID_REQUEST, "target frame: %s" % e)
-            g = t[:3, :3] @ g + t[:3, 3]
+        try:
+            g = self._target_in_base(req)
+        except ValueError as e:
+            return fail(PlanningStatus.INVALID_REQUEST, str(e))
         half_depth = req.half_depth if req.half_depth > 0 else \
             self.params.half_depth_for(req.object_class)
         radius = req.exclusion_radius if req.exclusion_radius > 0 else self.params.exclusion_radius

@@ -24,7 +24,7 @@ from vs_grasping.perception.tag_bundle import TagBundle, square_corners
 from vs_grasping.perception.tag_detector import TagDetector
 from vs_grasping.robot.poses import load_named_poses
 from vs_grasping.sim.simulator import SimConfig, Simulator
-from vs_grasping.sim.tag_textures import tag_image
+from test_tag_detector import synthetic_scene     # the same tag plates, ROS-free there
 
 # 216 views: 9 grid positions x 2 approach yaws x 12 wrist rolls; the rolls include those
 # (-140, -20, 100 deg) that show two tags at once on the turned approach.
@@ -108,27 +108,6 @@ def test_bundle_file_round_trip_and_bad_bundles(tmp_path, urdf, bundle):
 
 
 # ---------------------------------------------------------------------------- detector
-def synthetic_scene(placements, size=(640, 480), scale=4):
-    """Dark image with tag plates warped to the given black-square corners (px), rendered at
-    `scale` x the resolution and area-averaged down. placements: [(tag id, 4x2 corners)]."""
-    w, h = size
-    big = np.full((h * scale, w * scale), 40, np.uint8)
-    for tag_id, corners in placements:
-        plate = tag_image(tag_id, pixels_per_cell=32)          # 10 x 10 cells with the margin
-        cell = plate.shape[0] / 10.0
-        # source black-square corners in the plate image (pixel-centre coordinates)
-        src = np.array([[cell, cell], [9 * cell, cell], [9 * cell, 9 * cell], [cell, 9 * cell]],
-                       np.float32) - 0.5
-        dst = ((np.asarray(corners, np.float32) + 0.5) * scale - 0.5).astype(np.float32)
-        hmat = cv2.getPerspectiveTransform(src, dst)
-        warped = cv2.warpPerspective(plate, hmat, (w * scale, h * scale), flags=cv2.INTER_LINEAR,
-                                     borderValue=0)
-        mask = cv2.warpPerspective(np.full_like(plate, 255), hmat, (w * scale, h * scale),
-                                   flags=cv2.INTER_NEAREST, borderValue=0)
-        big[mask > 0] = warped[mask > 0]
-    return cv2.resize(big, size, interpolation=cv2.INTER_AREA)
-
-
 def test_detector_reports_only_bundle_ids_with_subpixel_corners():
     tag0 = np.array([[200.3, 150.2], [241.1, 156.7], [236.4, 198.9], [195.2, 191.6]])
     tag5 = tag0 + [220.0, 90.0]
