@@ -45,10 +45,11 @@ from vs_grasping.msg import (HandTracking, MoveToJointsAction, MoveToJointsGoal,
                              PlanAndExecutePregraspAction, PlanAndExecutePregraspGoal,
                              PlanningStatus, VisualServoAction, VisualServoGoal)
 from vs_grasping.nodes.manipulation import KinovaManipulation
-from vs_grasping.nodes.ros_io import RosLogger, matrix_to_pose, pose_to_matrix, transform_to_matrix
+from vs_grasping.nodes.ros_io import (RosLogger, matrix_to_pose, pose_to_matrix,
+                                      transform_to_matrix, yaw_quaternion)
 from vs_grasping.planning.pregrasp import HeadModel
-from vs_grasping.robot.names import (ARM_JOINTS, BASE_FRAME, CAMERA_OPTICAL_FRAME, HAND_FRAME,
-                                     HEAD_JOINT)
+from vs_grasping.robot.names import (ARM_JOINTS, BASE_FRAME, CAMERA_OPTICAL_FRAME,
+                                     FOOTPRINT_FRAME, HAND_FRAME, HEAD_JOINT, ODOM_FRAME)
 from vs_grasping.srv import ChooseStandingPose, ChooseStandingPoseResponse, OctomapClear
 
 TARGET_SETTLE = 0.2    # s, a changed servo goal reaches servo_node (3 target periods at 15 Hz)
@@ -62,7 +63,6 @@ PLANNED_MOVE_SERVER_WAIT = 1.0   # s, wait for pregrasp_planner/move_to_joints b
 STRAIGHT_FALLBACK = (PlanningStatus.NO_MAP, PlanningStatus.PLANNING_FAILED,
                      PlanningStatus.INVALID_REQUEST)
 BASE_SERVER_WAIT = 1.0   # s, wait for move_base / choose_standing_pose before "not running"
-ODOM_FRAME, FOOTPRINT_FRAME = "odom", "base_footprint"     # REP-105
 STANDING_CODES = constant_names(ChooseStandingPoseResponse)
 
 
@@ -268,8 +268,7 @@ class RosGraspRobot(GraspRobotCore):
         target.target_pose.header.frame_id = BASE_FRAME
         target.target_pose.header.stamp = rospy.Time.now()
         target.target_pose.pose.position.x, target.target_pose.pose.position.y = x, y
-        target.target_pose.pose.orientation.z = math.sin(yaw / 2.0)
-        target.target_pose.pose.orientation.w = math.cos(yaw / 2.0)
+        target.target_pose.pose.orientation = yaw_quaternion(yaw)
         start = self._base_in_odom()
         self.base.send_goal(target)
         why = self._wait(self.base, ctx, self.action_timeout)

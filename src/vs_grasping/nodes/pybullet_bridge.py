@@ -35,14 +35,13 @@ Parameters (private, read once, validated; sim.driver.BridgeParams documents eac
 ~base/* (sim.driver.BaseParams: limits, controller, odom_rate, collision_margin);
 ~diagnostics/* (vs_grasping.diagnostics.DiagnosticsParams, s).
 """
-import math
 import time
 
 import numpy as np
 import rospy
 import actionlib
 import tf2_ros
-from geometry_msgs.msg import Quaternion, TransformStamped, Twist
+from geometry_msgs.msg import TransformStamped, Twist
 from move_base_msgs.msg import MoveBaseAction, MoveBaseFeedback, MoveBaseResult
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
@@ -56,26 +55,23 @@ from vs_grasping.msg import (FollowJointTrajectoryAction, FollowJointTrajectoryF
                              SetFingerPositionsFeedback, SetFingerPositionsResult, SimStatus)
 from vs_grasping.nodes.client_watch import ClientWatch, watched_preempt
 from vs_grasping.nodes.diagnostics_ros import NodeDiagnostics, read_diagnostics_params
-from vs_grasping.nodes.ros_io import camera_info_from_intrinsics, matrix_to_pose, read_params
-from vs_grasping.robot.names import ARM_JOINTS, CAMERA_OPTICAL_FRAME
+from vs_grasping.nodes.ros_io import (camera_info_from_intrinsics, matrix_to_pose, read_params,
+                                      yaw_quaternion)
+from vs_grasping.robot.names import (ARM_JOINTS, BASE_FRAME, CAMERA_OPTICAL_FRAME,
+                                     FOOTPRINT_FRAME, ODOM_FRAME)
 from vs_grasping.robot.poses import load_named_poses
-from vs_grasping.sim.base import ODOM_FRAME, yaw_from_quaternion
+from vs_grasping.sim.base import yaw_from_quaternion
 from vs_grasping.sim.driver import BridgeParams, SimDriver, start_simulator, trajectory_from_points
 from vs_grasping.srv import (GetContacts, GetContactsResponse, GetGroundTruth,
                              GetGroundTruthResponse, ResetSim, ResetSimResponse, SpawnBox,
                              SpawnBoxResponse, SpawnObject, SpawnObjectResponse)
 
 
-BASE_FOOTPRINT_FRAME, BASE_FRAME = "base_footprint", "base_link"
 ODOM_COVARIANCE = 1e-6      # m^2, rad^2 (diagonal): the simulator's odometry is the true pose
 
 
 def status(code, message):
     return SimStatus(code=code, message=message)
-
-
-def yaw_quaternion(yaw):
-    return Quaternion(0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
 
 
 class InputMonitorPaused(diag.InputMonitor):
@@ -117,7 +113,7 @@ class PyBulletBridge:
         self.tf_broadcaster = tf2_ros.TransformBroadcaster()
         self.static_broadcaster = tf2_ros.StaticTransformBroadcaster()
         footprint = TransformStamped()
-        footprint.header.frame_id, footprint.child_frame_id = BASE_FOOTPRINT_FRAME, BASE_FRAME
+        footprint.header.frame_id, footprint.child_frame_id = FOOTPRINT_FRAME, BASE_FRAME
         footprint.header.stamp = rospy.Time.from_sec(self.driver.time())
         footprint.transform.rotation.w = 1.0
         self.static_broadcaster.sendTransform(footprint)
@@ -180,8 +176,7 @@ class PyBulletBridge:
             if b.collisions:
                 values["last collision"] = "%s with %s at %.2f s" % (
                     b.last_collision_link, b.last_collision_body, b.last_collision_time)
-                message += "; last collision: %s with %s at %.2f s" % (
-                    b.last_collision_link, b.last_collision_body, b.last_collision_time)
+                message += "; last collision: " + values["last collision"]
             return diag.Report(diag.OK, message, values)
         self.diag.add("base", base)
 
@@ -335,7 +330,7 @@ class PyBulletBridge:
         stamp = rospy.Time.from_sec(now)
         odom = Odometry()
         odom.header.stamp, odom.header.frame_id = stamp, ODOM_FRAME
-        odom.child_frame_id = BASE_FOOTPRINT_FRAME
+        odom.child_frame_id = FOOTPRINT_FRAME
         odom.pose.pose.position.x, odom.pose.pose.position.y = b.pose[0], b.pose[1]
         odom.pose.pose.orientation = yaw_quaternion(b.pose[2])
         odom.twist.twist.linear.x, odom.twist.twist.linear.y = b.twist[0], b.twist[1]
@@ -346,7 +341,7 @@ class PyBulletBridge:
         self.odom_pub.publish(odom)
         tf = TransformStamped()
         tf.header.stamp, tf.header.frame_id = stamp, ODOM_FRAME
-        tf.child_frame_id = BASE_FOOTPRINT_FRAME
+        tf.child_frame_id = FOOTPRINT_FRAME
         tf.transform.translation.x, tf.transform.translation.y = b.pose[0], b.pose[1]
         tf.transform.rotation = odom.pose.pose.orientation
         self.tf_broadcaster.sendTransform(tf)

@@ -5,6 +5,7 @@ cores' logger over rosconsole, and the parameter reader. Nodes import from here;
 Frames and units are the messages' own: poses and transforms in m, images as numpy arrays
 (RGB HxWx3 uint8, mono HxW uint8, depth HxW float32 in m with NaN where invalid, REP-118).
 """
+import math
 import traceback
 
 import numpy as np
@@ -29,6 +30,11 @@ def matrix_to_pose(m):
     """geometry_msgs/Pose of a 4x4 transform (m)."""
     p, q = matrix_to_position_quaternion(m)
     return Pose(position=Point(*p.tolist()), orientation=Quaternion(*q.tolist()))
+
+
+def yaw_quaternion(yaw):
+    """geometry_msgs/Quaternion of a turn by yaw (rad) about z."""
+    return Quaternion(0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
 
 
 def pose_to_matrix(pose):

@@ -8,6 +8,10 @@ FINGER_TIP_JOINTS = tuple("j2s6s300_joint_finger_tip_%d" % i for i in range(1, 4
 HEAD_JOINT = "head_pan_joint"
 
 BASE_FRAME = "base_link"
+# REP-105 frames of the mobile base: base_footprint is base_link on the floor, odom its
+# odometry frame (in simulation the world: base_link at the start pose)
+FOOTPRINT_FRAME = "base_footprint"
+ODOM_FRAME = "odom"
 """The robot body's frame (REP-105); the planning frame."""
 ARM_ROOT_FRAME = "j2s6s300_link_base"
 """The arm's root link (frame 0 of the servo law)."""

@@ -17,6 +17,8 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple, Optional, Tuple
 
+from vs_grasping.robot.names import BASE_FRAME, FOOTPRINT_FRAME, ODOM_FRAME
+
 
 def wrap_angle(a: float) -> float:
     """a (rad) wrapped into [-pi, pi)."""
@@ -262,8 +264,7 @@ class PoseController:
                            yaw_err)
 
 
-BASE_FRAMES = ("base_link", "base_footprint")
-ODOM_FRAME = "odom"
+BASE_FRAMES = (BASE_FRAME, FOOTPRINT_FRAME)
 
 
 def goal_in_odom(frame_id: str, x: float, y: float, yaw: float, base_pose) -> Tuple[float, ...]:
