@@ -26,6 +26,7 @@
   <arg name="log_dir" default="~/.ros/vs_grasping/episodes" doc="episode logs and plots; empty = none"/>
   <arg name="output" default="screen" doc="screen | log, for the perception and servo nodes"/>
   <arg name="tracker_respawn_delay" default="1" doc="s (wall) before a dead marker_tracker is restarted"/>
+  <arg name="bridge_respawn" default="true" doc="restart a dead simulator (its clock resumes; objects must be spawned again)"/>
 
   <arg name="arm_interface" default="sim" doc="sim: the stack talks to pybullet_bridge directly | kinova: through kinova_adapter and fake_kinova_driver (the kinova-ros interface, sim_kinova.launch)"/>
 
@@ -36,6 +37,7 @@
     <arg name="camera_mount_error" value="$(arg camera_mount_error)"/>
     <arg name="arm_mount_correction" value="$(arg arm_mount_correction)"/>
     <arg name="real_time_factor" value="$(arg real_time_factor)"/>
+    <arg name="bridge_respawn" value="$(arg bridge_respawn)"/>
   </include>
   <group if="$(eval arm_interface == 'kinova')">
     <include file="$(find vs_grasping)/launch/sim_kinova.launch">
@@ -45,6 +47,7 @@
       <arg name="camera_mount_error" value="$(arg camera_mount_error)"/>
       <arg name="arm_mount_correction" value="$(arg arm_mount_correction)"/>
       <arg name="real_time_factor" value="$(arg real_time_factor)"/>
+      <arg name="bridge_respawn" value="$(arg bridge_respawn)"/>
     </include>
     <include file="$(find vs_grasping)/launch/kinova_adapter.launch"/>
   </group>

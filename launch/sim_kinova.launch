@@ -23,6 +23,7 @@
   <arg name="table_height" default="0.74" doc="m, table top at start, 0.55-0.90 (sim/reset changes it)"/>
   <arg name="table_width" default="1.20" doc="m, along base_link y, 0.60-2.00"/>
   <arg name="table_depth" default="0.80" doc="m, along base_link x, 0.50-1.50"/>
+  <arg name="bridge_respawn" default="true" doc="restart a dead simulator (its clock resumes; objects must be spawned again)"/>
   <arg name="robot_prefix" default="j2s6s300_" doc="kinova-ros robot type + '_' the fake driver pretends to be (node /(robot_prefix)driver)"/>
   <arg name="status_interval" default="0.01" doc="s between the fake driver's out/joint_state messages (kinova_robot.launch's feedback_publish_rate; the driver's default 0.1 is too slow for the servo)"/>
 
@@ -30,10 +31,12 @@
   <param name="robot_description"
          command="rosrun vs_grasping robot_description arm_mount_error:='$(arg arm_mount_error)' camera_mount_error:='$(arg camera_mount_error)' arm_mount_correction:='$(arg arm_mount_correction)'"/>
 
-  <!-- as in sim.launch: not required (the stack reports a dead simulator: every node's
-       /diagnostics "clock" ERROR) and not respawned: a new simulator restarts sim time at 0,
-       which rospy's timers in the running nodes do not survive -->
-  <node name="pybullet_bridge" pkg="vs_grasping" type="pybullet_bridge" output="screen">
+  <!-- not required (while it is down the stack reports a dead simulator: every node's
+       /diagnostics "clock" ERROR); respawned (bridge_respawn) with its sim time resumed from its
+       own checkpoint (~state/clock, dropped at a fresh launch by clear_params), so the running
+       nodes' ROS time never runs back; the new scene has no objects -->
+  <node name="pybullet_bridge" pkg="vs_grasping" type="pybullet_bridge" output="screen"
+        clear_params="true" respawn="$(arg bridge_respawn)" respawn_delay="1">
     <param name="gui" value="$(arg gui)"/>
     <param name="renderer" value="$(arg renderer)"/>
     <param name="real_time_factor" value="$(arg real_time_factor)"/>

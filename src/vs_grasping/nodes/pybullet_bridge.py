@@ -32,9 +32,17 @@ not send it) is stopped like a cancelled one (nodes.client_watch). /diagnostics 
 Parameters (private, read once, validated; sim.driver.BridgeParams documents each): ~gui,
 ~renderer, ~real_time_factor, ~camera_rate, ~joint_state_rate, ~camera_width, ~camera_height,
 ~velocity_timeout, ~depth_noise, ~initial_pose, ~table_height, ~table_width, ~table_depth,
-~base/* (sim.driver.BaseParams: limits, controller, odom_rate, collision_margin);
+~base/* (sim.driver.BaseParams: limits, controller, odom_rate, collision_margin),
+~resume_clock, ~clock_resume_margin;
 ~diagnostics/* (vs_grasping.diagnostics.DiagnosticsParams, s).
+
+Restarts (issue 16): the bridge checkpoints its sim time to ~state/clock (written by the bridge
+itself, every CLOCK_CHECKPOINT_PERIOD s of wall time); a respawned bridge (sim.launch) resumes the
+clock from there plus ~clock_resume_margin, so the running nodes' ROS time never runs back and
+the stack goes on without a relaunch. The new simulator is a new scene: the arm at
+~initial_pose, the table from the parameters, no objects.
 """
+import threading
 import time
 
 import numpy as np
@@ -61,12 +69,14 @@ from vs_grasping.robot.names import (ARM_JOINTS, BASE_FRAME, CAMERA_OPTICAL_FRAM
                                      FOOTPRINT_FRAME, ODOM_FRAME)
 from vs_grasping.robot.poses import load_named_poses
 from vs_grasping.sim.base import yaw_from_quaternion
-from vs_grasping.sim.driver import BridgeParams, SimDriver, start_simulator, trajectory_from_points
+from vs_grasping.sim.driver import (CLOCK_CHECKPOINT_PERIOD, BridgeParams, SimDriver, resume_time,
+                                   start_simulator, trajectory_from_points)
 from vs_grasping.srv import (GetContacts, GetContactsResponse, GetGroundTruth,
                              GetGroundTruthResponse, ResetSim, ResetSimResponse, SpawnBox,
                              SpawnBoxResponse, SpawnObject, SpawnObjectResponse)
 
 
+CLOCK_CHECKPOINT_PARAM = "~state/clock"   # s, the last sim time this bridge checkpointed
 ODOM_COVARIANCE = 1e-6      # m^2, rad^2 (diagonal): the simulator's odometry is the true pose
 
 
@@ -93,7 +103,15 @@ class PyBulletBridge:
         self.p = params
         self.camera_paused = False
         self.poses = load_named_poses()
-        self.sim, self.intrinsics = start_simulator(params, self.poses)
+        checkpoint = rospy.get_param(CLOCK_CHECKPOINT_PARAM, None)
+        self.start_time = resume_time(params, checkpoint)
+        self.sim, self.intrinsics = start_simulator(params, self.poses, self.start_time)
+        if self.start_time > 0.0:
+            # respawned: the running nodes' ROS time must not run back (their timers and waits
+            # would break); the scene is new (objects gone, arm at initial_pose, table from params)
+            rospy.logwarn("pybullet_bridge: restarted; sim time resumes at %.3f s (the previous "
+                          "simulator's last checkpoint %.3f s + %.1f s); objects must be spawned "
+                          "again", self.start_time, float(checkpoint), params.clock_resume_margin)
         rospy.loginfo("pybullet_bridge: renderer %s, camera %dx%d at %.0f Hz",
                       self.sim.renderer_name, params.camera_width, params.camera_height,
                       params.camera_rate)
@@ -371,7 +389,20 @@ class PyBulletBridge:
             info_pub.publish(self.camera_info)
         self.camera_monitor.tick(now)
 
+    def _checkpoint_clock(self):
+        """Write the sim time to CLOCK_CHECKPOINT_PARAM every CLOCK_CHECKPOINT_PERIOD s of wall
+        time (a respawned bridge resumes from it; roslaunch's clear_params drops it at a fresh
+        launch)."""
+        while not rospy.is_shutdown():
+            try:
+                rospy.set_param(CLOCK_CHECKPOINT_PARAM, self.driver.time())
+            except Exception as e:      # master gone: nothing to checkpoint to
+                rospy.logdebug_throttle(10.0, "pybullet_bridge: clock checkpoint: %s" % e)
+            time.sleep(CLOCK_CHECKPOINT_PERIOD)
+
     def spin(self):
+        threading.Thread(target=self._checkpoint_clock, name="clock_checkpoint",
+                         daemon=True).start()
         self.driver.spin(self.p.real_time_factor, self._publish_clock,
                          [(1.0 / self.p.joint_state_rate, self._publish_joint_states),
                           (1.0 / self.p.base.odom_rate, self._publish_odom),
@@ -381,7 +412,7 @@ class PyBulletBridge:
 def main():
     rospy.init_node("pybullet_bridge")
     try:
-        bridge = PyBulletBridge(read_params(BridgeParams, exclude=("diagnostics",)),
+        bridge = PyBulletBridge(read_params(BridgeParams, exclude=("diagnostics", "state")),
                                 read_diagnostics_params())
     except (ValueError, RuntimeError) as e:
         rospy.logfatal("pybullet_bridge: %s" % e)

@@ -52,6 +52,7 @@ FINGER_STALL_WINDOW = 0.1    # s of sim time over which the fingers' progress is
 FINGER_STALL_FRACTION = 0.1  # moving less than this fraction of the free closing speed = stalled
 FINGER_TIMEOUT = 5.0         # s: STALLED whatever the motion
 BASE_SETTLE = 1.0            # s of sim time for a base at its goal to come to rest
+CLOCK_CHECKPOINT_PERIOD = 0.2   # s of wall time between the bridge's clock checkpoints
 
 
 @dataclass
@@ -90,8 +91,14 @@ class BridgeParams:
     table_width: float = 1.20          # m, along base_link y, in [0.60, 2.00]
     table_depth: float = 0.80          # m, along base_link x, in [0.50, 1.50]
     base: BaseParams = field(default_factory=BaseParams)   # the mobile base
+    resume_clock: bool = True          # a restarted bridge goes on from the sim time its
+                                       # predecessor last checkpointed (ROS time never runs back)
+    clock_resume_margin: float = 2.0   # s of sim time added to that checkpoint: the clock ran on
+                                       # after it (checkpoints every CLOCK_CHECKPOINT_PERIOD s wall)
 
     def validate(self):
+        if not 0.0 <= self.clock_resume_margin <= 60.0:
+            raise ValueError("~clock_resume_margin must be in [0, 60] s")
         if self.real_time_factor < 0:
             raise ValueError("~real_time_factor must be >= 0 (0 = as fast as possible)")
         if not 0 < self.camera_rate <= 60 or not 0 < self.joint_state_rate <= 240:
@@ -149,9 +156,26 @@ def trajectory_from_points(names, points):
     return JointTrajectory([t for t, _, _ in points], positions, vel)
 
 
-def start_simulator(params: BridgeParams, poses):
+def resume_time(params: BridgeParams, checkpoint):
+    """s, the sim time a starting bridge begins at: 0 for a first start (no checkpoint) or when
+    params.resume_clock is off; else the predecessor's last checkpointed time plus the margin
+    (its clock ran on up to one checkpoint period after it). ValueError for a checkpoint that is
+    not a finite time >= 0."""
+    if checkpoint is None or not params.resume_clock:
+        return 0.0
+    try:
+        t = float(checkpoint)
+    except (TypeError, ValueError):
+        raise ValueError("clock checkpoint %r is not a time" % (checkpoint,))
+    if not (math.isfinite(t) and t >= 0.0):
+        raise ValueError("clock checkpoint %r is not a finite time >= 0 s" % (checkpoint,))
+    return t + params.clock_resume_margin
+
+
+def start_simulator(params: BridgeParams, poses, start_time=0.0):
     """(Simulator, its camera's CameraIntrinsics) for the bridge's parameters, the arm at the
-    named pose params.initial_pose of `poses`; ValueError for an unknown pose."""
+    named pose params.initial_pose of `poses`, its clock at `start_time` s; ValueError for an
+    unknown pose."""
     if params.initial_pose not in poses:
         raise ValueError("~initial_pose '%s' is not a named pose (%s)"
                          % (params.initial_pose, ", ".join(poses)))
@@ -159,7 +183,8 @@ def start_simulator(params: BridgeParams, poses):
     config = SimConfig(gui=params.gui, renderer=params.renderer, camera=intrinsics,
                        velocity_timeout=params.velocity_timeout, depth_noise=params.depth_noise,
                        table=params.table(), base=params.base.limits,
-                       base_collision_margin=params.base.collision_margin)
+                       base_collision_margin=params.base.collision_margin,
+                       start_time=start_time)
     sim = Simulator(config, logger=None)
     sim.reset(poses[params.initial_pose])
     return sim, intrinsics
@@ -232,8 +257,8 @@ class SimDriver:
         """Step the simulator until shutdown, then close it. on_step(now) after every step;
         periodic: [(period s, fn(now))] called when due (sim time); real_time_factor: sim time
         per wall time (0 = as fast as possible; running slow, it does not catch up in a burst)."""
-        due = [0.0] * len(periodic)
         wall0, sim0 = time.monotonic(), self.time()
+        due = [sim0] * len(periodic)          # a resumed clock does not start at 0
         while not self.is_shutdown():
             self.run_jobs()
             with self.lock:

@@ -70,6 +70,8 @@ class SimConfig:
     contact_every: int = 1                  # physics steps between contact-record samples (0 = off)
     touch_distance: float = 0.0             # m, a contact point this close (or penetrating) counts
     seed: int = 0
+    start_time: float = 0.0                 # s, sim time at start (a restarted simulator resumes
+                                            # its predecessor's clock: ROS time never runs back)
     base: BaseLimits = field(default_factory=BaseLimits)   # the mobile base's limits
     base_collision_margin: float = 0.01     # m: a base step ending closer than this to the table,
                                             # an object or a box (and closer than before) is undone
@@ -88,6 +90,8 @@ class SimConfig:
             raise ValueError("contact_every must be >= 0 steps (0 = no contact record)")
         if not -0.01 <= self.touch_distance <= 0.01:
             raise ValueError("touch_distance must be in [-0.01, 0.01] m")
+        if not (math.isfinite(self.start_time) and self.start_time >= 0.0):
+            raise ValueError("start_time must be a finite time >= 0 s, got %r" % self.start_time)
         self.base.validate()
         if not 0.0 <= self.base_collision_margin <= 0.1:
             raise ValueError("base_collision_margin must be in [0, 0.1] m")
@@ -208,7 +212,7 @@ class Simulator:
         self._contacts: Dict[tuple, Contact] = {}  # (link, body) -> record since the last clear
         self._body_names: Dict[int, str] = {}     # PyBullet id -> name (rebuilt when bodies change)
         self._steps = 0
-        self.time = 0.0
+        self.time = float(self.config.start_time)
         self._resting = load_named_poses()["resting"]
         self.base = HolonomicBase(self.config.base)
         self.base_teleports = 0     # resets and restores so far: a base goal in progress is void

@@ -14,7 +14,8 @@ from vs_grasping.robot.names import ARM_JOINTS
 from vs_grasping.robot.poses import load_named_poses
 from vs_grasping.robot.trajectory import JointTrajectory
 from vs_grasping.sim.driver import (FINGER_STALL_WINDOW, BridgeParams, FingerStall, SimDriver,
-                                    arm_order, start_simulator, trajectory_from_points)
+                                    arm_order, resume_time, start_simulator,
+                                    trajectory_from_points)
 
 POSES = load_named_poses()
 
@@ -212,3 +213,42 @@ def test_bridge_parameters_load_and_refuse_bad_keys():
                                          r"0.5 m outside \[0.55, 0.90\]"):
         fill_dataclass(BridgeParams, {"table_height": 0.5})
     assert fill_dataclass(BridgeParams, {"table_height": 0.9}).table().height == 0.9
+
+
+def test_a_restarted_bridge_resumes_the_clock_of_its_checkpoint():
+    p = BridgeParams(clock_resume_margin=2.0).validate()
+    assert resume_time(p, None) == 0.0                       # a first start
+    assert resume_time(p, 123.5) == pytest.approx(125.5)     # after the checkpoint, never before
+    assert resume_time(BridgeParams(resume_clock=False), 123.5) == 0.0
+    for bad in ("soon", float("nan"), float("inf"), -1.0, [1.0]):
+        with pytest.raises(ValueError, match="checkpoint"):
+            resume_time(p, bad)
+    with pytest.raises(ValueError, match="clock_resume_margin"):
+        BridgeParams(clock_resume_margin=-0.5).validate()
+
+
+def test_a_resumed_simulator_starts_at_its_time_and_runs_its_periodic_calls_from_there():
+    sim, _ = start_simulator(BridgeParams(renderer="tiny", camera_width=64, camera_height=48),
+                             POSES, start_time=500.0)
+    stop = threading.Event()
+    d = SimDriver(sim, is_shutdown=stop.is_set)
+    ticks = []
+    loop = threading.Thread(target=d.spin, args=(0.0, lambda now: None,
+                                                 [(0.5, ticks.append)]), daemon=True)
+    assert d.time() == pytest.approx(500.0)
+    loop.start()
+    try:
+        d.wait(1.2)
+    finally:
+        stop.set()
+        loop.join(10.0)
+    # one call per period of the resumed clock: no burst catching up from 0
+    assert ticks and ticks[0] == pytest.approx(500.0, abs=0.01)
+    assert len(ticks) <= 4 and all(t >= 500.0 for t in ticks)
+
+
+def test_a_start_time_must_be_a_finite_time():
+    from vs_grasping.sim.simulator import SimConfig
+    for bad in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="start_time"):
+            SimConfig(start_time=bad).validate()
