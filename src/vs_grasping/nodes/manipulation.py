@@ -22,6 +22,7 @@ taking the short way round on continuous joints, with no collision check; the gr
 plans its moves to named poses instead (pregrasp_planner's move_to_joints action, RRT-Connect
 against the OctoMap) and uses this one only when the planner cannot answer.
 """
+import importlib
 import threading
 from dataclasses import dataclass
 
@@ -58,6 +59,9 @@ class KinovaManipulation:
             raise ValueError("accel_time must be in (0, 5] s")
         self.speed_fraction = speed_fraction
         self.accel_time = accel_time
+        # the straight lines are timed by TOPP-RA: imported here, or the first lift of a stack
+        # waits ~0.9 s of sim time for it with the object in the fingers (issue 18)
+        importlib.import_module("toppra")
         self.timeout = timeout
         self.poses = load_named_poses()
         self.kin = ArmKinematics(rospy.get_param("robot_description"), root=BASE_FRAME,

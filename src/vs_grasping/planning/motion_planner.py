@@ -38,6 +38,7 @@ from typing import Optional
 import numpy as np
 
 from vs_grasping.msg import PlanningStatus
+from vs_grasping.planning.arm_motion import straight_line
 from vs_grasping.robot.trajectory import JointTrajectory
 
 SUCCESS = PlanningStatus.SUCCESS                  # PlanResult.code: vs_grasping/PlanningStatus
@@ -511,6 +512,41 @@ class JointSpacePlanner:
                           planning_time=res.planning_time,
                           total_time=time.perf_counter() - t_begin,
                           checks=self.checker.n_checks - checks0)
+
+    def continue_straight(self, result, offset, steps_per_cm=1.0):
+        """The successful plan `result` followed at once by the straight line that translates the
+        kinematics' tip by `offset` (3,) m in its root frame, orientation kept, planned now
+        (arm_motion.straight_line: IK at one point per cm, each seeded by the previous, from the
+        plan's goal, timed time-optimally within the plan's speed and acceleration limits). One
+        trajectory: the plan's, then the line's from the instant the arm comes to rest at the
+        plan's goal (the same motions as two goals, without the wait, the settle and the IK
+        between them). The line's edges are collision-checked as a path's. A PlanResult whose
+        trajectory ends at the line's end, or PLANNING_FAILED saying why (no IK or a joint flip
+        along the line, the line in collision; the caller then moves the line on its own).
+        (Re-timing path and line as one spline without the stop is slower: at the corner
+        between them TOPP-RA slows to ~0.04 rad/s anyway, and the spline rings around it.)"""
+        t_begin = time.perf_counter()
+        cfg = self.config
+        vmax = self.kin.max_velocity * cfg.speed_scale
+        line, why = straight_line(self.kin, result.trajectory.goal, offset, vmax, steps_per_cm,
+                                  vmax / cfg.accel_time)
+        if line is None:
+            return PlanResult(PLANNING_FAILED, "straight line: %s" % why,
+                              planning_time=result.planning_time)
+        checks0 = self.checker.n_checks
+        if not self.checker.path_valid(line.positions):
+            return PlanResult(PLANNING_FAILED, "straight line: in collision",
+                              planning_time=result.planning_time)
+        first = result.trajectory
+        traj = JointTrajectory(np.r_[first.times, first.duration + line.times[1:]],
+                               np.vstack([first.positions, line.positions[1:]]),
+                               np.vstack([first.velocities, line.velocities[1:]]))
+        return PlanResult(SUCCESS, "%s, then %d cm straight (%.2f s)" % (
+            result.message, round(100 * float(np.linalg.norm(offset))), line.duration),
+            path=np.vstack([result.path, line.positions[1:]]), trajectory=traj,
+            planning_time=result.planning_time,
+            total_time=result.total_time + time.perf_counter() - t_begin,
+            checks=result.checks + self.checker.n_checks - checks0)
 
     def _timings(self):
         """The configured timing first; the trapezoid after it (its cubic pieces stay closer to

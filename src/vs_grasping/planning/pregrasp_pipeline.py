@@ -7,8 +7,11 @@ point to the arm standing at the chosen pregrasp.
     or without a measured shape a sphere of exclusion_radius, leave the map, and a neighbour
     closer than that sphere stays an obstacle); the pregrasp choice (PregraspSelector); a start the
     map calls in collision cleared around the arm; the retract configuration behind the
-    pregrasp; RRT-Connect (JointSpacePlanner); execution; the last centimetres straight along
-    the approach; the arrival check from the joint states.
+    pregrasp; RRT-Connect (JointSpacePlanner) and the last centimetres straight along the
+    approach (JointSpacePlanner.continue_straight), executed as one trajectory (when the line
+    cannot be planned so, the arm stops behind the pregrasp and moves it from the joint states);
+    the arrival check from the joint states. The map is fetched while the support surface is
+    asked for.
 
 The same pipeline also moves the arm to a joint goal (move_to_joints: a named pose of
 config/arm_poses.yaml, e.g. resting, or explicit positions), planned against the whole map: the
@@ -49,6 +52,7 @@ Frames and units: base_link, m, rad, s.
 import logging
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Optional, Sequence
 
@@ -61,7 +65,8 @@ from vs_grasping.planning.pregrasp import HorizontalPlane, centre_height_from_ma
 from vs_grasping.planning import standing_pose
 from vs_grasping.robot.names import ARM_JOINTS, BASE_FRAME
 
-SETTLE_AFTER_MOVE = 0.2      # s after the trajectory, before the approach and the arrival check
+SETTLE_AFTER_MOVE = 0.2      # s after the planned trajectory when the approach line is moved on
+                             # its own (from the joint states then: the arm must stand)
 
 
 @dataclass
@@ -189,6 +194,10 @@ class PregraspPipeline:
         self.frames, self.aim_head = frames, aim_head
         self.log = logger or logging.getLogger(__name__)
         self._busy = threading.Lock()
+        # the map is fetched while the support surface is asked for (both are octomap_builder
+        # services: 0.4-3.5 s of wall time each on the loaded 2-core machine, issue 18)
+        self._map_fetcher = ThreadPoolExecutor(max_workers=1,
+                                               thread_name_prefix="pregrasp_map")
 
     def serve(self, req: PregraspRequest, feedback=None, preempted=lambda: False):
         """run() for one request at a time: another one meanwhile is answered at once
@@ -327,11 +336,11 @@ class PregraspPipeline:
             self.params.half_depth_for(req.object_class)
         radius = req.exclusion_radius if req.exclusion_radius > 0 else self.params.exclusion_radius
 
+        # the map (with the target's neighbourhood left out below), fetched meanwhile
+        fetching = self._map_fetcher.submit(self.scene_map.get)
         surface = self.support_surface(g)
-
-        # the map, with the target's neighbourhood left out
         try:
-            snapshot = self.scene_map.get()
+            snapshot = fetching.result()
         except MapUnavailable as e:
             return fail(PlanningStatus.NO_MAP, str(e))
         resolution = snapshot.resolution
@@ -394,9 +403,20 @@ class PregraspPipeline:
         out.planning_time = plan.planning_time
         if not plan.success:
             return fail(PlanningStatus.PLANNING_FAILED, plan.message)
+        via_behind = approach is not None
+        if via_behind:
+            # the straight approach planned now, while nothing moves, and sent with the path
+            # as one trajectory: the line starts the instant the arm is at rest behind the
+            # pregrasp (before: a settle, the line's IK and a second goal there, 0.25-0.3 s of
+            # sim time in the smoke grasps, issue 18)
+            through = self.planner.continue_straight(plan, approach)
+            if through.success:
+                plan, approach = through, None
+            else:
+                self.log.info("the approach line stops behind the pregrasp: %s",
+                              through.message)
         out.trajectory_duration = plan.trajectory.duration
-        out.q_pregrasp = list(plan.trajectory.goal) if approach is None else \
-            list(choice.q_pregrasp)
+        out.q_pregrasp = list(choice.q_pregrasp) if via_behind else list(plan.trajectory.goal)
         if not req.execute:
             out.message = "%s; planned %s (%.2f s), not executed" % (
                 choice.message, plan.message, plan.trajectory.duration)
@@ -407,10 +427,11 @@ class PregraspPipeline:
         say("executing", "moving to the pregrasp (%.1f s)" % plan.trajectory.duration)
         if self.aim_head is not None:
             self.aim_head(choice.head_pan)
-        outcome = self._execute(plan.trajectory, preempted)
+        outcome = self._execute(plan.trajectory, preempted,
+                                settle=SETTLE_AFTER_MOVE if approach is not None else 0.0)
         if outcome is None:
             return fail(PlanningStatus.PREEMPTED, "preempted while moving; the arm was stopped")
-        arrival = plan.trajectory.goal
+        arrival = out.q_pregrasp
         if outcome.success and approach is not None:
             outcome = self.arm.move_eef_relative(*(to_model @ np.asarray(approach, float)),
                                                  preempted=preempted)
@@ -475,7 +496,7 @@ class PregraspPipeline:
         if preempted():
             return fail(PlanningStatus.PREEMPTED, "preempted before execution")
         say("executing", "moving to %s (%.1f s)" % (what, plan.trajectory.duration))
-        outcome = self._execute(plan.trajectory, preempted)
+        outcome = self._execute(plan.trajectory, preempted, settle=0.0)
         if outcome is None:
             return fail(PlanningStatus.PREEMPTED, "preempted while moving; the arm was stopped")
         out.final_error = err = self.arrival_error(plan.trajectory.goal)
@@ -518,14 +539,16 @@ class PregraspPipeline:
             return float("inf")
         return float(np.max(np.abs(q - shortest_goal(q, q_goal, self.arm.continuous))))
 
-    def _execute(self, trajectory, preempted):
-        """The trajectory executed, then SETTLE_AFTER_MOVE: its outcome, or None when it was
-        preempted (the arm port stops the arm)."""
+    def _execute(self, trajectory, preempted, settle):
+        """The trajectory executed, then `settle` s (0: none; the trajectory action answers
+        with the arm within goal_tolerance of the goal, and the arrival check's tolerance is
+        wider): its outcome, or None when it was preempted (the arm port stops the arm)."""
         outcome = self.arm.execute(trajectory, goal_tolerance=self.params.execution.goal_tolerance,
                                    preempted=preempted)
         if preempted():
             return None
-        self.sleep(SETTLE_AFTER_MOVE)
+        if settle > 0.0:
+            self.sleep(settle)
         return outcome
 
     def _free_start(self, occ, resolution):

@@ -286,3 +286,47 @@ def test_simplify_keeps_every_edge_free_and_shortens(kin, checker):
         assert length(out) <= length(fallback) + 1e-9
         shortened += length(out) < length(dense) - 1e-3
     assert shortened >= 2
+
+
+def test_a_plan_continues_along_a_straight_line_at_once(kin, checker):
+    """continue_straight: the pregrasp's approach line planned with the path and appended to its
+    trajectory: one trajectory, the path's unchanged, then the line from the instant the arm
+    is at rest at the path's goal (the hand moved by the offset, orientation kept, on the line
+    within 1 mm), within the limits; a line in collision is refused with why (issue 18)."""
+    planner = JointSpacePlanner(kin, checker, PlannerConfig(speed_scale=0.95, accel_time=0.25))
+    q0 = np.array(POSES["resting"])
+    q_behind, behind = pregrasp_targets(kin, checker, 1, seed=5)[0]
+    plan = planner.plan(q0, q_behind)
+    assert plan.success, plan.message
+    offset = 0.06 * behind[:3, 2]                      # 6 cm along the approach (hand z)
+    res = planner.continue_straight(plan, offset)
+    assert res.success, res.message
+    traj, first = res.trajectory, plan.trajectory
+    n = len(first.times)
+    np.testing.assert_array_equal(traj.times[:n], first.times)         # the path's, as planned
+    np.testing.assert_array_equal(traj.positions[:n], first.positions)
+    assert np.all(np.diff(traj.times) > 0) and np.all(traj.velocities[[n - 1, -1]] == 0.0)
+    end = kin.fk(traj.goal)
+    np.testing.assert_allclose(end[:3, 3], behind[:3, 3] + offset, atol=2e-4)
+    np.testing.assert_allclose(end[:3, :3], behind[:3, :3], atol=2e-3)
+    vmax = kin.max_velocity * 0.95
+    q, v = sample_trajectory(traj, np.linspace(first.duration, traj.duration, 300))
+    assert np.all(np.abs(v) <= vmax * 1.02)
+    hand = np.array([kin.fk(x)[:3, 3] for x in q]) - behind[:3, 3]
+    axis = offset / np.linalg.norm(offset)
+    across = np.linalg.norm(hand - (hand @ axis)[:, None] * axis, axis=1)
+    assert np.max(across) < 0.001, np.max(across)
+    assert 0.3 < traj.duration - first.duration < 1.5            # 6 cm at the joint limits
+    assert "then 6 cm straight" in res.message
+
+    class LineInCollision:
+        """Nothing within 3 cm of the pregrasp is free."""
+        n_checks = 0
+
+        def path_valid(self, path, resolution=None):
+            return not any(np.linalg.norm(kin.fk(x)[:3, 3] - end[:3, 3]) < 0.03 for x in path)
+    planner.checker = LineInCollision()
+    blocked = planner.continue_straight(plan, offset)
+    assert blocked.code == PLANNING_FAILED and blocked.message == "straight line: in collision"
+    far = planner.continue_straight(plan, np.array([0.0, 0.0, 2.0]))   # out of reach
+    assert far.code == PLANNING_FAILED and far.message.startswith("straight line: no IK")

@@ -46,9 +46,12 @@ class FakeArm(PlannerArm):
 
     def execute(self, trajectory, goal_tolerance=0.0, preempted=None):
         self.calls.append(("execute", goal_tolerance))
+        self.trajectories = getattr(self, "trajectories", []) + [trajectory]
         if not self.execute_ok:
             return Moved(False, "goal missed by 0.2 rad > tolerance 0.0175 rad")
         self.q = trajectory.goal.copy()
+        if np.allclose(self.q, Q_PREGRASP):          # the approach line in the same trajectory
+            self.q = Q_PREGRASP + np.r_[self.miss, 0, 0, 0, 0, 2 * np.pi]
         return Moved(True, "reached")
 
     def move_eef_relative(self, x, y, z, preempted=None):
@@ -104,8 +107,9 @@ class FakeChecker:
 
 
 class FakePlanner:
-    def __init__(self, ok=True):
-        self.ok, self.goals = ok, []
+    """RRT-Connect's stand-in; continue_straight (through=True) goes on to Q_PREGRASP."""
+    def __init__(self, ok=True, through=True):
+        self.ok, self.through, self.goals, self.lines = ok, through, [], []
 
     def plan(self, q0, q_goal):
         self.goals.append(np.array(q_goal))
@@ -115,6 +119,16 @@ class FakePlanner:
         traj = JointTrajectory([0.0, 3.0], [q0, q_goal])
         return PlanResult(SUCCESS, "RRT-Connect (3 waypoints)", trajectory=traj,
                           planning_time=0.4)
+
+    def continue_straight(self, result, offset):
+        self.lines.append((result.trajectory.goal.copy(), tuple(offset)))
+        if not self.through:
+            return PlanResult(PLANNING_FAILED, "straight line: in collision",
+                              planning_time=result.planning_time)
+        traj = JointTrajectory([0.0, 3.0, 3.4], [result.trajectory.positions[0],
+                                                 result.trajectory.goal, Q_PREGRASP])
+        return PlanResult(SUCCESS, result.message + ", then 6 cm straight (0.40 s)",
+                          trajectory=traj, planning_time=result.planning_time)
 
 
 class Logger:
@@ -154,6 +168,8 @@ def request(**kw):
 
 
 def test_success_plans_behind_the_pregrasp_and_goes_the_last_centimetres_straight():
+    """The path to behind the pregrasp and the straight line from there, planned before the arm
+    moves, are one trajectory: no settle, IK or second goal between them (issue 18)."""
     arm, planner, selector = FakeArm(miss=0.01), FakePlanner(), FakeSelector()
     pipe = pipeline(arm=arm, planner=planner, selector=selector)
     states = []
@@ -161,13 +177,55 @@ def test_success_plans_behind_the_pregrasp_and_goes_the_last_centimetres_straigh
     assert r.code == PlanningStatus.SUCCESS, r.message
     assert states == ["choosing", "planning", "executing"]
     np.testing.assert_allclose(planner.goals[0], Q_BEHIND)           # planned to behind it
-    assert arm.calls == [("execute", pytest.approx(0.0175)), ("move_eef_relative", BACK)]
-    assert pipe.heads == [-0.3] and pipe.sleeps == [0.2]             # head aimed, then settle
+    assert len(planner.lines) == 1 and planner.lines[0][1] == BACK   # then the line from there
+    np.testing.assert_allclose(planner.lines[0][0], Q_BEHIND)
+    assert arm.calls == [("execute", pytest.approx(0.0175))]         # one motion
+    np.testing.assert_allclose(arm.trajectories[0].goal, Q_PREGRASP)
+    assert pipe.heads == [-0.3] and pipe.sleeps == []                # head aimed; no settle
     assert r.q_pregrasp == list(Q_PREGRASP) and r.approach == [0.2, 0.0, 0.0]
     assert r.final_error == pytest.approx(0.01)     # the continuous joint's whole turn ignored
     assert r.head_pan == -0.3 and r.tag == 1 and r.planning_time == 0.4
-    assert r.trajectory_duration == 3.0 and "arrived within 0.0100 rad" in r.message
+    assert r.trajectory_duration == 3.4 and "arrived within 0.0100 rad" in r.message
+    assert "then 6 cm straight" in r.message
     assert selector.asked[0][1] == pytest.approx(0.0325)   # the class's half depth (bottle)
+
+
+def test_a_line_that_cannot_continue_the_plan_is_moved_after_it_from_the_joint_states():
+    """When the line cannot be planned with the path (its IK, or in collision), the arm stops
+    behind the pregrasp, settles, and the line is moved from the joint states as before."""
+    arm, planner = FakeArm(miss=0.01), FakePlanner(through=False)
+    pipe = pipeline(arm=arm, planner=planner)
+    r = pipe.run(request())
+    assert r.code == PlanningStatus.SUCCESS, r.message
+    assert arm.calls == [("execute", pytest.approx(0.0175)), ("move_eef_relative", BACK)]
+    np.testing.assert_allclose(arm.trajectories[0].goal, Q_BEHIND)
+    assert pipe.sleeps == [0.2] and r.trajectory_duration == 3.0
+    assert r.q_pregrasp == list(Q_PREGRASP) and r.final_error == pytest.approx(0.01)
+    assert any("stops behind the pregrasp: straight line: in collision" in line
+               for line in pipe.log.lines)
+
+
+def test_the_map_is_fetched_while_the_support_surface_is_asked_for():
+    """Both are octomap_builder services: the map request goes out before the surface's reply
+    is in (a surface port that waits for the map request would time out when asked first)."""
+    import threading
+    map_asked = threading.Event()
+    waited = []
+
+    class SlowMap(FakeMap):
+        def get(self):
+            map_asked.set()
+            return super().get()
+
+    def surface(point):
+        waited.append(map_asked.wait(timeout=5.0))
+        return Plane(np.array([0.0, 0.0, 1.0]), -0.74)
+    r = pipeline(scene=SlowMap(), surface_source=surface).run(request())
+    assert r.code == PlanningStatus.SUCCESS, r.message
+    assert waited == [True]
+    r = pipeline(scene=FakeMap(error="no depth frame integrated yet"),
+                 surface_source=surface).run(request())
+    assert (r.code, r.message) == (PlanningStatus.NO_MAP, "no depth frame integrated yet")
 
 
 def test_plan_only_does_not_move_the_arm():
@@ -303,13 +361,15 @@ def test_without_a_surface_the_prior_table_height_is_used_with_a_warning(port):
 
 def test_an_arm_correction_plans_with_the_corrected_models_and_turns_the_approach():
     """A request with the grasp pipeline's online correction C: choice, collision check and
-    plan come from the models rebuilt for C (built once while C stays), and the last straight
-    centimetres are commanded in the model's axes (C's rotation taken out)."""
+    plan come from the models rebuilt for C (built once while C stays); the last straight
+    centimetres, moved on their own (the line could not continue the plan), are commanded in
+    the model's axes (C's rotation taken out); continuing the plan, the corrected planner gets
+    them in the corrected axes (its kinematics are the corrected arm's)."""
     built = []
 
     def corrected(c):
         built.append(np.array(c))
-        return FakeSelector(), FakeChecker(), FakePlanner()
+        return FakeSelector(), FakeChecker(), FakePlanner(through=False)
     arm, believed = FakeArm(), FakeSelector()
     pipe = pipeline(arm=arm, selector=believed)
     pipe.corrected_models = corrected
@@ -329,7 +389,13 @@ def test_an_arm_correction_plans_with_the_corrected_models_and_turns_the_approac
     arm.q = Q_START.copy()
     assert pipe.run(request()).code == PlanningStatus.SUCCESS
     assert believed.asked                                   # no correction: the believed model
-    assert [v for k, v in arm.calls if k == "move_eef_relative"][-1] == BACK
+    assert pipe.planner.lines[-1][1] == BACK and arm.calls[-1][0] == "execute"
+    corrected_planner = corrected(c)[2]
+    corrected_planner.through = True
+    pipe._corrected = (c.copy(), (FakeSelector(), FakeChecker(), corrected_planner))
+    arm.q = Q_START.copy()
+    assert pipe.run(request(arm_correction=c)).code == PlanningStatus.SUCCESS
+    assert corrected_planner.lines[-1][1] == BACK and arm.calls[-1][0] == "execute"
 
 
 def test_an_arm_correction_that_cannot_be_applied_is_refused_before_anything_moves():
@@ -397,7 +463,8 @@ def test_a_named_pose_is_planned_against_the_whole_map_and_executed():
     assert arm.calls == [("execute", pytest.approx(0.0175))]   # no straight approach after it
     np.testing.assert_allclose(arm.q, Q_RESTING)
     assert r.goal == list(Q_RESTING) and r.planning_time == 0.4 and r.trajectory_duration == 3.0
-    assert r.final_error == 0.0 and pipe.sleeps == [0.2] and pipe.heads == []  # head not turned
+    # no settle: the trajectory action answers within goal_tolerance; the head is not turned
+    assert r.final_error == 0.0 and pipe.sleeps == [] and pipe.heads == []
     assert "'resting'" in r.message and "arrived within 0.0000 rad" in r.message
 
 
