@@ -23,7 +23,6 @@ tf (believed model, robot_state_publisher): base_link <-> camera_frame (the head
 frame, grasp_manager's ~camera_frame; the servo target's frame), hand_tool.
 """
 import math
-import time
 
 import numpy as np
 import rospy
@@ -45,7 +44,7 @@ from vs_grasping.msg import (HandTracking, MoveToJointsAction, MoveToJointsGoal,
                              PlanAndExecutePregraspAction, PlanAndExecutePregraspGoal,
                              PlanningStatus, VisualServoAction, VisualServoGoal)
 from vs_grasping.nodes.manipulation import KinovaManipulation
-from vs_grasping.nodes.ros_io import (RosLogger, matrix_to_pose, pose_to_matrix,
+from vs_grasping.nodes.ros_io import (GoalWatch, RosLogger, matrix_to_pose, pose_to_matrix,
                                       transform_to_matrix, yaw_quaternion)
 from vs_grasping.planning.pregrasp import HeadModel
 from vs_grasping.robot.names import (ARM_JOINTS, BASE_FRAME, CAMERA_OPTICAL_FRAME,
@@ -53,9 +52,6 @@ from vs_grasping.robot.names import (ARM_JOINTS, BASE_FRAME, CAMERA_OPTICAL_FRAM
 from vs_grasping.srv import ChooseStandingPose, ChooseStandingPoseResponse, OctomapClear
 
 TARGET_SETTLE = 0.2    # s, a changed servo goal reaches servo_node (3 target periods at 15 Hz)
-SERVER_SILENCE = 2.0   # s of sim time and SERVER_SILENCE_WALL of wall time: an action server
-SERVER_SILENCE_WALL = 5.0  # whose status (5 Hz) stopped for both is gone (either alone can be
-                           # load: a simulator faster than real time, a starved listener)
 SERVO_MARGIN = 10.0    # s, a servo goal answers within its timeout plus this, or is abandoned
 SERVER_LOST = -100     # ServoOutcome code (not a ServoStatus one): the servo server went away
 PLANNED_MOVE_SERVER_WAIT = 1.0   # s, wait for pregrasp_planner/move_to_joints before falling back
@@ -330,30 +326,16 @@ class RosGraspRobot(GraspRobotCore):
 
     def _wait(self, client, ctx, limit):
         """Wait for an action's result: "" when it came, else why it will not (no status of the
-        goal from its server for SERVER_SILENCE s, or no result within `limit` s; the goal is
+        goal from its server: ros_io.GoalWatch; or no result within `limit` s; the goal is
         then cancelled and dropped). On preemption cancel the goal and raise Preempted."""
-        goal_id = client.gh.comm_state_machine.action_goal.goal_id.id
-        t0 = heard = rospy.get_time()
-        heard_wall, last = time.monotonic(), None
+        watch, t0 = GoalWatch(client), rospy.get_time()
         while not client.wait_for_result(rospy.Duration(POLL)):
             if ctx.preempt_requested() or rospy.is_shutdown():
                 client.cancel_goal()
                 client.wait_for_result(rospy.Duration(2.0))
                 raise Preempted()
-            now = rospy.get_time()
-            # heard: the last status that lists this goal (a dead server sends none; a
-            # restarted one lists no goal it was not sent)
-            status = client.action_client.last_status_msg
-            if status is not None and status is not last:
-                last = status
-                if any(s.goal_id.id == goal_id for s in status.status_list):
-                    heard, heard_wall = now, time.monotonic()
-            why = ""
-            if now - heard > SERVER_SILENCE and \
-                    time.monotonic() - heard_wall > SERVER_SILENCE_WALL:
-                why = "the action server stopped answering (no status of the goal for %.1f s)" \
-                    % (now - heard)
-            elif now - t0 > limit:
+            why = watch.gone()
+            if not why and rospy.get_time() - t0 > limit:
                 why = "no result within %.0f s" % limit
             if why:
                 client.cancel_goal()

@@ -6,6 +6,7 @@ Frames and units are the messages' own: poses and transforms in m, images as num
 (RGB HxWx3 uint8, mono HxW uint8, depth HxW float32 in m with NaN where invalid, REP-118).
 """
 import math
+import time
 import traceback
 
 import numpy as np
@@ -321,3 +322,34 @@ def read_params(cls, namespace="~", exclude=()):
     values = rospy.get_param(namespace, {}) if rospy.has_param(namespace) else {}
     values = {k: v for k, v in dict(values).items() if k not in exclude}
     return fill_dataclass(cls, values, rospy.resolve_name(namespace).rstrip("/"))
+
+
+SERVER_SILENCE = 2.0   # s of sim time and SERVER_SILENCE_WALL of wall time: an action server
+SERVER_SILENCE_WALL = 5.0  # whose status (5 Hz) stopped for both is gone (either alone can be
+                           # load: a simulator faster than real time, a starved listener)
+
+
+class GoalWatch:
+    """Whether the server of an actionlib SimpleActionClient's current goal is still there: a
+    dead server sends no status, a restarted one lists no goal it was not sent. `gone()` is ""
+    while the goal was listed in a status within `silence` s of ROS time or `silence_wall` s of
+    wall time (both must pass: either alone can be load), else why it is gone. Poll it in the
+    goal's wait loop."""
+
+    def __init__(self, client, silence=SERVER_SILENCE, silence_wall=SERVER_SILENCE_WALL):
+        self.client, self.silence, self.silence_wall = client, silence, silence_wall
+        self.goal_id = client.gh.comm_state_machine.action_goal.goal_id.id
+        self.heard, self.heard_wall, self._last = rospy.get_time(), time.monotonic(), None
+
+    def gone(self):
+        now = rospy.get_time()
+        status = self.client.action_client.last_status_msg
+        if status is not None and status is not self._last:
+            self._last = status
+            if any(s.goal_id.id == self.goal_id for s in status.status_list):
+                self.heard, self.heard_wall = now, time.monotonic()
+        if now - self.heard > self.silence and \
+                time.monotonic() - self.heard_wall > self.silence_wall:
+            return "the action server stopped answering (no status of the goal for %.1f s)" \
+                % (now - self.heard)
+        return ""
