@@ -90,6 +90,7 @@ planner:
   timing: time_optimal         # time_optimal (TOPP-RA within the speed and acceleration limits) | trapezoid (along the path, every joint held below its limit where another is the slowest)
   dense_step: 0.05             # rad, between timed trajectory points
   attempts: 3                  # replans when the final edge check rejects a path
+  best_of: 4                   # RRT-Connect runs whose checked, timed paths are compared: the fastest is executed (issue 18: on the smoke pregrasp problems 2.94 s -> 2.61 s (3 runs) / 2.54 s (5) of motion for 0.04 -> 0.13 / 0.19 s CPU; 1 = the first path). Not when the direct joint line is free
   seed: 1                      # OMPL RNG seed
   start_escape: 0.15           # rad, largest joint change to a free configuration when the model calls the arm's start in collision (stale voxels, conservative shapes); the plan starts with that move (0 = refuse)
 

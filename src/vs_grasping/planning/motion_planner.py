@@ -55,7 +55,10 @@ class PlannerConfig:
     speed_scale: fraction of the
     joint speed limits. accel_time: s to reach full speed. dense_step: rad between timed points.
     timing: "time_optimal" (TOPP-RA) or "trapezoid" (see the module doc).
-    attempts: RRT-Connect runs if the final check rejects a path. seed: OMPL RNG seed.
+    attempts: RRT-Connect runs if the final check rejects a path. best_of: RRT-Connect runs
+    whose checked paths are compared, the fastest trajectory kept (1 = the first; each run is
+    a different random tree, and their simplified paths differ by up to 1.5 x in duration).
+    seed: OMPL RNG seed.
     start_escape: rad, largest change per joint to a free configuration when the model calls the
     arm's start in collision (where the real arm stands: a stale voxel, a conservative shape);
     the plan starts with that short move (0: refuse such a start)."""
@@ -68,6 +71,7 @@ class PlannerConfig:
     accel_time: float = 0.5
     dense_step: float = 0.05
     attempts: int = 3
+    best_of: int = 1
     seed: int = 1
     start_escape: float = 0.15
     timing: str = "time_optimal"
@@ -91,6 +95,8 @@ class PlannerConfig:
             raise ValueError("simplify_steps must be in [0, 1000], smooth_steps in [0, 20]")
         if not 1 <= self.attempts <= 20:
             raise ValueError("attempts must be in [1, 20]")
+        if not 1 <= self.best_of <= 20:
+            raise ValueError("best_of must be in [1, 20]")
         if self.timing not in TIMINGS:
             raise ValueError("timing must be one of %s, got %r" % (", ".join(TIMINGS),
                                                                    self.timing))
@@ -346,9 +352,10 @@ class JointSpacePlanner:
         ss.setPlanner(planner)
         t_plan = 0.0
         timeout = cfg.timeout if timeout is None else timeout
-        for attempt in range(cfg.attempts):
+        found, rejected = [], 0          # checked results; runs whose path failed the checks
+        for attempt in range(cfg.attempts + cfg.best_of - 1):
             remaining = timeout - t_plan
-            if remaining <= 0:
+            if remaining <= 0 or rejected >= cfg.attempts or len(found) >= cfg.best_of:
                 break
             # The budget is this thread's CPU time (RRT-Connect and its Python checks run in
             # it), not the wall clock: a loaded machine gets the same search, only later.
@@ -357,6 +364,8 @@ class JointSpacePlanner:
                 lambda: time.thread_time() - t0 >= remaining))
             t_plan += time.thread_time() - t0
             if not ss.haveExactSolutionPath():
+                if found:                 # out of time for another run: the best so far
+                    break
                 return fail("RRT-Connect found no path within %.2f s (%s)" % (timeout, status),
                             t_plan)
             t0 = time.perf_counter()
@@ -377,10 +386,23 @@ class JointSpacePlanner:
                                     "RRT-Connect path, %d waypoints after simplification"
                                     % len(cand))
                 if last.success:
-                    return last
-            self.log.warning("planned path failed the final %s check; replanning"
-                             % ("edge" if last is None else "trajectory"))
+                    found.append(last)
+                    break
+            else:
+                rejected += 1
+                self.log.warning("planned path failed the final %s check; replanning"
+                                 % ("edge" if last is None else "trajectory"))
             ss.clear()
+        if found:
+            best = min(found, key=lambda r: r.trajectory.duration)
+            if len(found) > 1:
+                best.message += " (the fastest of %d runs: %.2f s; slowest %.2f s)" % (
+                    len(found), best.trajectory.duration,
+                    max(r.trajectory.duration for r in found))
+            best.planning_time = t_plan
+            best.total_time = time.perf_counter() - t_begin
+            best.checks = self.checker.n_checks - checks0
+            return best
         return fail("no path passed the final collision check after %d attempts" % cfg.attempts,
                     t_plan)
 

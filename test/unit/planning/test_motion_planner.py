@@ -330,3 +330,29 @@ def test_a_plan_continues_along_a_straight_line_at_once(kin, checker):
     assert blocked.code == PLANNING_FAILED and blocked.message == "straight line: in collision"
     far = planner.continue_straight(plan, np.array([0.0, 0.0, 2.0]))   # out of reach
     assert far.code == PLANNING_FAILED and far.message.startswith("straight line: no IK")
+
+
+def test_best_of_keeps_the_fastest_of_several_checked_paths(kin, checker):
+    """best_of N: N RRT-Connect runs whose paths pass the final checks, the one with the
+    shortest trajectory returned (and said so); 1: the first path, as before."""
+    q0 = np.array(POSES["resting"])
+    q_goal = next(q for q, _ in pregrasp_targets(kin, checker, 10, seed=5)
+                  if not checker.edge_valid(q0, q))              # needs RRT-Connect
+    for best_of in (1, 4):
+        planner = JointSpacePlanner(kin, checker, PlannerConfig(timeout=5.0, best_of=best_of))
+        finished, finish = [], planner._finish
+
+        def recording(*args):
+            out = finish(*args)
+            finished.append(out)
+            return out
+        planner._finish = recording
+        res = planner.plan(q0, q_goal)
+        assert res.success, res.message
+        durations = [r.trajectory.duration for r in finished if r.success]
+        assert len(durations) == best_of
+        assert res.trajectory.duration == min(durations)
+        assert ("fastest of 4 runs" in res.message) == (best_of == 4)
+        np.testing.assert_allclose(res.trajectory.goal, planner.unwrap_goal(q0, q_goal))
+    with pytest.raises(ValueError, match="best_of"):
+        PlannerConfig(best_of=0).validate()
