@@ -5,7 +5,7 @@ driven only through /grasp_object and /grasp, scored from simulator ground truth
 
 `--cases a,b,...` (the .test file's args) selects the test cases one launch runs; only those
 are loaded (no skipped tests): unknown_class, not_detected, bottle_and_busy, orange, cancel,
-bottle, bottle_corrected, open_loop_miss, bottle_beside_grid.
+bottle, bottle_corrected, open_loop_miss, bottle_beside_grid, mug_turned_on_a_low_table.
 """
 import sys
 import math
@@ -299,6 +299,32 @@ class GraspCases(unittest.TestCase):
         # a reset brings the base home
         self.place("", 0.0, 0.0)
         self.assertLess(np.linalg.norm(self.base_in_world()[:2, 3]), 0.005)
+
+    def test_mug_turned_on_a_low_table(self):
+        """Issue 14: the tall mug turned 2.1 rad (its handle back towards the robot, to its left)
+        on a 0.65 m table the stack is not told about, an orange 15 cm beside it. The stack measures
+        the table and the handle, grasps the mug by its body (object_position is the mug's) and
+        leaves the orange where it stood (moved < 3 cm, not tipped)."""
+        reply = self.reset(arm_pose="", arm_positions=[], remove_objects=True, table_height=0.65)
+        self.assertEqual(reply.status.code, 0, reply.status.message)
+        try:
+            for object_id, x, y, yaw in (("tall_mug", 0.0, 0.10, 2.1), ("orange", 0.15, 0.12, 0.0)):
+                reply = self.spawn(object_id=object_id, name="", x=x, y=y, yaw=yaw)
+                self.assertEqual(reply.status.code, 0, reply.status.message)
+            rospy.sleep(1.0)
+            type(self).states, type(self).hand_at_close = [], None
+            orange_start = pose_to_matrix(self.truth(names=[]).object_poses[1])
+            reply, rise = self.grasp_and_track_height("cup")
+            self.assertEqual(reply.code, R.SUCCESS, reply.message)
+            self.assertGreater(rise, SUCCESS_LIFT, "the mug rose only %.3f m" % rise)
+            self.assert_object_position(reply, "tall_mug")
+            orange = pose_to_matrix(self.truth(names=[]).object_poses[1])
+            moved = np.linalg.norm(orange[:2, 3] - orange_start[:2, 3])
+            tilt = math.degrees(math.acos(np.clip(orange[2, 2], -1.0, 1.0)))
+            rospy.loginfo("the orange moved %.3f m, tilted %.1f deg", moved, tilt)
+            self.assertLess(moved, 0.03, "the grasp pushed the orange %.3f m" % moved)
+        finally:
+            self.reset(arm_pose="", arm_positions=[], remove_objects=True, table_height=0.74)
 
     def test_open_loop_miss(self):
         """visual_feedback:=false with the arm mount 8 cm off: the hand misses the object."""
