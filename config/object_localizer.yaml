@@ -14,6 +14,9 @@ threads: 1                            # ONNX Runtime intra-op threads (CPU cores
 # --- depth and ray (reference system)
 central_fraction: 0.5                 # (0, 1], side of the sampled central region / side of the box
 depth_percentile: 25.0                # [0, 100], percentile of the valid depths in that region
+near_side: true                       # with the camera's pose in base_link (tf): g is the near side of the object measured horizontally along the line of sight (the box-centre ray's point there), not the z percentile above (z shrinks up an upright side when the camera looks down: the bottle's g lay ~1 cm in front of it, the orange's ~1 cm behind its near side); false or no tf: the z percentile (reference)
+near_side_band: 0.25                  # (0, 1], width of the band (centred in the box, its whole height) whose rows' median horizontal distances are taken / the box's width
+near_side_percentile: 10.0            # [0, 100], percentile of those row medians: the widest section's near side (a sphere's equator, a tapered cup's rim), a few nearer rows (a handle's end) outvoted
 min_depth_pixels: 20                  # px, fewer valid depth pixels there: NO_VALID_DEPTH
 min_depth: 0.1                        # m, depths at or below are invalid (zeros, noise)
 max_depth: 10.0                       # m, depths at or above are invalid

@@ -9,6 +9,11 @@ Measurement, as in the reference system:
   2. sample the central region of the box (`central_fraction` of its width and height, centred)
      in the depth image registered to the RGB image; ignore zeros, NaN and depths outside
      [min_depth, max_depth] m; d = the `depth_percentile`-th percentile (25) of what is left;
+     with `near_side` (default) and the camera's pose in base_link (base_from_camera), d is
+     instead that of the box-centre ray's point at the object's near side, measured
+     horizontally along the line of sight (`near_side_depth`: a z percentile put the bottle's g
+     ~1 cm in front of it and the orange's ~1 cm behind its near side, and the grasp centre is
+     g + radius along the line of sight);
   3. rectify the box centre and cast its ray with image_geometry's pinhole model
      (PinholeCameraModel.projectPixelTo3dRay, from the camera_info); g = d * r / r_z.
      projectPixelTo3dRay returns a unit vector while a depth image stores z (the distance along
@@ -82,6 +87,10 @@ class LocalizerConfig:
     """Settings of the localizer (SI units); `validate()` raises ValueError naming a bad one."""
     central_fraction: float = 0.5     # sampled region's side / box side (0, 1]
     depth_percentile: float = 25.0    # percentile of the valid depths, [0, 100]
+    near_side: bool = True            # with base_from_camera: g at the near side measured
+                                      # horizontally along the line of sight (near_side_depth)
+    near_side_percentile: float = 10.0  # percentile of the rows' median horizontal distances
+    near_side_band: float = 0.25      # (0, 1], the band's width / the box's (its rows' medians)
     min_depth_pixels: int = 20        # fewer valid depth pixels: NO_VALID_DEPTH
     min_depth: float = 0.1            # m, depths outside [min_depth, max_depth] are invalid
     max_depth: float = 10.0           # m
@@ -106,6 +115,11 @@ class LocalizerConfig:
             raise ValueError("central_fraction must be in (0, 1], got %r" % self.central_fraction)
         if not 0.0 <= self.depth_percentile <= 100.0:
             raise ValueError("depth_percentile must be in [0, 100], got %r" % self.depth_percentile)
+        if not 0.0 < self.near_side_band <= 1.0:
+            raise ValueError("near_side_band must be in (0, 1], got %r" % self.near_side_band)
+        if not 0.0 <= self.near_side_percentile <= 100.0:
+            raise ValueError("near_side_percentile must be in [0, 100], got %r"
+                             % self.near_side_percentile)
         if self.min_depth_pixels < 1:
             raise ValueError("min_depth_pixels must be >= 1")
         if not 0.0 <= self.min_depth < self.max_depth:
@@ -176,6 +190,19 @@ class CameraGeometry:
             u, v = self.model.rectifyPoint((u, v))
         r = np.array(self.model.projectPixelTo3dRay((float(u), float(v))), dtype=float)
         return r / r[2]
+
+    def rays(self, u, v):
+        """(N, 3) rays (z = 1) through raw pixels u, v (arrays; pixel centres at integers),
+        rectified: `ray` for many pixels at once (the same pinhole model's numbers)."""
+        uv = np.stack([np.asarray(u, float).ravel(), np.asarray(v, float).ravel()], axis=1)
+        m = self.model
+        if self._distorted:
+            import cv2
+            uv = cv2.undistortPoints(uv.reshape(-1, 1, 2), m.K, m.D, R=m.R,
+                                     P=m.P).reshape(-1, 2)
+        x = (uv[:, 0] - m.cx()) / m.fx()
+        y = (uv[:, 1] - m.cy()) / m.fy()
+        return np.stack([x, y, np.ones(len(x))], axis=1)
 
     def project(self, point):
         """Rectified pixel (u, v) of a point in the optical frame (m)."""
@@ -259,6 +286,55 @@ def sample_depth(depth, box, config, exclude=None):
     return float(np.percentile(patch[valid], config.depth_percentile)), n, (rows, cols)
 
 
+MIN_SIGHT_HORIZONTAL = 0.2    # |horizontal part| of the unit box-centre ray below which (the
+                              # camera looking nearly straight down) near_side falls back to z
+
+
+def near_side_depth(depth, box, config, geometry, base_from_camera, exclude=None):
+    """d (m, z of g on the box-centre ray) or None: the point of that ray at the object's near
+    side. Distances are horizontal, from the camera along the ray's horizontal direction (the
+    line of sight, base_link xy): each valid pixel of a band, the central `near_side_band` of
+    the box's width over its whole height, back-projected on its own ray; per image row the
+    median of its pixels' distances; the near side is the `near_side_percentile`-th percentile
+    of those row medians.
+
+    Why not the percentile of z: z is the distance along the optical axis, which the head's
+    camera tilts down; on an upright side the upper pixels are nearer in z than the box
+    centre's, so a z percentile put g ~1 cm in front of a bottle (the soak's bottle), and
+    behind an orange's near side (the box-centre ray meets a sphere above its widest section).
+    The horizontal distance is the same at every height of an upright side; per row, the
+    median takes out the depth noise and the side's curvature across the band stays small; the
+    low percentile over the rows is the widest section's near side (a sphere's equator, a
+    tapered cup's rim), the one that the grasp centre (g + radius along the line of sight)
+    needs, while a few rows nearer than the rest (a handle's end, a stray) are outvoted."""
+    _, cols = central_region(box, config.near_side_band, depth.shape)
+    rows, _ = central_region(box, 1.0, depth.shape)
+    patch = np.asarray(depth[rows, cols], dtype=np.float32)
+    valid = np.isfinite(patch) & (patch > config.min_depth) & (patch < config.max_depth)
+    if exclude is not None:
+        valid &= ~exclude[rows, cols]
+    if int(valid.sum()) < config.min_depth_pixels:
+        return None
+    rot = np.asarray(base_from_camera, float)[:3, :3]
+    cx, cy = 0.5 * (box[0] + box[2]), 0.5 * (box[1] + box[3])
+    ray0 = geometry.ray(cx - 0.5, cy - 0.5)                # z = 1, camera frame
+    horizontal = (rot @ ray0)[:2]
+    h_len = float(np.linalg.norm(horizontal))
+    if h_len < MIN_SIGHT_HORIZONTAL * float(np.linalg.norm(ray0)):
+        return None
+    sight = horizontal / h_len
+    vv, uu = np.nonzero(valid)
+    pts = geometry.rays(uu + cols.start, vv + rows.start) * patch[vv, uu][:, None]
+    along = np.full(patch.shape, np.nan)
+    along[vv, uu] = (pts @ rot.T)[:, :2] @ sight    # camera-relative: the translation cancels
+    counts = valid.sum(axis=1)
+    full = counts >= max(1, int(np.ceil(0.5 * patch.shape[1])))   # rows mostly valid
+    if not np.any(full):
+        return None
+    row_medians = np.nanmedian(along[full], axis=1)
+    return float(np.percentile(row_medians, config.near_side_percentile)) / h_len
+
+
 @dataclass
 class Localization:
     """One image's result. point: g in the camera optical frame (m) or None; box: (x1, y1, x2,
@@ -335,6 +411,8 @@ def measure_candidates(detections, depth, geometry, class_name, config, exclude=
         if d is None:
             no_depth.append((float(det.score), box, n))
             continue
+        if t is not None and config.near_side:
+            d = near_side_depth(depth, box, config, geometry, t, exclude) or d
         cx, cy = 0.5 * (box[0] + box[2]), 0.5 * (box[1] + box[3])
         g = d * geometry.ray(cx - 0.5, cy - 0.5)
         if t is not None:

@@ -42,6 +42,9 @@ class LocalizerParams:
     threads: int = 1
     central_fraction: float = 0.5
     depth_percentile: float = 25.0
+    near_side: bool = True
+    near_side_percentile: float = 10.0
+    near_side_band: float = 0.25
     min_depth_pixels: int = 20
     min_depth: float = 0.1
     max_depth: float = 10.0
