@@ -49,7 +49,9 @@ class ObjectShapeConfig:
     keeps the points within fit_trim (m) of it (voxel centres scatter by up to res/sqrt(2)).
     handle_margin: m beyond the body's radius where handle points start. handle_window: rad,
     angular width of the handle's window. min_handle_points: points a handle needs.
-    handle_share: fraction of the far points the handle's window must hold."""
+    handle_share: fraction of the far points the handle's window must hold.
+    radius_percentile: the body's radius is this percentile of the layers' radii (75: the wide
+    sections, not a handle's layer)."""
     search_radius: float = 0.10
     min_height: float = 0.008
     max_height: float = 0.40
@@ -64,6 +66,7 @@ class ObjectShapeConfig:
     handle_window: float = 1.0
     min_handle_points: int = 2
     handle_share: float = 0.6
+    radius_percentile: float = 75.0
 
     def validate(self):
         if not 0.02 <= self.search_radius <= 0.3:
@@ -79,6 +82,8 @@ class ObjectShapeConfig:
             raise ValueError("object_shape/handle_window must be in [0.1, pi] rad")
         if self.min_points < 3 or self.min_handle_points < 1:
             raise ValueError("object_shape: min_points >= 3 and min_handle_points >= 1")
+        if not 0.0 <= self.radius_percentile <= 100.0:
+            raise ValueError("object_shape/radius_percentile must be in [0, 100]")
         if not 0.0 < self.handle_share <= 1.0:
             raise ValueError("object_shape/handle_share must be in (0, 1]")
         return self
@@ -172,16 +177,29 @@ def _cluster_from(points, seed_index, link):
 
 
 def _layer_radius(nearest, farthest, tolerance=0.0005):
-    """The radius (m) crossing most of one layer's cells (a cell missed by more than
-    `tolerance` m counts one), the smallest of those: a handle's
+    """(smallest, middle) m of the smallest run of radii crossing most of one layer's cells (a
+    cell missed by more than `tolerance` m counts one). The smallest for the handle: a handle's
     cells lie only outside the body, so a larger circle that also crosses them is not the
     body's (least squares of the misses preferred a circle passing near every cell, handle
-    included, over one crossing all the body's cells)."""
+    included, over one crossing all the body's cells). The middle for the body's radius:
+    every radius of the run crosses the same cells and the surface lies anywhere in them; the
+    lower end is biased small (in the benchmark's maps the bottle's 32.5 mm came out 28-31 mm,
+    and the grasp centre as much short)."""
     rs = np.arange(max(nearest.min(), 0.005), farthest.max() + 1e-4, 0.0005)
     miss = np.maximum(nearest[None, :] - rs[:, None], 0.0) \
         + np.maximum(rs[:, None] - farthest[None, :], 0.0)
     missed = np.sum(miss > tolerance, axis=1)
-    return float(rs[int(np.argmin(missed))])     # argmin: the first (smallest) of the best
+    best = np.flatnonzero(missed == missed.min())
+    gaps = np.flatnonzero(np.diff(best) > 1)
+    run = best[: gaps[0] + 1] if len(gaps) else best
+    return float(rs[run[0]]), float(rs[run].mean())
+
+
+def _handle_cells(far, members):
+    """(N,) bool of the cluster's points: the handle's (members indexes the far points)."""
+    out = np.zeros(len(far), bool)
+    out[np.flatnonzero(far)[members]] = True
+    return out
 
 
 def _cell_fit(xy, layer, shell, c0, r0, half, cap, span=0.008, step=0.001):
@@ -280,12 +298,14 @@ def measure_object_shape(points, object_point, surface, sight_xy, prior_radius, 
     dist = np.linalg.norm(rel, axis=1)
     nearest = np.linalg.norm(np.maximum(np.abs(rel) - half, 0.0), axis=1)
     farthest = np.linalg.norm(np.abs(rel) + half, axis=1)
+    # the handle: cells outside the smallest radius that crosses most of its layer's cells (a
+    # handle's cells lie only outside the body: a larger circle may cross them too)
     body_r = np.full(len(pts), r)
     radii = []
     for k in np.unique(layer):
         sel = (layer == k) & shell
         if sel.sum() >= 4:
-            body_r[layer == k] = _layer_radius(nearest[sel], farthest[sel])
+            body_r[layer == k] = _layer_radius(nearest[sel], farthest[sel])[0]
             radii.append(body_r[sel][0])
     if radii:
         r = float(np.clip(np.median(radii), lo, hi))
@@ -313,6 +333,15 @@ def measure_object_shape(points, object_point, surface, sight_xy, prior_radius, 
                              local[:, 2].max() + grow])
             handle = Handle(u, np.r_[c, 0.0] + 0.5 * (lo_b + hi_b) @ axes, 0.5 * (hi_b - lo_b),
                             int(members.sum()))
+    # the body's radius: per layer the middle of the radii crossing most of its cells, the
+    # handle's cells left out (the smallest such radius is the lower end: the bottle's 32.5 mm
+    # came out 28-31 mm); the wide sections (a sphere's equator, a tapered cup's rim: the
+    # near side that g measures, what the fingers open around), not the widest (noise)
+    body = shell if handle is None else shell & ~_handle_cells(far, members)
+    mids = [_layer_radius(nearest[sel], farthest[sel])[1] for sel in
+            ((layer == k) & body for k in np.unique(layer)) if sel.sum() >= 4]
+    if mids:
+        r = float(np.clip(np.percentile(mids, cfg.radius_percentile), lo, hi))
     msg = "%s: radius %.3f m, height %.3f m, %d points, %s" % (
         note, r, top - bottom, len(pts),
         "handle at %+.2f rad (%d points)" % (handle.angle, handle.points) if handle

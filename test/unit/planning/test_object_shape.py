@@ -67,7 +67,10 @@ def test_a_handle_at_the_end_of_the_visible_arc_is_not_swallowed_by_the_body():
     true = math.atan2(data["true_handle"][1], data["true_handle"][0])
     err = (shape.handle.angle - true + math.pi) % (2 * math.pi) - math.pi
     assert abs(err) < 0.3, shape.message
-    assert shape.radius == pytest.approx(OBJECTS["tall_mug"].width / 2, abs=0.003), shape.message
+    # the body's radius is the middle of the radii crossing its cells (no longer their lower
+    # end, which is biased small): 0.045 m here, where the fitted axis lies 3 mm off the true
+    # one; below the 0.048 m of the fit that swallowed the handle
+    assert shape.radius == pytest.approx(OBJECTS["tall_mug"].width / 2, abs=0.005), shape.message
 
 
 @pytest.mark.parametrize("object_id", ["water_bottle", "coffee_cup", "small_bottle", "orange"])
