@@ -7,7 +7,7 @@
 # --- sweep and aim (reference Algorithm 1: sweep_head, turn_head_to_object)
 sweep_pans: [-0.6, -0.2, 0.2]   # rad, head pans of the mapping sweep (the table spans about -0.5..0.3), visited in order from the end nearer the head's pan
 search_pans: [-1.0, 0.6, 1.0]   # rad, further pans looked at (mapping on) only when the sweep saw none of the class: the rest of a wide table (head limits +-1.5 rad), in order from the nearer end, up to the first pan that sees one
-sweep_dwell: 0.25               # s at each pan, after head_settle: the OctoMap integrates depth meanwhile (issue 18: 0.5 -> 0.25)
+sweep_dwell: 0.1                # s at each pan, after head_settle: the OctoMap integrates depth meanwhile, and while the head turns (issue 18: 0.5 -> 0.25 -> 0.1)
 head_settle: 0.2                # s after the head reached a pan before images count (0.3 -> 0.2)
 observe_frames: 5               # detections averaged (median) for g after aiming at the object
 observe_timeout: 2.0            # s to collect them; fewer are used if that is all there is
@@ -40,7 +40,7 @@ lower_gap: 0.01                 # m, the object is put back this much above wher
 lift_hold: 0.15                 # s held up before the fingers are checked (0.3 -> 0.15)
 empty_closure: 95.0             # finger closure 0..100: every finger at or beyond this = closed on nothing
 retreat: 0.10                   # m, retreat along the approach after releasing, before going to rest
-rest_clearance: 0.08            # m, hand raised straight up before the joint-space move to rest (clears the table and the object)
+rest_clearance: 0.08            # m, hand raised straight up before the move to rest until it stands this much above the grasp (clears the table and the object; what the retreat along an angled or top-down approach rose counts, issue 18)
 resting_pose: resting           # named pose of config/arm_poses.yaml at the end
 calibration_warning: 0.02       # m, at the pregrasp the wrist tags put the hand this far from the arm model's hand (through the believed camera): warn that the arm or camera mount moved since calibration (the servo cancels it; without online_correction planning does not)
 online_correction: true         # visual servoing only: at CHECK_TAGS the tags' hand pose against the model's gives the arm's correction, used for the rest of the episode (the planner's next candidates: visibility and collisions; the head's re-aim; lift, back-off and retreat directions). The open-loop baseline never uses it

@@ -162,7 +162,8 @@ class GraspConfig:
     empty_closure: float = 95.0           # finger closure (0..100) reached by all fingers = empty
     back_off: float = 0.08                # m, retreat along the approach before a retry
     retreat: float = 0.10                 # m, retreat along the approach after releasing
-    rest_clearance: float = 0.08          # m, hand raised before the joint move to rest
+    rest_clearance: float = 0.08          # m, hand raised to this above the grasp before the
+                                          # move to rest (the retreat's rise counts)
     resting_pose: str = "resting"         # named arm pose at the end
     calibration_warning: float = 0.02     # m, the tags' hand this far from the arm model's at
                                           # the pregrasp: warn that the calibration drifted
@@ -923,10 +924,14 @@ class GoToResting(GraspState):
 
     def execute(self, ud, ctx):
         # up first: a joint-space path to the resting pose from near the table top can sweep
-        # the hand through the table or the object
-        up = self.robot.move_hand_relative(np.array([0.0, 0.0, self.cfg.rest_clearance]), ctx)
-        if not up.success:
-            ctx.log.warning("raising the hand before resting failed: %s", up.message)
+        # the hand through the table or the object; to rest_clearance above the grasp: what
+        # the retreat along an angled or top-down approach rose already counts (issue 18)
+        raise_by = rest_raise(self.cfg.rest_clearance, self.robot.believed_hand_position(),
+                              ud["grasp_pose"])
+        if raise_by > 0.0:
+            up = self.robot.move_hand_relative(np.array([0.0, 0.0, raise_by]), ctx)
+            if not up.success:
+                ctx.log.warning("raising the hand before resting failed: %s", up.message)
         out = self.robot.go_to_named_pose(self.cfg.resting_pose, ctx)
         note = ""
         if not out.success:      # the object was grasped and verified: report it, and why
@@ -936,6 +941,20 @@ class GoToResting(GraspState):
             ud["object_class"], " after %d recoveries" % len(ud["recoveries"])
             if ud["recoveries"] else "", note))
         return "done"
+
+
+MIN_RAISE = 0.01     # m, a smaller raise before resting is not worth a motion
+
+
+def rest_raise(clearance, hand, grasp_pose):
+    """m to raise the hand (base_link z) before the move to rest so that it stands `clearance`
+    above the grasp (grasp_pose: 4x4, base_link; None: the whole clearance): the retreat along
+    an angled approach has risen part of it, a top-down one all of it. 0 below MIN_RAISE."""
+    if grasp_pose is None:
+        return clearance
+    rise = float(np.asarray(hand, float)[2] - np.asarray(grasp_pose, float)[2, 3])
+    raise_by = min(clearance, max(0.0, clearance - rise))
+    return raise_by if raise_by >= MIN_RAISE else 0.0
 
 
 def sweep_order(pans, head_pan):

@@ -814,3 +814,42 @@ def test_shipped_config_loads(pytestconfig):
     node_keys = {"log_dir", "log_rate", "arm_speed_fraction", "action_timeout"}
     cfg = fill_dataclass(GraspConfig, {k: v for k, v in d.items() if k not in node_keys})
     assert cfg.visual_feedback and cfg.stopping_distance == 0.005
+
+
+class TiltedGraspRobot(FakeRobot):
+    """Grasps along an approach pitched down by `pitch` (rad; pi/2: top-down)."""
+
+    def __init__(self, clock, pitch):
+        super().__init__(clock)
+        self.pitch = pitch
+
+    def move_to_pregrasp(self, target, object_class, exclude, ctx, feedback):
+        out = super().move_to_pregrasp(target, object_class, exclude, ctx, feedback)
+        if out.grasp_pose is not None:
+            c, s = np.cos(self.pitch), np.sin(self.pitch)
+            out.grasp_pose[:3, :3] = [[0.0, s, c], [1.0, 0.0, 0.0], [0.0, c, -s]]  # z: approach
+            self.hand = out.grasp_pose[:3, 3].copy()           # the servo ends at the grasp
+        return out
+
+
+@pytest.mark.parametrize("pitch, raised", [(0.0, 0.07), (0.6, 0.07 - 0.1 * np.sin(0.6)),
+                                           (np.pi / 2, None)])
+def test_the_raise_before_resting_counts_what_the_retreat_rose(clock, pitch, raised):
+    """The hand is raised to rest_clearance above the grasp before the move to rest: after a
+    horizontal approach by rest_clearance less the lower_gap it was put back from; after an
+    angled one the retreat (back along the approach) rose part of it; after a top-down one
+    all of it, and no raise is made (issue 18)."""
+    robot = TiltedGraspRobot(clock, pitch)
+    code, message, ud, states = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    moves = [c[1] for c in robot.calls if c[0] == "move_hand_relative"]
+    retreat = moves[2]                                   # lift, lower, retreat, (raise)
+    np.testing.assert_allclose(retreat, -0.1 * np.asarray(ud["grasp_pose"])[:3, 2], atol=1e-3)
+    if raised is None:
+        assert len(moves) == 3
+    else:
+        assert len(moves) == 4 and moves[3][:2] == (0.0, 0.0)
+        assert moves[3][2] == pytest.approx(raised, abs=1e-3)
+    assert robot.calls[-1] == ("go_to_named_pose", "resting")
+    hand_z = robot.believed_hand_position()[2]
+    assert hand_z - ud["grasp_pose"][2, 3] >= GraspConfig().rest_clearance - 0.01
