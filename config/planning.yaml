@@ -62,8 +62,15 @@ pregrasp:
   top_margin: 0.01             # m, such a raised grasp stays this far below the object's top
   lift_step: 0.004             # m of that raise per deviation unit: a grasp closing above a round object's centre squeezes it out (0 = raising is free)
   lift_check: 0.06            # m, the verification lift straight up from the grasp must be reachable (grasp.yaml lift_height)
-  handle_clearance: 0.012      # m, finger points (closures 0-50 at the grasp, open along the approach) this far from a measured handle's box
+  handle_clearance: 0.012      # m, closing finger points (closures 0-50 at the grasp, open along the approach) this far from a measured handle's box
+  handle_root_clearance: 0.0   # m, the finger roots' points (moving at most handle_root_motion while closing) this far from it: a handle in front of the palm, between the roots, is only pushed by the palm
+  handle_root_motion: 0.006    # m, a finger point moving at most this much from closure 0 to 50 is a root
   handle_deviation: 50         # deviation units added to a candidate whose fingers come closer (tried after every other one; 0 = handle ignored)
+  handle_root_spread: 0.05     # m, such fallbacks ranked by the handle's distance to the roots: one more deviation unit per handle_root_step closer than this (0 step = ranked equally)
+  handle_root_step: 0.01       # m
+  handle_yaws: [0.0, 0.3, -0.3]   # rad, extra approach yaws along a measured handle's direction (handle behind the object)
+  handle_closures: [0.0, 10.0, 20.0, 30.0, 40.0, 50.0]   # finger closures (0-100) checked against the handle at the grasp
+  body_tolerance: 0.003        # m, open fingers (grasp and approach) this far inside the measured body at most, else rejected (a finger on the rim)
   measure_shape: true          # measure the object's radius, top and handle in the map (planning/object_shape.py); its radius replaces half_depth
   object_shape:                # that measurement (m, rad)
     search_radius: 0.10        # m, xy around the prior centre

@@ -131,6 +131,17 @@ class PregraspConfig:
     handle_clearance: float = 0.012     # m, finger points this far from a measured handle's box
     handle_deviation: int = 50          # deviation units added to a candidate whose fingers come
                                         # closer (tried after all others; 0: handle ignored)
+    handle_root_clearance: float = 0.0  # m, the finger roots' points (moving at most
+                                        # handle_root_motion while closing) this far from it
+    handle_root_motion: float = 0.006   # m, a finger point moving at most this much between the
+                                        # least and most closed handle_closures is a root
+    handle_root_spread: float = 0.05    # m, near-handle candidates (the fallback) are ranked by
+    handle_root_step: float = 0.01      # how far the handle stays from the finger roots: one
+                                        # deviation unit per handle_root_step closer than
+                                        # handle_root_spread (0: ranked equally)
+    body_tolerance: float = 0.003       # m, open fingers (at the grasp and along the approach)
+                                        # may reach this far into the measured body; deeper, the
+                                        # candidate is rejected (a finger lands on the rim)
     handle_yaws: Sequence[float] = (0.0, 0.3, -0.3)   # rad, extra approach yaws about a
                                         # measured handle's direction (handle behind the object)
     handle_closures: Sequence[float] = (0.0, 10.0, 20.0, 30.0, 40.0, 50.0)  # finger closures
@@ -160,6 +171,15 @@ class PregraspConfig:
             raise ValueError("lift_step must be in [0, 0.1] m (0: no cost)")
         if not 0.0 <= self.handle_clearance <= 0.05:
             raise ValueError("handle_clearance must be in [0, 0.05] m")
+        if not 0.0 <= self.handle_root_clearance <= self.handle_clearance:
+            raise ValueError("handle_root_clearance must be in [0, handle_clearance] m")
+        if not 0.0 <= self.handle_root_motion <= 0.03:
+            raise ValueError("handle_root_motion must be in [0, 0.03] m")
+        if not 0.0 <= self.handle_root_spread <= 0.2 or not 0.0 <= self.handle_root_step <= 0.1:
+            raise ValueError("handle_root_spread must be in [0, 0.2] m, handle_root_step in "
+                             "[0, 0.1] m")
+        if not 0.0 <= self.body_tolerance <= 0.03:
+            raise ValueError("body_tolerance must be in [0, 0.03] m")
         if not 0 <= self.handle_deviation <= 1000:
             raise ValueError("handle_deviation must be in [0, 1000] deviation units")
         if not self.handle_closures or not all(0.0 <= c <= 100.0 for c in self.handle_closures):
@@ -342,6 +362,10 @@ class FingerSweep:
                             dense[c].append((pose @ (grid * half).T).T[:, :3])
         self.points = np.concatenate(points) if points else np.zeros((0, 3))
         self.dense = {c: np.concatenate(v) if v else np.zeros((0, 3)) for c, v in dense.items()}
+        # every dense closure holds the same points in the same order: how far each one moves
+        # between the least and the most closed of them (the roots by the palm barely move)
+        cs = sorted(self.dense)
+        self.dense_motion = np.linalg.norm(self.dense[cs[-1]] - self.dense[cs[0]], axis=1)
 
     def clearance(self, hand_pose, surface):
         """Smallest signed distance (m) of the finger points to the support plane (positive
@@ -351,10 +375,12 @@ class FingerSweep:
         return float(np.min(surface.signed_distance(self.points @ hand_pose[:3, :3].T
                                                     + hand_pose[:3, 3])))
 
-    def swept(self, hand_pose, closures=None):
-        """(N, 3) dense finger points (base_link) at the closures (all dense ones: None)."""
+    def swept(self, hand_pose, closures=None, mask=None):
+        """(N, 3) dense finger points (base_link) at the closures (all dense ones: None);
+        mask: (dense points,) bool, only those points."""
         cs = self.dense if closures is None else closures
-        pts = np.concatenate([self.dense[c] for c in cs])
+        pts = np.concatenate([self.dense[c] if mask is None else self.dense[c][mask]
+                              for c in cs])
         return pts @ hand_pose[:3, :3].T + hand_pose[:3, 3]
 
     def lowest(self, hand_pose):
@@ -535,21 +561,70 @@ class PregraspSelector:
         return g + half_depth * np.r_[sight, 0.0]
 
     def handle_distance(self, pre, grasp, handle):
-        """m, closest finger point to the handle's box: closing at the grasp (the dense
-        closures) and open along the straight approach from the pregrasp."""
-        d = float(np.min(handle.distance(self.fingers.swept(grasp))))
-        for s in np.linspace(0.0, 1.0, self.config.path_checks + 2)[:-1]:
+        """(closing, roots): m, the closest finger point to the handle's box among the points
+        that move as the fingers close (more than `handle_root_motion` between the least and
+        the most closed handle_closures) and among the roots by the palm that barely move;
+        each over the fingers closing at the grasp (the dense closures) and open along the
+        straight approach from the pregrasp."""
+        roots = self.fingers.dense_motion <= self.config.handle_root_motion
+        out = []
+        for mask in (~roots, roots):
+            if not mask.any():
+                out.append(math.inf)
+                continue
+            d = float(np.min(handle.distance(self.fingers.swept(grasp, mask=mask))))
+            for s in np.linspace(0.0, 1.0, self.config.path_checks + 2)[:-1]:
+                pose = grasp.copy()
+                pose[:3, 3] = (1 - s) * pre[:3, 3] + s * grasp[:3, 3]
+                d = min(d, float(np.min(handle.distance(
+                    self.fingers.swept(pose, (0.0,), mask=mask)))))
+            out.append(d)
+        return tuple(out)
+
+    def fingers_in_body(self, pre, grasp, shape):
+        """True when an open finger point (the least closed handle_closure) at the grasp or
+        along the straight approach lies more than `body_tolerance` inside the measured body
+        (its vertical cylinder from the bottom to the top): that finger lands on the object
+        (a steep approach to a tall mug put finger 1 on its rim, 8 mm into the body, and the
+        mug was not lifted) instead of closing around it."""
+        tol = self.config.body_tolerance
+        axis = np.asarray(shape.centre, float)[:2]
+        for s in np.linspace(0.0, 1.0, self.config.path_checks + 2):
             pose = grasp.copy()
             pose[:3, 3] = (1 - s) * pre[:3, 3] + s * grasp[:3, 3]
-            d = min(d, float(np.min(handle.distance(self.fingers.swept(pose, (0.0,))))))
-        return d
+            pts = self.fingers.swept(pose, (min(self.fingers.dense),))
+            inside = ((np.hypot(*(pts[:, :2] - axis).T) < shape.radius - tol)
+                      & (pts[:, 2] < shape.top - tol) & (pts[:, 2] > shape.bottom + tol))
+            if inside.any():
+                return True
+        return False
+
+    def handle_penalty(self, pre, grasp, handle):
+        """Deviation units added for the handle: 0 when no closing finger point comes within
+        `handle_clearance` of the handle's box and no root within `handle_root_clearance`;
+        else `handle_deviation` (tried after every other candidate) plus one unit per
+        `handle_root_step` that the roots come closer than `handle_root_spread`. A finger
+        closing on the handle flings the mug, while a handle between the roots, in front of
+        the palm, is only pushed by it and the fingers close on the body; among the fallbacks
+        a handle far from the roots (at the finger tips) is held more often: a tall mug whose
+        handle lay 0-1 cm from the roots was lifted in 8 of 46 hold trials, 4-5 cm in 15 of
+        27, 5 cm or more in 11 of 16 (bench_grasp_hold, yaw 2.1, every qualifying candidate)."""
+        cfg = self.config
+        closing, roots = self.handle_distance(pre, grasp, handle)
+        if closing >= cfg.handle_clearance and roots >= cfg.handle_root_clearance:
+            return 0
+        spread = 0 if cfg.handle_root_step <= 0.0 else \
+            int(round(max(0.0, cfg.handle_root_spread - roots) / cfg.handle_root_step))
+        return cfg.handle_deviation + spread
 
     def _placed_candidates(self, g, centre, half_depth, top, excluded, rejections, surface,
-                           handle=None):
-        """[(candidate, pregrasp pose, grasp pose)] of the candidates not excluded and not
-        stopped by the table, sorted by deviation including the table-clearance lift and the
-        handle penalty (cheap: no IK). Counts the others in rejections."""
+                           shape=None):
+        """[(candidate, pregrasp pose, grasp pose)] of the candidates not excluded, not stopped
+        by the table and (with a measured shape) not landing a finger on its body, sorted by
+        deviation including the table-clearance lift and the handle penalty (cheap: no IK).
+        Counts the others in rejections."""
         cfg = self.config
+        handle = None if shape is None else shape.handle
         placed = []
         n_z = max(float(surface.normal[2]), 1e-3) if hasattr(surface, "normal") else 1.0
         # a handle behind the object keeps clear of the closing fingers: approaches along it
@@ -579,11 +654,15 @@ class PregraspSelector:
             if cfg.lift_step > 0.0:
                 # a raised grasp closes above the centre: a round object is squeezed out of it
                 cand = replace(cand, deviation=cand.deviation + round(lift / cfg.lift_step))
-            if handle is not None and cfg.handle_deviation > 0 and \
-                    self.handle_distance(pre, grasp, handle) < cfg.handle_clearance:
+            if shape is not None and self.fingers_in_body(pre, grasp, shape):
+                rejections["fingers_on_object"] = rejections.get("fingers_on_object", 0) + 1
+                continue
+            penalty = 0 if handle is None or cfg.handle_deviation <= 0 else \
+                self.handle_penalty(pre, grasp, handle)
+            if penalty:
                 # fingers closing on the handle fling the mug: tried after every other one
                 rejections["near_handle"] = rejections.get("near_handle", 0) + 1
-                cand = replace(cand, deviation=cand.deviation + cfg.handle_deviation)
+                cand = replace(cand, deviation=cand.deviation + penalty)
             placed.append((cand, pre, grasp))
         placed.sort(key=lambda item: item[0].deviation)     # stable: offsets' order kept
         return placed
@@ -677,7 +756,8 @@ class PregraspSelector:
         level, level_best = None, None
         excluded = [np.asarray(e, float) for e in exclude]
         for cand, pre, grasp in self._placed_candidates(g, centre, half_depth, top, excluded,
-                                                        rejections, surface, handle):
+                                                        rejections, surface,
+                                                        shape if measured else None):
             if level is not None and cand.deviation != level:
                 if level_best is not None:
                     break

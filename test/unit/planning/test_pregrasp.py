@@ -285,7 +285,9 @@ def test_low_objects_clear_a_tilted_support_plane_under_a_pitched_camera(selecto
 def test_no_finger_comes_within_1_cm_of_the_handle_for_yaws_all_around(selector, object_id):
     """12 yaws: the handle measured from a synthetic depth cloud (5 mm points of the object's
     collision shapes); no chosen grasp has a finger point (closing 0-50 at the grasp, open
-    along the approach) within 1 cm of the true handle's surface."""
+    along the approach) that moves as they close within 1 cm of the true handle's surface, and
+    no finger root (the points by the palm that barely move: a handle between them is only
+    pushed by the palm) within 2 mm of it."""
     from scipy.spatial import cKDTree
     from vs_grasping.bench.grasp_hold_bench import handle_box_points, object_voxels
     from vs_grasping.planning.object_shape import measure_object_shape
@@ -305,17 +307,22 @@ def test_no_finger_comes_within_1_cm_of_the_handle_for_yaws_all_around(selector,
         choice = selector.select(g, half_depth=spec.width / 2, shape=shape)
         assert choice.success, (yaw, choice.message)
         handle = cKDTree(handle_box_points(object_id, centre, yaw, table))
-        pts = [selector.fingers.swept(choice.grasp_pose)]
-        for s in np.linspace(0.0, 1.0, 5):
-            pose = choice.grasp_pose.copy()
-            pose[:3, 3] = (1 - s) * choice.pregrasp_pose[:3, 3] + s * choice.grasp_pose[:3, 3]
-            pts.append(selector.fingers.swept(pose, (0.0,)))
-        d = float(handle.query(np.concatenate(pts))[0].min())
+        roots = selector.fingers.dense_motion <= selector.config.handle_root_motion
+        d = []
+        for mask in (~roots, roots):
+            pts = [selector.fingers.swept(choice.grasp_pose, mask=mask)]
+            for s in np.linspace(0.0, 1.0, 5):
+                pose = choice.grasp_pose.copy()
+                pose[:3, 3] = (1 - s) * choice.pregrasp_pose[:3, 3] \
+                    + s * choice.grasp_pose[:3, 3]
+                pts.append(selector.fingers.swept(pose, (0.0,), mask=mask))
+            d.append(float(handle.query(np.concatenate(pts))[0].min()))
         if "near the handle" in choice.message:
             # the handle points back towards the robot (tall mug at yaw 3.1-4.2 rad): no approach the
             # arm reaches with the wrist tag in view keeps the fingers 1 cm off it; said so
             fallback.append(yaw)
-        elif d < 0.01:
-            close.append("yaw %.2f: %.3f m (%s)" % (yaw, d, choice.message))
+        elif d[0] < 0.01 or d[1] < 0.002:
+            close.append("yaw %.2f: closing %.3f m, roots %.3f m (%s)" % (yaw, d[0], d[1],
+                                                                         choice.message))
     assert not close, "; ".join(close)
     assert len(fallback) <= 3, fallback
