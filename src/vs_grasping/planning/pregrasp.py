@@ -58,11 +58,21 @@ plane is used as such, not as one height); a raise for clearance goes straight u
 n_z x raise to it. The verification lift stays straight up in base_link: the executive lifts so.
 Object shape (planning.object_shape.ObjectShape, measured from the map, optional): its radius
 replaces half_depth, its top the top above, and its handle region is kept free:
-  (e) no finger point (the fingers' collision boxes sampled on a 3x3x3 grid, at closures 0 to 50
-      at the grasp, and open along the approach) comes within `handle_clearance` of the
-      handle's box; a candidate that does is tried only after every other one (deviation +
-      `handle_deviation`): fingers closing on a handle fling a mug off the table, while one
-      with the handle behind it or clear of the fingers is grasped by its body.
+  (e) no closing finger point (the fingers' collision boxes sampled on a 3x3x3 grid, at
+      closures 0 to 50 at the grasp, and open along the approach) comes within
+      `handle_clearance` of the handle's box, and no root (the points by the palm that move
+      at most `handle_root_motion` while closing) within `handle_root_clearance`; a candidate
+      that does is tried only after every other one (deviation + `handle_deviation`, plus a
+      unit per `handle_root_step` the roots come closer than `handle_root_spread`): fingers
+      closing on a handle fling a mug off the table, while one with the handle behind it, in
+      front of the palm between the roots (the palm only pushes it) or clear of the fingers is
+      grasped by its body; among the fallbacks a handle at the finger tips is held more often
+      than one at a root. Approaches along the handle (`handle_yaws` about its direction) are
+      tried besides yaw_offsets;
+  (f) no open finger point (at the grasp and along the approach) lies more than
+      `body_tolerance` inside the measured body (cylinder from its bottom to its top): such a
+      finger lands on the object (a steep approach puts it on a tall mug's rim) instead of
+      closing around it (rejected: fingers_on_object).
 Head aim: pan = atan2 of the object point seen from the pan axis + head_pan_offset (default
 -0.15 rad: the head turns slightly to the right of the object, towards the arm that comes from
 the robot's right, so the wrist stays in view), clipped to the pan limits.
