@@ -34,6 +34,7 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg, JointTraj
 
 from vs_grasping.msg import (FollowJointTrajectoryAction, FollowJointTrajectoryGoal,
                              SetFingerPositionsAction, SetFingerPositionsGoal, SimStatus)
+from vs_grasping.nodes.ros_io import GoalWatch
 from vs_grasping.planning.arm_motion import joint_move, straight_line
 from vs_grasping.planning.kinematics import ArmKinematics
 from vs_grasping.robot.names import ARM_JOINTS, BASE_FRAME, END_EFFECTOR_FRAME
@@ -114,12 +115,18 @@ class KinovaManipulation:
 
     # ------------------------------------------------------------------ fingers
     def _wait(self, client, limit, preempted):
-        """None when the goal finished, else an Outcome (timed out / preempted; goal cancelled)."""
-        deadline = rospy.get_time() + limit
+        """None when the goal finished, else an Outcome (timed out, preempted, or its server
+        gone: ros_io.GoalWatch, e.g. a driver or simulator that died; goal cancelled)."""
+        deadline, watch = rospy.get_time() + limit, GoalWatch(client)
         while not client.wait_for_result(rospy.Duration(0.05)):
             if preempted is not None and preempted():
                 client.cancel_goal()
                 return Outcome(False, SimStatus.PREEMPTED, "preempted")
+            gone = watch.gone()
+            if gone:
+                client.cancel_goal()
+                client.stop_tracking_goal()
+                return Outcome(False, SimStatus.PREEMPTED, gone)
             if rospy.get_time() > deadline or rospy.is_shutdown():
                 client.cancel_goal()
                 return Outcome(False, SimStatus.PREEMPTED, "goal timed out after %.1f s" % limit)
