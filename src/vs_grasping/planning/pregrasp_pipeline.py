@@ -431,7 +431,8 @@ class PregraspPipeline:
                                 settle=SETTLE_AFTER_MOVE if approach is not None else 0.0)
         if outcome is None:
             return fail(PlanningStatus.PREEMPTED, "preempted while moving; the arm was stopped")
-        arrival = out.q_pregrasp
+        # where the trajectory ends: behind the pregrasp when the line is still to come
+        arrival = plan.trajectory.goal if approach is not None else out.q_pregrasp
         if outcome.success and approach is not None:
             outcome = self.arm.move_eef_relative(*(to_model @ np.asarray(approach, float)),
                                                  preempted=preempted)

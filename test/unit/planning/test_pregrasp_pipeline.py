@@ -257,11 +257,15 @@ def test_arrival_miss_is_an_execution_failure():
     assert r.final_error == pytest.approx(0.05)
 
 
-def test_a_failed_trajectory_skips_the_approach():
+@pytest.mark.parametrize("through, goal", [(True, Q_PREGRASP), (False, Q_BEHIND)])
+def test_a_failed_trajectory_skips_the_approach(through, goal):
+    """The error is measured to where the failed trajectory was to end: the pregrasp when the
+    line was in it, else the point behind it."""
     arm = FakeArm(execute_ok=False)
-    r = pipeline(arm=arm).run(request())
+    r = pipeline(arm=arm, planner=FakePlanner(through=through)).run(request())
     assert r.code == PlanningStatus.EXECUTION_FAILED and r.message.startswith("trajectory action")
     assert [c[0] for c in arm.calls] == ["execute"]
+    assert r.final_error == pytest.approx(np.max(np.abs(goal - Q_START)))
 
 
 def test_requests_refused_before_planning():
