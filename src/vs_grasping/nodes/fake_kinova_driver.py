@@ -38,7 +38,7 @@ from kinova_msgs.msg import (ArmJointAnglesAction, ArmJointAnglesResult, FingerP
 from vs_grasping.msg import (FollowJointTrajectoryAction, FollowJointTrajectoryGoal,
                              SetFingerPositionsAction, SetFingerPositionsGoal, SimStatus)
 from vs_grasping.nodes.kinova_adapter import from_msg, to_msg
-from vs_grasping.nodes.ros_io import read_params
+from vs_grasping.nodes.ros_io import GoalWatch, read_params
 from vs_grasping.robot.fingers import angle_to_closure
 from vs_grasping.robot.kinova import (FINGER_COUNTS_CLOSED, FINGER_FIELDS, DspCommandBuffer,
                                       FakeKinovaDriverParams, closure_to_counts, counts_to_closure,
@@ -159,12 +159,19 @@ class FakeKinovaDriver:
             return
         counts = np.clip(counts, 0.0, FINGER_COUNTS_CLOSED)
         self.sim_fingers.send_goal(SetFingerPositionsGoal(positions=counts_to_closure(counts).tolist()))
+        watch = GoalWatch(self.sim_fingers)
         while not self.sim_fingers.wait_for_result(rospy.Duration(POLL)):
             if server.is_preempt_requested() or rospy.is_shutdown():
                 self.sim_fingers.cancel_goal()
                 self.sim_fingers.wait_for_result(rospy.Duration(2.0))
                 result.fingers = finger_msg(self._reached())
                 server.set_preempted(result)
+                return
+            gone = watch.gone()
+            if gone:                  # the simulator died: kinova-ros aborts the goal
+                self.sim_fingers.stop_tracking_goal()
+                result.fingers = finger_msg(self._reached())
+                server.set_aborted(result, "simulator finger action: %s" % gone)
                 return
         reply = self.sim_fingers.get_result()
         code = reply.status.code if reply is not None else SimStatus.INVALID_REQUEST
@@ -204,12 +211,16 @@ class FakeKinovaDriver:
         try:
             self.sim_traj.send_goal(FollowJointTrajectoryGoal(
                 trajectory=msg, goal_tolerance=float(deg_to_rad(self.p.joint_angles_tolerance))))
-            preempted = False
+            preempted, gone, watch = False, "", GoalWatch(self.sim_traj)
             while not self.sim_traj.wait_for_result(rospy.Duration(POLL)):
                 if server.is_preempt_requested() or rospy.is_shutdown():
                     self.sim_traj.cancel_goal()
                     self.sim_traj.wait_for_result(rospy.Duration(2.0))
                     preempted = True
+                    break
+                gone = watch.gone()
+                if gone:              # the simulator died
+                    self.sim_traj.stop_tracking_goal()
                     break
         finally:
             with self.lock:
@@ -218,6 +229,8 @@ class FakeKinovaDriver:
         result.angles = JointAngles(**to_kinova_joints(rad_to_deg(q)))
         if preempted:
             server.set_preempted(result)
+        elif gone:
+            server.set_aborted(result, "simulator trajectory action: %s" % gone)
         elif self.sim_traj.get_state() == GoalStatus.SUCCEEDED:
             server.set_succeeded(result)
         else:

@@ -35,7 +35,7 @@ from kinova_msgs.msg import (FingerPosition, JointVelocity, SetFingersPositionAc
 from vs_grasping.msg import (FollowJointTrajectoryAction, FollowJointTrajectoryFeedback,
                              FollowJointTrajectoryResult, SetFingerPositionsAction,
                              SetFingerPositionsFeedback, SetFingerPositionsResult, SimStatus)
-from vs_grasping.nodes.ros_io import read_params
+from vs_grasping.nodes.ros_io import GoalWatch, read_params
 from vs_grasping.robot.kinova import (FINGER_FIELDS, N_ARM, JointStateData, KinovaAdapterParams,
                                       TrajectoryTracker, VelocityStream, closure_to_counts,
                                       counts_to_closure, driver_to_stack_state, merge_states,
@@ -254,7 +254,7 @@ class KinovaAdapter:
         self.finger_client.send_goal(SetFingersPositionGoal(
             fingers=FingerPosition(**dict(zip(FINGER_FIELDS, counts.tolist())))))
         deadline = rospy.get_time() + self.p.finger_timeout
-        feedback = SetFingerPositionsFeedback()
+        feedback, watch = SetFingerPositionsFeedback(), GoalWatch(self.finger_client)
         while not self.finger_client.wait_for_result(rospy.Duration(POLL)):
             with self.lock:
                 closure = self.closure
@@ -265,6 +265,11 @@ class KinovaAdapter:
                 self.finger_client.cancel_goal()
                 self.finger_client.wait_for_result(rospy.Duration(2.0))
                 return finish(SimStatus.PREEMPTED, "preempted", self._reached(), server.set_preempted)
+            gone = watch.gone()
+            if gone:                  # the driver died or restarted
+                self.finger_client.stop_tracking_goal()
+                return finish(SimStatus.INVALID_REQUEST, "driver finger action: %s" % gone,
+                              self._reached(), server.set_aborted)
             if rospy.get_time() > deadline:
                 self.finger_client.cancel_goal()
                 return finish(SimStatus.INVALID_REQUEST, "the driver did not end the finger goal "
