@@ -698,25 +698,37 @@ class PregraspSelector:
         return "", q_pre, q_grasp, tag, cos
 
     def count_qualifying(self, object_point, half_depth=0.03, surface=None, cap=None,
-                         max_evaluated=None, deadline=None):
+                         max_evaluated=None, deadline=None, shape=None):
         """(qualifying, evaluated, rejections) for the object point g (base_link, m): how many
         candidates pass every check of select except the map's collision check (the standing
         pose choice asks this for base poses the map was not made from), tried in select's
         order (by deviation). cap: stop once this many qualify; max_evaluated: stop after this
         many IK-checked candidates; deadline: a time.monotonic() value to stop at (None: no
-        limit). No shape or handle (the map is not used); the head aimed as select aims it."""
+        limit). shape: the measured ObjectShape in this base_link or None: its radius, top and
+        body as in select, and a candidate whose fingers come near its handle does not count
+        (a base pose from which the handle stays clear counts more). The map's voxels are not
+        used; the head aimed as select aims it."""
         g = np.asarray(object_point, dtype=float).reshape(3)
         if not np.all(np.isfinite(g)):
             return 0, 0, {"not_finite": 1}
         cfg = self.config
         pan = self.head.pan_towards(g, cfg.head_pan_offset)
         surface = as_surface(cfg.table_height if surface is None else surface)
+        measured = shape is not None and shape.measured
+        if measured:
+            half_depth = float(shape.radius)
         centre = self.object_centre(g, half_depth)
         top = 2.0 * g[2] - surface.height_at(g)
+        if measured:
+            top = max(top, float(shape.top))
         rejections = {}
         qualifying = evaluated = 0
-        for _cand, pre, grasp in self._placed_candidates(g, centre, half_depth, top, [],
-                                                         rejections, surface):
+        for cand, pre, grasp in self._placed_candidates(g, centre, half_depth, top, [],
+                                                        rejections, surface,
+                                                        shape if measured else None):
+            if measured and shape.handle is not None and \
+                    cand.deviation >= cfg.handle_deviation > 0:
+                break                   # sorted: only near-handle candidates are left
             if (cap is not None and qualifying >= cap) or \
                     (max_evaluated is not None and evaluated >= max_evaluated) or \
                     (deadline is not None and time.monotonic() >= deadline):

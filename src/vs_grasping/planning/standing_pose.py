@@ -205,6 +205,21 @@ def transform_point(point, pose: StandingPose):
     return t[:3, :3].T @ (np.asarray(point, float) - t[:3, 3])
 
 
+def transform_shape(shape, pose: StandingPose):
+    """A measured planning.object_shape.ObjectShape (current base_link) in `pose`'s base_link:
+    its axis and handle box moved and turned with the base (a planar move: heights stay)."""
+    from dataclasses import replace
+    if shape is None:
+        return None
+    t = pose.matrix()
+    rot = t[:3, :3].T
+    handle = shape.handle
+    if handle is not None:
+        handle = replace(handle, direction=rot @ np.asarray(handle.direction, float),
+                         centre=transform_point(handle.centre, pose))
+    return replace(shape, centre=transform_point(shape.centre, pose), handle=handle)
+
+
 def _steps(lo, hi, step):
     n = int(math.floor((hi - lo) / step + 1e-9))
     return [lo + i * step for i in range(n + 1)]
@@ -257,14 +272,18 @@ def candidate_poses(params: StandingPoseParams, edge_start, edge_end,
 
 
 def choose_standing_pose(object_point, plane, edge_start, edge_end,
-                         count_qualifying: Callable[[np.ndarray, Plane], int],
-                         params: StandingPoseParams = None, clock=time.thread_time):
+                         count_qualifying: Callable[..., int],
+                         params: StandingPoseParams = None, clock=time.thread_time,
+                         shape=None):
     """Choose the standing pose (see the module docstring). object_point: g (3,) m, current
     base_link; plane: the support plane (normal, offset: e.g. mapping.support_surface.
     SupportSurface) in it; edge_start / edge_end: the table's near edge (its end points, m);
-    count_qualifying(object point, plane) -> qualifying candidates, both in a pose's base_link;
-    clock: s, what time_budget is measured in (the thread's CPU time). Returns a
-    StandingPoseChoice (never raises for bad input); its planning_time is wall time."""
+    count_qualifying(object point, plane) -> qualifying candidates, both in a pose's base_link
+    (with `shape`: count_qualifying(object point, plane, shape), the shape in that base_link
+    too, so that a pose from which the fingers clear a measured handle counts more);
+    clock: s, what time_budget is measured in (the thread's CPU time); shape: the measured
+    ObjectShape (current base_link) or None. Returns a StandingPoseChoice (never raises for
+    bad input); its planning_time is wall time."""
     p = (params or StandingPoseParams()).validate()
     t0, wall0 = clock(), time.monotonic()
     g = np.asarray(object_point, float).reshape(-1)
@@ -278,8 +297,10 @@ def choose_standing_pose(object_point, plane, edge_start, edge_end,
         return StandingPoseChoice(NO_SURFACE, "no usable table edge: %s" % e)
 
     def count(pose):
-        pose.count = min(int(count_qualifying(transform_point(g, pose),
-                                              transform_plane(plane, pose))), p.candidates_cap)
+        args = (transform_point(g, pose), transform_plane(plane, pose))
+        if shape is not None:
+            args += (transform_shape(shape, pose),)
+        pose.count = min(int(count_qualifying(*args)), p.candidates_cap)
         return pose.count
 
     here = StandingPose(0.0, 0.0, 0.0)
