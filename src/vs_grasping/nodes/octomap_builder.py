@@ -17,13 +17,20 @@ Publishes:
                     frames, integration time against ~diagnostics/latency_*), "clock"
 Services (all reply with vs_grasping/PlanningStatus):
   ~clear   vs_grasping/OctomapClear      empty the tree (rebuilt per grasp by the caller)
-  ~get     vs_grasping/OctomapGet        binary tree (.bt format) + occupied voxel centres
+  ~get     vs_grasping/OctomapGet        binary tree (.bt format) + occupied voxel centres (the
+                                         centres with the exclusions are kept until the map
+                                         changes: the leaf walk takes seconds under load)
   ~save    vs_grasping/OctomapSave       write a .bt file (octovis)
   ~exclude vs_grasping/OctomapExclude    sphere around the target left out of the map
-  ~enable  std_srvs/SetBool              pause / resume integrating depth frames
+  ~enable  std_srvs/SetBool              pause / resume integrating depth frames; a pause
+                                         (the sweep's end) fits the support surface and
+                                         collects the occupied centres at once, for the planner
   ~get_support_surface vs_grasping/GetSupportSurface  the support surface, optionally the one just
                                          below a point (e.g. the object point: the table, not
-                                         the floor); a fresh fit
+                                         the floor); from the fit of the current depth
+                                         points (mapping.surface_cache: one RANSAC fit per
+                                         map state, made when integration is paused or at the
+                                         first query after new frames or a clear)
 Parameters: the `octomap` section of config/planning.yaml (each key documented there, with its
 unit) in the private namespace, read once into planning.params.OctomapSection (the map's
 mapping.octomap_core.OctomapConfig with its `support_surface` subsection, plus the node's
@@ -46,6 +53,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from vs_grasping import diagnostics as diag
 from vs_grasping.mapping import support_surface
 from vs_grasping.mapping.octomap_core import OctomapCore
+from vs_grasping.mapping.surface_cache import KeptUntilChanged, SupportSurfaceCache
 from vs_grasping.msg import PlanningStatus, SupportSurface
 from vs_grasping.nodes.diagnostics_ros import NodeDiagnostics, read_diagnostics_params
 from vs_grasping.nodes.ros_io import (RosLogger, depth_from_image, point_in_frame, read_params,
@@ -80,6 +88,11 @@ class OctomapBuilderNode:
         self.last_stamp = None           # stamp and optical frame of the last integrated frame
         self.optical_frame = ""
         self.integration_time = None     # s (wall clock) the last frame took to integrate
+        self.surface_cache = SupportSurfaceCache(self.fit_support_surface,
+                                                 self.core.config.support_surface)
+        # the occupied centres with the exclusions applied (~get's and the markers'), kept until
+        # the map changes; read and invalidated under self.lock only
+        self.occupied = KeptUntilChanged(self.core.occupied_centres)
         self._diagnostics(read_diagnostics_params())
         self.tf_buffer = tf2_ros.Buffer(rospy.Duration(30.0))
         self.tf_listener = tf2_ros.TransformListener(self.tf_buffer)
@@ -155,6 +168,8 @@ class OctomapBuilderNode:
             stats = self.core.integrate_depth(depth, self.info, cam, links, self.dist)
             self.integration_time = time.monotonic() - t0
             self.dirty = self.support_dirty = True
+            self.surface_cache.invalidate()
+            self.occupied.invalidate()
             self.last_stamp, self.optical_frame = stamp, msg.header.frame_id
         rospy.logdebug("octomap_builder: %s", stats)
         if self.params.marker_rate == 0:
@@ -167,20 +182,34 @@ class OctomapBuilderNode:
             if not req.keep_exclusions:
                 self.core.clear_exclusions()
             self.dirty = self.support_dirty = True
+            self.surface_cache.invalidate()
+            self.occupied.invalidate()
         self.publish_markers()
         return OctomapClearResponse(status(PlanningStatus.SUCCESS, "map cleared"))
 
     def on_get(self, req):
+        t0 = time.monotonic()
         with self.lock:
-            frames = self.core.frames_inserted
-            occ = self.core.occupied_centres(apply_exclusions=req.with_exclusions)
+            frames, kept = self.core.frames_inserted, self.occupied.fresh
+            occ = (self.occupied.get() if req.with_exclusions
+                   else self.core.occupied_centres(apply_exclusions=False))
+            t1 = time.monotonic()
             data = self.core.to_bytes()
+        t2 = time.monotonic()
+        # Python floats (tolist) make the Points about twice as fast as numpy scalars do
+        points = [Point(x, y, z) for x, y, z in occ.tolist()]
+        t3 = time.monotonic()
         code = PlanningStatus.SUCCESS if frames else PlanningStatus.NO_MAP
         msg = ("%d occupied voxels from %d frames" % (len(occ), frames) if frames
                else "no depth frame integrated yet")
+        # wall times of the parts (issue 18: what the planner's map fetch waits for)
+        rospy.loginfo("octomap_builder: get: %d voxels; centres %.0f ms (%s), tree %.0f ms "
+                      "(%d B), points %.0f ms", len(occ), (t1 - t0) * 1e3,
+                      "kept" if kept and req.with_exclusions else "computed",
+                      (t2 - t1) * 1e3, len(data), (t3 - t2) * 1e3)
         return OctomapGetResponse(status=status(code, msg), frame_id=self.params.frame_id,
                                   resolution=self.core.config.resolution, frames=frames,
-                                  data=data, occupied=[Point(*p) for p in occ])
+                                  data=data, occupied=points)
 
     def on_save(self, req):
         path = req.path or self.params.save_path
@@ -212,6 +241,7 @@ class OctomapBuilderNode:
             if req.radius > 0:
                 self.core.exclude_sphere(centre, req.radius)
             self.dirty = True
+            self.occupied.invalidate()     # the support surface ignores the exclusions
         return OctomapExcludeResponse(status(PlanningStatus.SUCCESS, "excluding %.3f m around "
                                              "(%.3f, %.3f, %.3f)" % (req.radius, *centre)))
 
@@ -227,7 +257,11 @@ class OctomapBuilderNode:
                 return GetSupportSurfaceResponse(
                     status(PlanningStatus.INVALID_REQUEST, fit.message),
                     support_surface_to_msg(fit, header))
-        fit, frames, cam = self.fit_support_surface(below)
+        t0, cached = time.monotonic(), self.surface_cache.fresh
+        fit, (frames, cam) = self.surface_cache.query(below)
+        rospy.loginfo("octomap_builder: get_support_surface: %s in %.0f ms (wall)",
+                      "the kept fit" if cached else "a fit of new depth",
+                      (time.monotonic() - t0) * 1e3)
         msg = support_surface_to_msg(fit, header, frames, cam, self.optical_frame, query=below)
         code = {support_surface.SUCCESS: PlanningStatus.SUCCESS,
                 support_surface.INVALID_QUERY: PlanningStatus.INVALID_REQUEST}.get(
@@ -235,24 +269,36 @@ class OctomapBuilderNode:
         return GetSupportSurfaceResponse(
             status(code, "%s (%d depth frames since the clear)" % (fit.message, frames)), msg)
 
-    def fit_support_surface(self, below=None):
-        """(SurfaceFit, frames fed, last camera pose). The fit runs outside the lock (up to a
-        few hundred ms): the estimator rebinds its cloud on every change and never edits it in
-        place, so a fit reads one consistent cloud while frames keep coming."""
+    def fit_support_surface(self):
+        """(SurfaceFit of the whole cloud, (frames fed, last camera pose)): surface_cache's
+        compute. The fit runs outside the lock (up to a few hundred ms): the estimator rebinds
+        its cloud on every change and never edits it in place, so a fit reads one consistent
+        cloud while frames keep coming."""
         with self.lock:
             frames, cam = self.core.support.frames, self.core.support.base_t_camera
-        return self.core.support_surface(below), frames, cam
+        return self.core.support_surface(), (frames, cam)
 
     def on_enable(self, req):
         self.enabled = bool(req.data)
+        if not self.enabled:
+            # the sweep is over: fit now, so that the pregrasp request's query finds it ready
+            # (the caller does not wait for the fit; a query during it waits for its result)
+            threading.Thread(target=self.prepare_for_planning, daemon=True).start()
         return SetBoolResponse(True, "integration %s" % ("on" if self.enabled else "paused"))
+
+    def prepare_for_planning(self):
+        """After the sweep (integration paused): fit the support surface and collect the
+        occupied centres now, so that the planner's queries find them ready."""
+        self.surface_cache.refresh()
+        with self.lock:
+            self.occupied.get()
 
     # --- output -----------------------------------------------------------------------------------
     def publish_support_surface(self):
         if not self.support_dirty:
             return
         self.support_dirty = False
-        fit, frames, cam = self.fit_support_surface()
+        fit, (frames, cam) = self.surface_cache.query()
         stamp = self.last_stamp or rospy.Time.now()
         header = Header(frame_id=self.params.frame_id, stamp=stamp)
         self.support_pub.publish(support_surface_to_msg(fit, header, frames, cam,
@@ -265,7 +311,7 @@ class OctomapBuilderNode:
         if not self.dirty:
             return
         with self.lock:
-            occ = self.core.occupied_centres()
+            occ = self.occupied.get()
             self.dirty = False
         self.marker_pub.publish(voxel_markers(occ, self.core.config.resolution,
                                               self.params.frame_id, rospy.Time.now()))
