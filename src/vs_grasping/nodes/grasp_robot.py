@@ -23,6 +23,7 @@ tf (believed model, robot_state_publisher): base_link <-> camera_frame (the head
 frame, grasp_manager's ~camera_frame; the servo target's frame), hand_tool.
 """
 import math
+import threading
 
 import numpy as np
 import rospy
@@ -39,10 +40,11 @@ from vs_grasping.diagnostics import constant_names
 from vs_grasping.executive.grasp_robot_core import POLL, GraspRobotCore
 from vs_grasping.executive.grasp_states import (MotionOutcome, PregraspOutcome, ServoOutcome,
                                                 StandingPoseOutcome)
+from vs_grasping.executive.servo_target_sync import HeldStamps, TargetDelivery
 from vs_grasping.executive.state_machine import Preempted
 from vs_grasping.msg import (HandTracking, MoveToJointsAction, MoveToJointsGoal, ObjectDetection,
                              PlanAndExecutePregraspAction, PlanAndExecutePregraspGoal,
-                             PlanningStatus, VisualServoAction, VisualServoGoal)
+                             PlanningStatus, ServoStatus, VisualServoAction, VisualServoGoal)
 from vs_grasping.nodes.manipulation import KinovaManipulation
 from vs_grasping.nodes.ros_io import (GoalWatch, RosLogger, matrix_to_pose, pose_to_matrix,
                                       transform_to_matrix, yaw_quaternion)
@@ -51,7 +53,8 @@ from vs_grasping.robot.names import (ARM_JOINTS, BASE_FRAME, CAMERA_OPTICAL_FRAM
                                      FOOTPRINT_FRAME, HAND_FRAME, HEAD_JOINT, ODOM_FRAME)
 from vs_grasping.srv import ChooseStandingPose, ChooseStandingPoseResponse, OctomapClear
 
-TARGET_SETTLE = 0.2    # s, a changed servo goal reaches servo_node (3 target periods at 15 Hz)
+TARGET_SETTLE = 0.2    # s, at most, for servo_node to report the servo goal just published
+TARGET_POLL = 0.005    # s, how often that is looked at (servo_status comes every 0.01 s)
 SERVO_MARGIN = 10.0    # s, a servo goal answers within its timeout plus this, or is abandoned
 SERVER_LOST = -100     # ServoOutcome code (not a ServoStatus one): the servo server went away
 PLANNED_MOVE_SERVER_WAIT = 1.0   # s, wait for pregrasp_planner/move_to_joints before falling back
@@ -76,6 +79,9 @@ class RosGraspRobot(GraspRobotCore):
                                          latch=True)
         self.head_pub = rospy.Publisher("head/pan_command", Float64, queue_size=1, latch=True)
         self.servo_target_pub = rospy.Publisher("~servo_target", PointStamped, queue_size=5)
+        self.held_stamps = HeldStamps()
+        self.held_publish_lock = threading.Lock()    # a held goal's computation and publication
+        self.target_delivery = TargetDelivery()
         self.velocity_pub = rospy.Publisher("arm/joint_velocity_command", JointState,
                                             queue_size=1)
         self.action_timeout = float(action_timeout)
@@ -101,6 +107,7 @@ class RosGraspRobot(GraspRobotCore):
         rospy.Subscriber("object_localizer/target_point", PointStamped, self._on_target,
                          queue_size=5)
         rospy.Subscriber("marker_tracker/status", HandTracking, self._on_hand, queue_size=5)
+        rospy.Subscriber("servo_status", ServoStatus, self._on_servo_status, queue_size=1)
 
     # ------------------------------------------------------------------ callbacks
     def _transform(self, target, source, stamp=rospy.Time(0), timeout=0.2):
@@ -133,13 +140,35 @@ class RosGraspRobot(GraspRobotCore):
         self.servo_target_pub.publish(out)
 
     def _publish_held(self, _event):
-        goal = self.held_servo_goal()
-        if goal is None:
-            return
-        out = PointStamped()
-        out.header.stamp, out.header.frame_id = rospy.Time.now(), self.camera_frame
-        out.point.x, out.point.y, out.point.z = goal.tolist()
-        self.servo_target_pub.publish(out)
+        """Publish the held servo goal; returns its stamp (s), None when there is none. Stamps
+        grow strictly and are taken with the goal under one lock: a message stamped after a goal
+        change carries the new goal (servo_target_sync)."""
+        with self.held_publish_lock:
+            goal = self.held_servo_goal()
+            if goal is None:
+                return None
+            stamp = self.held_stamps.next(rospy.get_time())
+            out = PointStamped()
+            out.header.stamp, out.header.frame_id = rospy.Time.from_sec(stamp), self.camera_frame
+            out.point.x, out.point.y, out.point.z = goal.tolist()
+            self.servo_target_pub.publish(out)
+            return out.header.stamp.to_sec()
+
+    def _on_servo_status(self, msg):
+        self.target_delivery.on_status(msg.header.stamp.to_sec(), msg.target_age,
+                                       msg.target_latency)
+
+    def _await_servo_target(self, ctx, sent_stamp):
+        """Sleep until servo_node reports the target stamped sent_stamp (s) or a later one, at
+        most TARGET_SETTLE (then the run starts as it did after the fixed settle)."""
+        deadline = rospy.get_time() + TARGET_SETTLE
+        while not self.target_delivery.has(sent_stamp):
+            left = deadline - rospy.get_time()
+            if left <= 0.0:
+                rospy.logwarn("grasp_manager: servo_node did not report the new servo goal "
+                              "within %.2f s; servoing anyway" % TARGET_SETTLE)
+                return
+            ctx.sleep(min(TARGET_POLL, left))
 
     def _on_hand(self, msg):
         if msg.code == HandTracking.OK:
@@ -296,8 +325,11 @@ class RosGraspRobot(GraspRobotCore):
     def visual_servo(self, ctx, stopping_distance, timeout, desired_orientation, feedback):
         # the goal point may just have changed (two-stage approach): let servo_node receive the
         # new target before the run starts, or it would judge the stage by the old one
-        self._publish_held(None)
-        ctx.sleep(TARGET_SETTLE)
+        sent = self._publish_held(None)
+        if sent is None:     # the live target (tracking on): no stamp of ours to wait for
+            ctx.sleep(TARGET_SETTLE)
+        else:
+            self._await_servo_target(ctx, sent)
         goal = VisualServoGoal(stopping_distance=stopping_distance, timeout=timeout)
         if desired_orientation is not None:
             r_cam_base = self._transform(self.camera_frame, BASE_FRAME, timeout=1.0)[:3, :3]
