@@ -138,8 +138,25 @@ def voxel_centres(pts, res):
     finest level) holding the points (N,3); one sort of packed 63-bit keys."""
     if not len(pts):
         return np.zeros((0, 3))
-    k = np.floor(pts / res).astype(np.int64) + _OFFSET
-    packed = np.unique(k[:, 0] | (k[:, 1] << 21) | (k[:, 2] << 42))
+    return packed_to_centres(packed_voxel_keys(pts, res), res)
+
+
+def packed_voxel_keys(pts, res, as_octomap=False):
+    """Sorted distinct 63-bit keys of the voxels (edge res) holding the points (N,3).
+    as_octomap: round as OctoMap's coordToKey does (float32 coordinates times 1/res), so that a
+    point on a voxel boundary gets the tree's voxel."""
+    pts = np.asarray(pts, float).reshape(-1, 3)
+    if as_octomap:
+        scaled = pts.astype(np.float32).astype(np.float64) * (1.0 / res)
+    else:
+        scaled = pts / res
+    k = np.floor(scaled).astype(np.int64) + _OFFSET
+    return np.unique(k[:, 0] | (k[:, 1] << 21) | (k[:, 2] << 42))
+
+
+def packed_to_centres(packed, res):
+    """Voxel centres (M,3) of packed keys (packed_voxel_keys)."""
+    packed = np.asarray(packed, dtype=np.int64)
     keys = np.stack([packed & 0x1FFFFF, (packed >> 21) & 0x1FFFFF, packed >> 42], axis=1)
     return (keys - _OFFSET + 0.5) * res
 
@@ -170,6 +187,10 @@ class OctomapCore:
         self.tree.setProbMiss(cfg.prob_miss)
         self.frames_inserted = 0
         self.points_inserted = 0
+        # every voxel a ray ended in (packed keys): only these can be occupied, so the occupied
+        # set is checked there instead of walking all leaves, free ones included (a sweep's
+        # tree has ~20x more free leaves: extractPointCloud took seconds); None after load()
+        self._endpoints = np.zeros(0, dtype=np.int64)
 
     def exclude_sphere(self, centre, radius):
         """Hide and ignore everything within `radius` m of `centre` (base_link, m)."""
@@ -247,13 +268,24 @@ class OctomapCore:
             centres = centres[~ex]
         stats.voxels_inserted = len(centres)
         if len(centres):
-            self.tree.insertPointCloud(np.ascontiguousarray(centres), origin.astype(float),
-                                       maxrange=float(cfg.max_range), lazy_eval=False,
-                                       discretize=False)
+            self.insert_points(centres, origin)
         self.frames_inserted += 1
         self.points_inserted += stats.pixels_valid
         stats.seconds = time.perf_counter() - start
         return stats
+
+    def insert_points(self, points, origin, max_range=None):
+        """Cast a ray from `origin` (3,) to each point (N,3; base_link, m: free on the way,
+        occupied at the end, within max_range m: default the config's), no filters."""
+        points = np.ascontiguousarray(np.asarray(points, float).reshape(-1, 3))
+        if self._endpoints is not None:
+            self._endpoints = np.union1d(self._endpoints,
+                                         packed_voxel_keys(points, self.config.resolution,
+                                                           as_octomap=True))
+        self.tree.insertPointCloud(points, np.asarray(origin, float).reshape(3),
+                                   maxrange=float(max_range or self.config.max_range),
+                                   lazy_eval=False,
+                                   discretize=False)
 
     # --- queries ---------------------------------------------------------------------------------
     def support_surface(self, below=None):
@@ -266,8 +298,13 @@ class OctomapCore:
 
     def occupied_centres(self, apply_exclusions=True):
         """Centres (N,3 base_link, m) of the occupied leaf voxels at the finest resolution."""
-        occupied, _ = self.tree.extractPointCloud()
-        occupied = np.asarray(occupied, dtype=float).reshape(-1, 3)
+        if self._endpoints is None:          # a loaded map: any leaf may be occupied
+            occupied, _ = self.tree.extractPointCloud()
+            occupied = np.asarray(occupied, dtype=float).reshape(-1, 3)
+        else:
+            candidates = packed_to_centres(self._endpoints, self.config.resolution)
+            occupied = candidates[[self.is_occupied(c) for c in candidates]] \
+                if len(candidates) else candidates
         if apply_exclusions and self._exclusions and len(occupied):
             occupied = occupied[~self._excluded(occupied)]
         return occupied
@@ -316,3 +353,4 @@ class OctomapCore:
         if not tree.readBinary(str(path).encode()):
             raise IOError("could not read %s" % path)
         self.tree = tree
+        self._endpoints = None

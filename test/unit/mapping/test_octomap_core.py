@@ -74,6 +74,24 @@ def test_ray_casting_marks_end_occupied_and_clears_the_way():
     assert core.is_occupied([1.5, 0.0, 1.0])
 
 
+def test_occupied_centres_are_the_trees_occupied_leaves():
+    """occupied_centres checks only the voxels rays ended in; it must give what walking every
+    leaf gives (extractPointCloud), also after free space carved away an old surface."""
+    core = OctomapCore(OctomapConfig(resolution=0.02))
+    depth, k, cam = synthetic_wall(1.0)
+    core.integrate_depth(depth, k, cam)
+    for _ in range(4):                       # the wall moves back: its old voxels turn free
+        core.integrate_depth(synthetic_wall(1.5)[0], k, cam)
+    core.insert_points([[0.8, 0.3, 1.2], [0.7, -0.2, 0.9]], cam[:3, 3])
+    walked, _ = core.tree.extractPointCloud()
+    walked = np.asarray(walked, float).reshape(-1, 3)
+    checked = core.occupied_centres()
+    assert len(checked) == len(walked) > 100
+    key = lambda p: set(map(tuple, np.round(np.asarray(p) / 0.02 - 0.5).astype(int)))  # noqa: E731
+    assert key(checked) == key(walked)
+    assert not core.is_occupied([1.0, 0.0, 1.0]) and core.is_occupied([1.5, 0.0, 1.0])
+
+
 def test_exclusion_sphere_hides_the_target(tmp_path):
     core = OctomapCore(OctomapConfig(resolution=0.02))
     depth, k, cam = synthetic_wall(1.0)

@@ -151,8 +151,7 @@ def test_occupied_centres_kept_until_the_map_changes():
     kept = KeptUntilChanged(core.occupied_centres)
     assert len(kept.get()) == 0 and kept.computes == 1
     pts = np.array([[0.8, 0.0, 0.74], [0.9, 0.1, 0.74], [0.6, -0.2, 0.9]])
-    core.tree.insertPointCloud(pts, np.array([0.0, 0.0, 1.4]), maxrange=2.5, lazy_eval=False,
-                               discretize=False)
+    core.insert_points(pts, np.array([0.0, 0.0, 1.4]), max_range=2.5)
     assert len(kept.get()) == 0 and kept.computes == 1       # not told: the old value
     kept.invalidate()
     assert len(kept.get()) == 3 and kept.computes == 2
