@@ -78,6 +78,7 @@ pregrasp:
     handle_window: 1.0         # rad, angular width of the handle's window
     min_handle_points: 2       # voxels a handle needs
     handle_share: 0.6          # fraction of the voxels outside the body the window must hold
+    radius_percentile: 75.0    # percentile over the layers of the per-layer body radius (a sphere's equator, a tapered cup's rim; not a handle's layer)
   half_depth:                  # m, object half depth along the approach per class: the prior when the map shows no body
     bottle: 0.0325
     cup: 0.04

@@ -269,7 +269,8 @@ class RosGraspRobot(GraspRobotCore):
         except rospy.ROSException:
             return StandingPoseOutcome(None, "pregrasp_planner/choose_standing_pose is not "
                                        "running")
-        req = self.standing_pose.request_class(object_class=object_class)
+        # REPOSITION_BASE asks only after no pregrasp qualified here with the map
+        req = self.standing_pose.request_class(object_class=object_class, here_failed=True)
         req.target.header.frame_id, req.target.header.stamp = BASE_FRAME, rospy.Time.now()
         req.target.point.x, req.target.point.y, req.target.point.z = map(float, target)
         self._carry_correction(req)

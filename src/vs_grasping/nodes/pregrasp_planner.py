@@ -272,7 +272,8 @@ class PregraspPlannerNode:
         p = req.target.point
         r = self.pipeline.serve_standing_pose(StandingPoseRequest(
             target=(p.x, p.y, p.z), frame=req.target.header.frame_id,
-            object_class=req.object_class, arm_correction=goal_correction(req)))
+            object_class=req.object_class, arm_correction=goal_correction(req),
+            here_failed=req.here_failed))
         x, y, theta = r.goal
         return ChooseStandingPoseResponse(code=r.code, message=r.message,
                                           base_goal=Pose2D(x=x, y=y, theta=theta),

@@ -114,6 +114,7 @@ class StandingPoseRequest:
     frame: str = BASE_FRAME               # "" = base_link
     object_class: str = ""
     arm_correction: Optional[np.ndarray] = None   # 4x4 base_link, real arm = C x model; None
+    here_failed: bool = False             # no pregrasp qualified here with the map: no STAY
 
 
 @dataclass
@@ -260,6 +261,7 @@ class PregraspPipeline:
             return fail(standing_pose.NO_SURFACE, "no support surface with a near edge under "
                         "the object")
         half_depth = self.params.half_depth_for(req.object_class)
+        shape = None
         try:
             snapshot = self.scene_map.get()
             occ = np.asarray(snapshot.occupied, dtype=float).reshape(-1, 3)
@@ -267,15 +269,24 @@ class PregraspPipeline:
                                             half_depth + 0.02, surface, snapshot.resolution)
             if height is not None:
                 g[2] = height
+            if self.params.pregrasp.measure_shape and len(occ):
+                # as serve measures it: a pose from which the fingers clear the handle counts more
+                sight = (selector.object_centre(g, half_depth) - g)[:2]
+                shape = measure_object_shape(occ, g, surface, sight, half_depth,
+                                             snapshot.resolution, self.params.pregrasp.object_shape)
+                if not shape.measured:
+                    shape = None
         except MapUnavailable as e:
             self.log.info("standing pose: no map for the object's centre height (%s); the "
                           "object point's height is used", e)
 
-        def count(point, plane):
+        def count(point, plane, pose_shape=None):
             return selector.count_qualifying(point, half_depth, plane,
                                              cap=params.candidates_cap,
-                                             max_evaluated=params.candidates_max)[0]
-        choice = standing_pose.choose_standing_pose(g, surface, edge[0], edge[1], count, params)
+                                             max_evaluated=params.candidates_max,
+                                             shape=pose_shape)[0]
+        choice = standing_pose.choose_standing_pose(g, surface, edge[0], edge[1], count, params,
+                                                    shape=shape, here_failed=req.here_failed)
         choice.planning_time = time.monotonic() - t0
         self.log.info("standing pose: %s", choice.message)
         return choice

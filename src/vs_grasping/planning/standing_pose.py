@@ -46,6 +46,8 @@ NO_SURFACE = -1
 NO_POSE = -2
 INVALID_REQUEST = -3
 
+NEAR_HERE = (0.05, 0.1)   # m, rad: a pose this close to the current one is the same failure
+                          # when no pregrasp qualified here with the map (here_failed)
 BASE_FOOTPRINT_RADIUS = 0.25
 """m, the MBot base's collision cylinder (urdf/mbot_kinova.urdf.xacro: radius 0.25 about
 base_link's z axis); the torso box above it (x -0.15..0.11, y +-0.15) and the arm's mount (x 0.06,
@@ -274,7 +276,7 @@ def candidate_poses(params: StandingPoseParams, edge_start, edge_end,
 def choose_standing_pose(object_point, plane, edge_start, edge_end,
                          count_qualifying: Callable[..., int],
                          params: StandingPoseParams = None, clock=time.thread_time,
-                         shape=None):
+                         shape=None, here_failed=False):
     """Choose the standing pose (see the module docstring). object_point: g (3,) m, current
     base_link; plane: the support plane (normal, offset: e.g. mapping.support_surface.
     SupportSurface) in it; edge_start / edge_end: the table's near edge (its end points, m);
@@ -282,8 +284,10 @@ def choose_standing_pose(object_point, plane, edge_start, edge_end,
     (with `shape`: count_qualifying(object point, plane, shape), the shape in that base_link
     too, so that a pose from which the fingers clear a measured handle counts more);
     clock: s, what time_budget is measured in (the thread's CPU time); shape: the measured
-    ObjectShape (current base_link) or None. Returns a StandingPoseChoice (never raises for
-    bad input); its planning_time is wall time."""
+    ObjectShape (current base_link) or None; here_failed: the caller found no pregrasp here
+    with the map (the count here is the map-free one, so it overstates here): staying is no
+    answer, the pose with the most candidates elsewhere is chosen when it has min_gain of them.
+    Returns a StandingPoseChoice (never raises for bad input); its planning_time is wall time."""
     p = (params or StandingPoseParams()).validate()
     t0, wall0 = clock(), time.monotonic()
     g = np.asarray(object_point, float).reshape(-1)
@@ -306,12 +310,15 @@ def choose_standing_pose(object_point, plane, edge_start, edge_end,
     here = StandingPose(0.0, 0.0, 0.0)
     evaluated = [here]
     count(here)
-    best = here
+    best = None if here_failed else here
     sweet = np.asarray(p.sweet_spot, float)
     poses.sort(key=lambda q: (float(np.linalg.norm(transform_point(g, q)[:2] - sweet)), q.move))
     stopped = ""
     for pose in poses:
-        if best.count >= p.candidates_cap and pose.move >= best.move - 1e-9:
+        if here_failed and pose.move < NEAR_HERE[0] and abs(pose.yaw) < NEAR_HERE[1]:
+            continue                      # where the map already ruled every candidate out
+        if best is not None and best.count >= p.candidates_cap and \
+                pose.move >= best.move - 1e-9:
             continue                      # at best a tie with a larger move
         if len(evaluated) >= p.max_poses:
             stopped = "; stopped at max_poses %d" % p.max_poses
@@ -320,17 +327,26 @@ def choose_standing_pose(object_point, plane, edge_start, edge_end,
             stopped = "; stopped at the time budget %.1f s CPU" % p.time_budget
             break
         evaluated.append(pose)
-        if count(pose) > best.count or (pose.count == best.count and
-                                        (pose.move, abs(pose.yaw)) < (best.move, abs(best.yaw))):
+        count(pose)
+        if best is None or pose.count > best.count or (
+                pose.count == best.count and
+                (pose.move, abs(pose.yaw)) < (best.move, abs(best.yaw))):
             best = pose
     elapsed = time.monotonic() - wall0
     summary = "%d poses counted in %.2f s (%.2f s CPU)%s" % (len(evaluated), elapsed,
                                                             clock() - t0, stopped)
     result = dict(count_here=here.count, evaluated=evaluated, planning_time=elapsed)
-    if best.count == 0:
+    if best is None:                      # here_failed and no other pose counted
+        best = here
+    if best.count == 0 or (here_failed and best is here):
         return StandingPoseChoice(NO_POSE, "no standing pose gives a qualifying pregrasp "
                                   "candidate (%s)" % summary, **result)
-    if best is here or best.count < here.count + p.min_gain:
+    if here_failed and best.count < p.min_gain:
+        return StandingPoseChoice(STAY, "staying: no pregrasp here with the map, and the best "
+                                  "other pose gives %d (min_gain %d; %s)"
+                                  % (best.count, p.min_gain, summary),
+                                  count_there=here.count, **result)
+    if not here_failed and (best is here or best.count < here.count + p.min_gain):
         return StandingPoseChoice(STAY, "staying: %d qualifying candidates here, the best pose "
                                   "gives %d (min_gain %d; %s)" % (here.count, best.count,
                                                                   p.min_gain, summary),

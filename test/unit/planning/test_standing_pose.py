@@ -18,7 +18,7 @@ from vs_grasping.planning.pregrasp_pipeline import (MapUnavailable, PregraspPipe
                                                     StandingPoseRequest)
 from vs_grasping.planning.pregrasp import (HorizontalPlane, Plane, PregraspConfig,
                                            PregraspSelector)
-from vs_grasping.planning.standing_pose import (NO_POSE, NO_SURFACE, STAY, SUCCESS,
+from vs_grasping.planning.standing_pose import (NEAR_HERE, NO_POSE, NO_SURFACE, STAY, SUCCESS,
                                                 StandingPose, StandingPoseParams,
                                                 choose_standing_pose, edge_frame,
                                                 transform_plane, transform_point)
@@ -125,6 +125,29 @@ def test_stay_when_no_pose_gains_min_gain():
     assert choose_standing_pose(g, PLANE, *EDGE, reach_model(), params(min_gain=3)).code == STAY
     moved = choose_standing_pose(g, PLANE, *EDGE, reach_model(), params(min_gain=2))
     assert moved.code == SUCCESS and moved.count_here == 8 and moved.count_there == 10
+
+
+def test_after_a_failure_here_the_best_other_pose_is_taken_without_the_gain_over_here():
+    # here 8 of 10 by the map-free count, the best pose 10: a gain of 2 < min_gain 3 stays;
+    # but when the map ruled out every candidate here, the 8 are no reason to stay
+    g = np.array([0.60, -0.124, 0.82])
+    stay = choose_standing_pose(g, PLANE, *EDGE, reach_model(), params(min_gain=3))
+    assert stay.code == STAY
+    moved = choose_standing_pose(g, PLANE, *EDGE, reach_model(), params(min_gain=3),
+                                 here_failed=True)
+    assert moved.code == SUCCESS, moved.message
+    assert moved.count_here == 8 and moved.count_there >= 3
+    # not where the map already failed: poses within NEAR_HERE of here are not taken
+    assert math.hypot(*moved.goal[:2]) >= NEAR_HERE[0] or abs(moved.goal[2]) >= NEAR_HERE[1]
+    # here at the cap would stop the search at once; after a failure here it goes on
+    at_cap = choose_standing_pose([0.60, -0.10, 0.82], PLANE, *EDGE, reach_model(), params(),
+                                  here_failed=True)
+    assert at_cap.code == SUCCESS and at_cap.poses_evaluated > 1
+    assert math.hypot(*at_cap.goal[:2]) >= NEAR_HERE[0] or abs(at_cap.goal[2]) >= NEAR_HERE[1]
+    # elsewhere fewer than min_gain candidates: stay (and say why)
+    few = choose_standing_pose(g, PLANE, *EDGE, lambda q, pl: 1, params(min_gain=2),
+                               here_failed=True)
+    assert few.code == STAY and "no pregrasp here with the map" in few.message
 
 
 def test_no_pose_when_nothing_qualifies_anywhere():
