@@ -24,8 +24,7 @@ import sys
 
 import numpy as np
 
-from vs_grasping.bench.grasp_hold_bench import ALL_OBJECTS, _move, object_voxels
-from vs_grasping.sim.objects import OBJECTS, visible_surface_point
+from vs_grasping.bench.grasp_hold_bench import ALL_OBJECTS, _move, plan_on_synthetic_map
 
 
 def drag_trial(sim, selector, choice, object_id, gx, gy, yaw, depth, lift=0.03):
@@ -65,9 +64,7 @@ def drag_trial(sim, selector, choice, object_id, gx, gy, yaw, depth, lift=0.03):
 
 def run(objects=ALL_OBJECTS, yaws=(0.0,), depths=(-0.02, -0.015, -0.01, -0.005, 0.0, 0.005),
         grid=(0.0, 0.10), resolution=0.015, log=None):
-    from vs_grasping.planning.object_shape import measure_object_shape
-    from vs_grasping.planning.pregrasp import (HorizontalPlane, PregraspConfig, PregraspSelector,
-                                               centre_height_from_map)
+    from vs_grasping.planning.pregrasp import HorizontalPlane, PregraspConfig, PregraspSelector
     from vs_grasping.robot.camera import CameraIntrinsics
     from vs_grasping.robot.model import load_robot_urdf
     from vs_grasping.robot.poses import load_named_poses
@@ -81,22 +78,9 @@ def run(objects=ALL_OBJECTS, yaws=(0.0,), depths=(-0.02, -0.015, -0.01, -0.005, 
     out = {}
     try:
         for oid in objects:
-            spec = OBJECTS[oid]
             for yaw in yaws:
-                gx, gy = grid
-                centre = sim.grid_to_base(gx, gy)[:2]
-                g = visible_surface_point(oid, centre, selector.head.pan_axis_xy, table)
-                vox = object_voxels(oid, centre, yaw, table, resolution,
-                                    offset=(0.004, 0.011, 0.002))
-                shape = measure_object_shape(vox, g, plane, centre - selector.head.pan_axis_xy,
-                                             spec.width / 2, resolution)
-                measured_z = float(g[2])
-                height = centre_height_from_map(vox, centre, spec.width / 2 + 0.02, plane,
-                                                resolution)
-                if height is not None:
-                    g = np.r_[g[:2], height]
-                choice = selector.select(g, half_depth=spec.width / 2, surface=plane,
-                                         shape=shape, min_top=measured_z)
+                choice, shape, centre = plan_on_synthetic_map(sim, selector, plane, table, oid,
+                                                              grid, yaw, resolution)
                 key = "%s yaw %.1f" % (oid, yaw)
                 if not choice.success:
                     out[key] = {"error": choice.message}
@@ -106,7 +90,7 @@ def run(objects=ALL_OBJECTS, yaws=(0.0,), depths=(-0.02, -0.015, -0.01, -0.005, 
                 a_h = a[:2] / np.linalg.norm(a[:2])
                 rows = {}
                 for depth in depths:
-                    along, across, held, pre = drag_trial(sim, selector, choice, oid, gx, gy,
+                    along, across, held, pre = drag_trial(sim, selector, choice, oid, *grid,
                                                           yaw, depth)
                     rows["%+.3f" % depth] = {"drag_along_mm": round(1000 * along, 1),
                                              "drag_across_mm": round(1000 * across, 1),

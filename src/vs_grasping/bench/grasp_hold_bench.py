@@ -90,6 +90,30 @@ def handle_box_points(object_id, centre_xy, yaw, table_height, step=0.002):
     return g + np.r_[np.asarray(centre_xy, float)[:2], table_height]
 
 
+def plan_on_synthetic_map(sim, selector, plane, table_height, object_id, grid, yaw,
+                          resolution=0.015):
+    """(pregrasp choice, measured ObjectShape, true centre xy) for the object at grid (gx, gy)
+    and `yaw`: its voxels synthesised as a sweep maps them, its shape measured from them, the
+    pregrasp chosen for the true object point as the pipeline chooses it (the map's centre
+    height, g's height as the top's lower bound)."""
+    from vs_grasping.planning.object_shape import measure_object_shape
+    from vs_grasping.planning.pregrasp import centre_height_from_map
+    spec = OBJECTS[object_id]
+    centre = sim.grid_to_base(*grid)[:2]
+    g = visible_surface_point(object_id, centre, selector.head.pan_axis_xy, table_height)
+    vox = object_voxels(object_id, centre, yaw, table_height, resolution,
+                        offset=(0.004, 0.011, 0.002))
+    shape = measure_object_shape(vox, g, plane, centre - selector.head.pan_axis_xy,
+                                 spec.width / 2, resolution)
+    measured_z = float(g[2])
+    height = centre_height_from_map(vox, centre, spec.width / 2 + 0.02, plane, resolution)
+    if height is not None:
+        g = np.r_[g[:2], height]
+    choice = selector.select(g, half_depth=spec.width / 2, surface=plane, shape=shape,
+                             min_top=measured_z)
+    return choice, shape, centre
+
+
 def _move(sim, kin, q_goal, speed=0.3):
     from vs_grasping.robot.trajectory import JointTrajectory
     traj = JointTrajectory.linear(sim.arm_positions(), q_goal, kin.max_velocity * speed)
@@ -131,9 +155,7 @@ def run(objects=ALL_OBJECTS, yaws=(0.0, 1.0, 2.1, 3.0), offset=0.007, directions
     """The benchmark's result dict (see the module docstring). directions < 6: each yaw takes
     `directions` of the six, rotating through them (a subsample). table_height: m (None: the
     simulator's default table)."""
-    from vs_grasping.planning.object_shape import measure_object_shape
-    from vs_grasping.planning.pregrasp import (HorizontalPlane, PregraspConfig, PregraspSelector,
-                                               centre_height_from_map)
+    from vs_grasping.planning.pregrasp import HorizontalPlane, PregraspConfig, PregraspSelector
     from vs_grasping.robot.camera import CameraIntrinsics
     from vs_grasping.robot.model import load_robot_urdf
     from vs_grasping.robot.poses import load_named_poses
@@ -152,28 +174,14 @@ def run(objects=ALL_OBJECTS, yaws=(0.0, 1.0, 2.1, 3.0), offset=0.007, directions
     stopped = False
     try:
         for oid in objects:
-            spec = OBJECTS[oid]
             rec = per.setdefault(oid, {"trials": 0, "held": 0, "no_pregrasp": 0,
                                        "failures": []})
             for k, yaw in enumerate(yaws):
                 if max_seconds and time.time() - t0 > max_seconds:
                     stopped = True
                     break
-                gx, gy = grid
-                centre = sim.grid_to_base(gx, gy)[:2]
-                g = visible_surface_point(oid, centre, selector.head.pan_axis_xy, table)
-                vox = object_voxels(oid, centre, yaw, table, resolution, offset=(0.004, 0.011,
-                                                                                0.002))
-                shape = measure_object_shape(vox, g, plane, centre - selector.head.pan_axis_xy,
-                                             spec.width / 2, resolution)
-                # as the pregrasp pipeline does: the map's centre height, g's as the top's bound
-                measured_z = float(g[2])
-                height = centre_height_from_map(vox, centre, spec.width / 2 + 0.02, plane,
-                                                resolution)
-                if height is not None:
-                    g = np.r_[g[:2], height]
-                choice = selector.select(g, half_depth=spec.width / 2, surface=plane,
-                                         shape=shape, min_top=measured_z)
+                choice, shape, centre = plan_on_synthetic_map(sim, selector, plane, table, oid,
+                                                              grid, yaw, resolution)
                 dirs = [DIRECTIONS[(k * directions + i) % 6] for i in range(directions)]
                 offsets = [np.zeros(3)] + [offset * np.asarray(d, float) for d in dirs]
                 if not choice.success:
@@ -182,7 +190,7 @@ def run(objects=ALL_OBJECTS, yaws=(0.0, 1.0, 2.1, 3.0), offset=0.007, directions
                     rec["failures"].append("yaw %.2f: %s" % (yaw, choice.message))
                     continue
                 for off in offsets:
-                    held, rise, closures = hold_trial(sim, selector, choice, oid, gx, gy, yaw,
+                    held, rise, closures = hold_trial(sim, selector, choice, oid, *grid, yaw,
                                                       off, lift)
                     rec["trials"] += 1
                     rec["held"] += int(held)

@@ -250,6 +250,14 @@ def fit_support_surface(points, config=None, below=None, logger=None):
                               cfg.max_tilt_deg, cfg.min_inliers, len(pts),
                               (": " + _first_few(rejected)) if rejected else ""),
                           candidates=candidates, points=len(pts))
+    return choose_patch(candidates, below, cfg, len(pts))
+
+
+def choose_patch(candidates, below, config, points):
+    """SurfaceFit of step 4: among the near-horizontal patches `candidates` (largest first, at
+    least one) the largest (below None), or the highest under the query point `below` ((3,)
+    base_link, m; NONE_BELOW when none is); points: how many cloud points were fitted."""
+    cfg = config
     if below is None:
         best = candidates[0]
         how = "the largest of %d near-horizontal patches" % len(candidates)
@@ -262,14 +270,14 @@ def fit_support_surface(points, config=None, below=None, logger=None):
                               "lies under (%.3f, %.3f, %.3f)" % (
                                   len(candidates),
                                   ", ".join("%.3f" % s.height_at(below) for s in candidates),
-                                  *below), candidates=candidates, points=len(pts))
+                                  *below), candidates=candidates, points=points)
         best = max(under, key=lambda s: s.height_at(below))
         how = "the highest of %d patches under the query point (%d found)" % (len(under),
                                                                              len(candidates))
     return SurfaceFit(SUCCESS, "plane at %.3f m (centroid), tilt %.2f deg, %d inliers, rms %.1f mm,"
                       " %.2f m^2: %s" % (best.centroid[2], math.degrees(best.tilt), best.inliers,
                                           best.rms * 1000, best.area, how),
-                      surface=best, candidates=candidates, points=len(pts))
+                      surface=best, candidates=candidates, points=points)
 
 
 # ----------------------------------------------------------------------------- internals

@@ -18,43 +18,25 @@ Threads (SupportSurfaceCache): `invalidate()` may come from the depth callback w
 then kept for nobody (its version is old) and the next query fits again. Fits are serialised: a
 query that arrives during a fit waits for it instead of starting a second one.
 """
-import math
 import threading
 
 import numpy as np
 
-from vs_grasping.mapping.support_surface import (INVALID_QUERY, NONE_BELOW, SUCCESS,
-                                                 SupportSurfaceConfig, SurfaceFit)
+from vs_grasping.mapping.support_surface import (INVALID_QUERY, SUCCESS, SupportSurfaceConfig,
+                                                 SurfaceFit, choose_patch)
 
 
 def choose_below(fit, below, config):
     """The SurfaceFit under the query point `below` ((3,) base_link, m) from `fit`, the fit of
     the whole cloud: fit_support_surface's step 4 on its candidates (codes and messages as
     fit_support_surface(points, config, below) gives them for the same cloud)."""
-    cfg = config
     q = np.asarray(below, float).reshape(-1)
     if q.shape != (3,) or not np.all(np.isfinite(q)):
         return SurfaceFit(INVALID_QUERY, "query point must be 3 finite numbers (m), got %r"
                           % (q.tolist(),), points=fit.points)
     if fit.code != SUCCESS:       # NO_POINTS / NO_PLANE: no patch at all, whatever the point
         return fit
-    candidates = fit.candidates
-    # Within the inlier band counts as below: the query may be the object's bottom point.
-    under = [s for s in candidates if s.height_at(q) < q[2] + cfg.distance_threshold
-             and s.contains_xy(q, cfg.query_margin)]
-    if not under:
-        return SurfaceFit(NONE_BELOW, "none of the %d near-horizontal patches (heights %s m) "
-                          "lies under (%.3f, %.3f, %.3f)" % (
-                              len(candidates),
-                              ", ".join("%.3f" % s.height_at(q) for s in candidates), *q),
-                          candidates=candidates, points=fit.points)
-    best = max(under, key=lambda s: s.height_at(q))
-    how = "the highest of %d patches under the query point (%d found)" % (len(under),
-                                                                         len(candidates))
-    return SurfaceFit(SUCCESS, "plane at %.3f m (centroid), tilt %.2f deg, %d inliers, rms %.1f mm,"
-                      " %.2f m^2: %s" % (best.centroid[2], math.degrees(best.tilt), best.inliers,
-                                          best.rms * 1000, best.area, how),
-                      surface=best, candidates=candidates, points=fit.points)
+    return choose_patch(fit.candidates, q, config, fit.points)
 
 
 class SupportSurfaceCache:
