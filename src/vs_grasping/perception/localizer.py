@@ -411,7 +411,9 @@ def measure_candidates(detections, depth, geometry, class_name, config, exclude=
         if d is None:
             no_depth.append((float(det.score), box, n))
             continue
-        if t is not None and config.near_side:
+        # the near side needs the object's whole outline: with the hand anywhere in the box
+        # (the arm beside the object) its rows mix finger and object, so the percentile stays
+        if t is not None and config.near_side and not box_cover(hand, box, 1.0) > 0.0:
             d = near_side_depth(depth, box, config, geometry, t, exclude) or d
         cx, cy = 0.5 * (box[0] + box[2]), 0.5 * (box[1] + box[3])
         g = d * geometry.ray(cx - 0.5, cy - 0.5)
