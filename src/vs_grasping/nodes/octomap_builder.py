@@ -80,6 +80,7 @@ class OctomapBuilderNode:
                                 logger=RosLogger("octomap_builder"))
         self.lock = threading.Lock()
         self.enabled = True
+        self.cleared_at = None           # ROS time of the last clear: older depth frames are dropped
         self.frame_count = 0
         self.info = None
         self.dist = None
@@ -164,6 +165,11 @@ class OctomapBuilderNode:
             rospy.logerr_throttle(5.0, "octomap_builder: %s" % e)
             return
         with self.lock:
+            if self.cleared_at is not None and stamp < self.cleared_at:
+                # taken before the clear (it waited in the queue or its transforms): the world
+                # may have changed since (a table rebuilt at another height put a second table
+                # into the new map, and the plane under the object was the old one)
+                return
             t0 = time.monotonic()
             stats = self.core.integrate_depth(depth, self.info, cam, links, self.dist)
             self.integration_time = time.monotonic() - t0
@@ -178,6 +184,7 @@ class OctomapBuilderNode:
     # --- services ---------------------------------------------------------------------------------
     def on_clear(self, req):
         with self.lock:
+            self.cleared_at = rospy.Time.now()
             self.core.clear()
             if not req.keep_exclusions:
                 self.core.clear_exclusions()
