@@ -173,13 +173,20 @@ class OctomapBuilderNode:
             t0 = time.monotonic()
             stats = self.core.integrate_depth(depth, self.info, cam, links, self.dist)
             self.integration_time = time.monotonic() - t0
-            self.dirty = self.support_dirty = True
-            self.surface_cache.invalidate()
-            self.occupied.invalidate()
+            self._map_changed()
             self.last_stamp, self.optical_frame = stamp, msg.header.frame_id
         rospy.logdebug("octomap_builder: %s", stats)
         if self.params.marker_rate == 0:
             self.publish_support_surface()
+
+    def _map_changed(self, support=True):
+        """Under self.lock: what was kept from the map is stale (the markers, the occupied
+        centres and, with `support`, the support surface's fit and message)."""
+        self.dirty = True
+        self.occupied.invalidate()
+        if support:
+            self.support_dirty = True
+            self.surface_cache.invalidate()
 
     # --- services ---------------------------------------------------------------------------------
     def on_clear(self, req):
@@ -188,9 +195,7 @@ class OctomapBuilderNode:
             self.core.clear()
             if not req.keep_exclusions:
                 self.core.clear_exclusions()
-            self.dirty = self.support_dirty = True
-            self.surface_cache.invalidate()
-            self.occupied.invalidate()
+            self._map_changed()
         self.publish_markers()
         return OctomapClearResponse(status(PlanningStatus.SUCCESS, "map cleared"))
 
@@ -247,8 +252,7 @@ class OctomapBuilderNode:
                 self.core.clear_exclusions()
             if req.radius > 0:
                 self.core.exclude_sphere(centre, req.radius)
-            self.dirty = True
-            self.occupied.invalidate()     # the support surface ignores the exclusions
+            self._map_changed(support=False)    # the support surface ignores the exclusions
         return OctomapExcludeResponse(status(PlanningStatus.SUCCESS, "excluding %.3f m around "
                                              "(%.3f, %.3f, %.3f)" % (req.radius, *centre)))
 

@@ -269,13 +269,11 @@ class PregraspPipeline:
                                             half_depth + 0.02, surface, snapshot.resolution)
             if height is not None:
                 g[2] = height
-            if self.params.pregrasp.measure_shape and len(occ):
-                # as serve measures it: a pose from which the fingers clear the handle counts more
-                sight = (selector.object_centre(g, half_depth) - g)[:2]
-                shape = measure_object_shape(occ, g, surface, sight, half_depth,
-                                             snapshot.resolution, self.params.pregrasp.object_shape)
-                if not shape.measured:
-                    shape = None
+            # as serve measures it: a pose from which the fingers clear the handle counts more
+            shape = self._measure_shape(selector, occ, g, surface, half_depth,
+                                        snapshot.resolution)
+            if shape is not None and not shape.measured:
+                shape = None
         except MapUnavailable as e:
             self.log.info("standing pose: no map for the object's centre height (%s); the "
                           "object point's height is used", e)
@@ -290,6 +288,16 @@ class PregraspPipeline:
         choice.planning_time = time.monotonic() - t0
         self.log.info("standing pose: %s", choice.message)
         return choice
+
+    def _measure_shape(self, selector, occ, g, surface, half_depth, resolution):
+        """The object's ObjectShape from the map's occupied centres around g (the horizontal
+        line of sight from the head's pan axis through g), or None when shapes are not
+        measured (pregrasp.measure_shape) or the map is empty."""
+        if not self.params.pregrasp.measure_shape or not len(occ):
+            return None
+        sight = (selector.object_centre(g, half_depth) - g)[:2]
+        return measure_object_shape(occ, g, surface, sight, half_depth, resolution,
+                                    self.params.pregrasp.object_shape)
 
     def _target_in_base(self, req):
         """The request's target point (req.target in req.frame) in base_link, m; ValueError
@@ -363,11 +371,8 @@ class PregraspPipeline:
             self.log.info("object centre height %.3f m from the map (g at %.3f m)", height, g[2])
             g[2] = height
             centre = self.selector.object_centre(g, half_depth)
-        shape = None
-        if self.params.pregrasp.measure_shape and len(occ):
-            sight = (centre - g)[:2]
-            shape = measure_object_shape(occ, g, surface, sight, half_depth, resolution,
-                                         self.params.pregrasp.object_shape)
+        shape = self._measure_shape(self.selector, occ, g, surface, half_depth, resolution)
+        if shape is not None:
             self.log.info("object shape: %s", shape.message)
         if len(occ):
             # the target's own voxels are no obstacle (the hand goes there); a neighbour is
