@@ -60,6 +60,10 @@
     <param name="stopping_distance" value="$(arg stopping_distance)"/>
     <param name="log_dir" value="$(arg log_dir)"/>
     <param name="camera_frame" value="$(arg camera_frame)"/>
+    <!-- each grasp runs on its own thread (service call or action goal), and glibc gives each
+         thread's allocations their own malloc arena: memory freed there stayed in the RSS (the
+         soak's climb over the first 10-16 grasps, README "Soak"); two arenas bound it -->
+    <env name="MALLOC_ARENA_MAX" value="2"/>
   </node>
 
   <group if="$(arg rviz)">
