@@ -160,6 +160,16 @@ class GraspConfig:
     lower_gap: float = 0.01               # m, put back this much above where it stood
     lift_hold: float = 0.3                # s held up before checking and lowering
     empty_closure: float = 95.0           # finger closure (0..100) reached by all fingers = empty
+    lift_check: bool = True               # the camera checks that the object rose with the hand
+                                          # (fingers resting on a tipped mug's rim stop short of
+                                          # empty_closure although nothing is lifted)
+    lift_check_frames: int = 1            # fresh detections per look (each from a restarted
+                                          # localizer: near the hand it locks after one)
+    lift_check_timeout: float = 1.0       # s per look (before and after the lift) at most
+    lift_check_radius: float = 0.08       # m, horizontal: the look keeps detections this close
+                                          # to where the object was before the lift
+    lift_rise_fraction: float = 0.5       # the object's g must rise this part of the hand's rise;
+                                          # less: it stayed on the table (dropped or tipped)
     back_off: float = 0.08                # m, retreat along the approach before a retry
     retreat: float = 0.10                 # m, retreat along the approach after releasing
     rest_clearance: float = 0.08          # m, hand raised to this above the grasp before the
@@ -214,6 +224,10 @@ class GraspConfig:
         check("lift_hold", 0.0 <= self.lift_hold <= 10.0, "in [0, 10] s")
         check("lower_gap", 0.0 <= self.lower_gap < self.lift_height, "in [0, lift_height) m")
         check("empty_closure", 50.0 <= self.empty_closure <= 100.0, "in [50, 100]")
+        check("lift_check_frames", 1 <= int(self.lift_check_frames) <= 10, "in [1, 10]")
+        check("lift_check_timeout", 0.0 < self.lift_check_timeout <= 10.0, "in (0, 10] s")
+        check("lift_check_radius", 0.01 <= self.lift_check_radius <= 0.3, "in [0.01, 0.3] m")
+        check("lift_rise_fraction", 0.0 < self.lift_rise_fraction <= 1.0, "in (0, 1]")
         check("back_off", 0.0 <= self.back_off <= 0.3, "in [0, 0.3] m")
         check("retreat", 0.0 <= self.retreat <= 0.3, "in [0, 0.3] m")
         check("rest_clearance", 0.0 <= self.rest_clearance <= 0.3, "in [0, 0.3] m")
@@ -344,6 +358,28 @@ class GraspRobot:
         """Observation | None: the median of the detections (up to `frames`, `timeout` s),
         only those within `radius` m (horizontal) of `near` (base_link) when given."""
         raise NotImplementedError
+    def observe_target_afresh(self, ctx, object_class, frames, timeout, near=None,
+                              radius=math.inf):
+        """Observation | None: like observe_target, but each of up to `frames` detections
+        (within `timeout` s in all) comes from a localizer restarted for it: with the hand
+        within its approach_distance the localizer repeats the point it locked (LOCKED, not a
+        detection) after one fresh measurement, and its kept choice is where the object stood
+        (a tipped object farther away is 'not the chosen one'). The restarted localizer chooses
+        the class's box nearest to the robot again; `near`/`radius` keep the object meant."""
+        points, end = [], ctx.now() + timeout
+        for _ in range(int(frames)):
+            left = end - ctx.now()
+            if left <= 0.0:
+                break
+            self.stop_localizer()
+            self.start_localizer(object_class)
+            obs = self.observe_target(ctx, 1, left, near=near, radius=radius)
+            if obs is not None:
+                points.append(np.asarray(obs.point, float))
+        if not points:
+            return None
+        return Observation(np.median(points, axis=0), len(points))
+
     def move_to_pregrasp(self, target, object_class, exclude, ctx, feedback):
         raise NotImplementedError                                # -> PregraspOutcome
     def wait_for_hand(self, ctx, timeout): raise NotImplementedError   # bool: tags seen
@@ -854,12 +890,24 @@ class CloseGripper(GraspState):
 
 
 class LiftAndLower(GraspState):
-    """Lift, check the fingers still hold something, lower it back."""
+    """Lift, check the object rose with the hand and the fingers still hold something, lower it
+    back.
+
+    The camera's check (`lift_check`): the object's g is measured afresh with the fingers
+    closed (hand still) and again once the hand is up (the look overlaps `lift_hold`), both
+    through the same head camera that has not moved, so calibration errors cancel in the
+    difference. It rose less than `lift_rise_fraction` of the hand's rise: the object stayed on
+    the table (tipped over while the fingers closed, the fingers resting on its rim short of
+    `empty_closure`, or dropped) -> retry or GRASP_FAILED. Not seen after the lift (the hand
+    hides it, or it fell out of view): the fingers decide, as without the check. Fingers closed
+    on nothing: dropped, whatever the camera saw."""
     name, outcomes = "LIFT_AND_LOWER", ("verified", "empty", "grasp_failed")
 
     def execute(self, ud, ctx):
+        cfg = self.cfg
         start_z = self.robot.believed_hand_position()[2]
-        for height in (self.cfg.lift_height, self.cfg.lift_height / 2):
+        before = self._look(ud, ctx, ud["target"]) if cfg.lift_check else None
+        for height in (cfg.lift_height, cfg.lift_height / 2):
             # half the lift still tells a held object from an empty hand; a straight line up
             # can end at a joint limit where the grasp was chosen close to one
             up = self.robot.move_hand_relative(np.array([0.0, 0.0, height]), ctx)
@@ -867,23 +915,63 @@ class LiftAndLower(GraspState):
                 break
             ctx.log.warning("lift of %.0f mm failed: %s", 1000 * height, up.message)
         raised = self.robot.believed_hand_position()[2] - start_z
-        if not up.success and raised < self.cfg.lift_height / 4:
+        if not up.success and raised < cfg.lift_height / 4:
             self.fail(ud, ABORTED, "lift: %s" % up.message)
             return "aborted"
-        ctx.sleep(self.cfg.lift_hold)
+        t_up = ctx.now()
+        after = None
+        if cfg.lift_check:
+            reference = ud["target"] if before is None else before.point
+            after = self._look(ud, ctx, reference)
+        ctx.sleep(max(0.0, cfg.lift_hold - (ctx.now() - t_up)))
         check = self.robot.set_fingers(100.0, ctx)            # re-squeeze: reports the closure
-        held = check.success and not _empty(check.positions, self.cfg.empty_closure)
+        held = check.success and not _empty(check.positions, cfg.empty_closure)
+        stayed = self._stayed_on_table(ud, ctx, before, after, raised) if cfg.lift_check \
+            else ""
         # put it back down, stopping lower_gap above where it stood: an object that slipped a
         # little in the fingers touches the table first, and pushing on would only jam the arm
         raised = self.robot.believed_hand_position()[2] - start_z
         down = self.robot.move_hand_relative(
-            np.array([0.0, 0.0, -max(0.0, raised - self.cfg.lower_gap)]), ctx)
+            np.array([0.0, 0.0, -max(0.0, raised - cfg.lower_gap)]), ctx)
         if not held:
             return _regrasp_or_fail(self, ud, ctx, "object dropped during the lift (%s)"
                                     % _fmt(check.positions))
+        if stayed:
+            return _regrasp_or_fail(self, ud, ctx, "the object stayed on the table during the "
+                                    "lift: %s (fingers %s)" % (stayed, _fmt(check.positions)))
         if not down.success:     # verified already; releasing from a little higher is fine
             ctx.log.warning("lowering stopped short: %s", down.message)
         return "verified"
+
+    def _look(self, ud, ctx, near):
+        """The object's g now (Observation, base_link) from fresh detections within
+        lift_check_radius of `near`, or None."""
+        if near is None:
+            return None
+        return self.robot.observe_target_afresh(
+            ctx, ud["object_class"], self.cfg.lift_check_frames, self.cfg.lift_check_timeout,
+            near=np.asarray(near, float), radius=self.cfg.lift_check_radius)
+
+    def _stayed_on_table(self, ud, ctx, before, after, raised):
+        """Why the object did not rise with the hand ("" when it did or was not seen)."""
+        if after is None:
+            ctx.log.warning("lift check: the %s not seen after the lift (the hand may hide it): "
+                            "the fingers decide", ud["object_class"])
+            return ""
+        if before is None:
+            ctx.log.info("lift check: no fresh view before the lift; comparing with g measured "
+                         "before the approach")
+            reference = np.asarray(ud["target"], float)
+        else:
+            reference = before.point
+        rise = float(after.point[2] - reference[2])
+        need = self.cfg.lift_rise_fraction * raised
+        text = "its g rose %.0f mm while the hand rose %.0f mm (%.0f mm needed)" % (
+            1000 * rise, 1000 * raised, 1000 * need)
+        if rise >= need:
+            ctx.log.info("lift check: %s: lifted", text)
+            return ""
+        return text
 
 
 class SetFingers(GraspState):

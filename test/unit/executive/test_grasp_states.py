@@ -53,6 +53,9 @@ class FakeRobot(GraspRobot):
         self.obj = G.copy()                       # where the object is (m, base_link)
         self.others = []                          # [(point, pans seen at)]: others of the class
         self.after_close = []                     # callables, one per closing of the fingers
+        self.carries = True                       # a closed hand that holds moves the object
+        self.after_lift = []                      # callables, one per lift with closed fingers
+        self.holding = False                      # the fingers closed on something
         self.model_error = 0.003                  # m, the tags' hand to the arm model's
         self.measured_correction = None           # 4x4 the tags show at CHECK_TAGS, or None
         self.correction = None                    # 4x4 in force
@@ -189,13 +192,27 @@ class FakeRobot(GraspRobot):
         if self._next(self.moves) != "ok":
             return MotionOutcome(False, "no IK 83% along the move")
         self.hand = self.hand + offset
+        if offset[2] > 0.0 and self.holding and self.after_lift:
+            self.after_lift.pop(0)()
+        if self.holding and self.carries:     # the grasped one of them, whichever it is
+            self.obj = self.obj + offset
+            self.others = [(np.asarray(p, float) + offset, pans) for p, pans in self.others]
         return MotionOutcome(True, "")
 
     def set_fingers(self, closure, ctx):
         self.calls.append(("set_fingers", closure))
         if closure == 0.0:
+            if self.holding and self.carries:     # released lower_gap up: it drops back
+                self.obj[2] = self.grasped_z
+                self.others = [(np.r_[np.asarray(p, float)[:2], z], pans) for (p, pans), z
+                               in zip(self.others, self.others_z)]
+            self.holding = False
             return MotionOutcome(True, "", (0.0, 0.0, 0.0))
         out = MotionOutcome(True, "", tuple(self._next(self.closures)))
+        if not self.holding:
+            self.grasped_z = float(self.obj[2])
+            self.others_z = [float(np.asarray(p, float)[2]) for p, _ in self.others]
+        self.holding = min(out.positions) < 95.0
         if self.after_close:
             self.after_close.pop(0)()
         return out
@@ -502,6 +519,107 @@ def test_object_dropped_in_the_lift_is_retried(clock):
     code, message, ud, states = run(robot, clock)
     assert code == gs.SUCCESS, message
     assert states.count("LIFT_AND_LOWER") == 2 and "dropped" in ud["recoveries"][0]
+
+
+def lift_looks(robot):
+    """The calls of LIFT_AND_LOWER from the first close to the lowering: (names, lifts)."""
+    names = robot.names()
+    start = names.index("set_fingers")
+    return names[start:start + 12]
+
+
+def test_a_held_object_that_rose_with_the_hand_is_verified_by_the_camera(clock, caplog):
+    robot = FakeRobot(clock)
+    with caplog.at_level("INFO"):
+        code, message, ud, states = run(robot, clock)
+    assert code == gs.SUCCESS and not ud["recoveries"], message
+    assert states.count("LIFT_AND_LOWER") == 1
+    # a look before the lift (hand still, fingers closed), the lift, a look up there, the
+    # re-squeeze: each look from a restarted localizer
+    assert lift_looks(robot)[:10] == [
+        "set_fingers", "stop_localizer", "start_localizer", "observe_target",
+        "move_hand_relative", "stop_localizer", "start_localizer", "observe_target",
+        "set_fingers", "move_hand_relative"]
+    assert "its g rose 60 mm while the hand rose 60 mm (30 mm needed): lifted" in caplog.text
+
+
+def test_fingers_on_a_tipped_mug_but_the_object_on_the_table_is_no_success(clock):
+    # the fingers stop short of empty_closure on a tipped mug's rim, yet nothing rises
+    robot = FakeRobot(clock, closures=((60.0, 55.0, 55.0),))
+    robot.carries = False
+    code, message, ud, states = run(robot, clock, max_regrasps=0)
+    assert code == gs.GRASP_FAILED, message
+    assert "the object stayed on the table during the lift" in message
+    assert "its g rose 0 mm while the hand rose 60 mm (30 mm needed)" in message
+    assert "fingers closure 60/55/55" in message
+    assert states[-2:] == ["LIFT_AND_LOWER", "grasp_failed"]
+    # lowered before the reply, as after a drop
+    assert robot.calls[-1] == ("move_hand_relative", (0.0, 0.0, -0.05))
+
+
+def test_an_object_left_on_the_table_is_retried_and_then_grasped(clock):
+    robot = FakeRobot(clock)
+    robot.carries = False
+
+    def carry_from_now_on():
+        robot.carries = True
+    robot.after_close = [lambda: None, lambda: None, carry_from_now_on]
+    code, message, ud, states = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    assert states.count("LIFT_AND_LOWER") == 2 and "OPEN_FOR_RETRY" in states
+    assert "stayed on the table" in ud["recoveries"][0]
+    assert "after 1 recoveries" in message
+
+
+def test_an_object_that_rose_too_little_is_not_lifted(clock):
+    # it slipped down the fingers to the table: rose 20 mm of the hand's 60 (30 mm needed)
+    robot = FakeRobot(clock)
+    robot.after_lift = [lambda: robot.move_object(robot.obj - [0.0, 0.0, 0.04], robot.seen_at)]
+    code, message, ud, states = run(robot, clock, max_regrasps=0)
+    assert code == gs.GRASP_FAILED and "rose 20 mm while the hand rose 60 mm" in message, \
+        message
+
+
+def test_an_object_unseen_after_the_lift_leaves_the_decision_to_the_fingers(clock, caplog):
+    robot = FakeRobot(clock)
+    robot.carries = False       # would fail the check, were the object in view
+    robot.after_lift = [lambda: robot.move_object(robot.obj, ())]
+    with caplog.at_level("INFO"):
+        code, message, ud, states = run(robot, clock)
+    assert code == gs.SUCCESS and not ud["recoveries"], message
+    assert "not seen after the lift (the hand may hide it): the fingers decide" in caplog.text
+    # and the fingers still catch an empty hand
+    robot = FakeRobot(clock, closures=((60.0, 55.0, 55.0), (100.0, 99.0, 99.0)))
+    robot.after_lift = [lambda: robot.move_object(robot.obj, ())]
+    code, message, ud, states = run(robot, clock, max_regrasps=0)
+    assert code == gs.GRASP_FAILED and "object dropped during the lift" in message, message
+
+
+def test_no_view_before_the_lift_compares_with_the_approach_g(clock, caplog):
+    robot = FakeRobot(clock)
+    robot.carries = False
+    robot.after_close = [lambda: robot.move_object(robot.obj, ())]
+    robot.after_lift = [lambda: robot.move_object(robot.obj, (0.2, -0.3))]
+    with caplog.at_level("INFO"):
+        code, message, ud, states = run(robot, clock, max_regrasps=0)
+    assert code == gs.GRASP_FAILED and "stayed on the table" in message, message
+    assert "no fresh view before the lift" in caplog.text
+
+
+def test_the_lift_check_can_be_turned_off(clock):
+    robot = FakeRobot(clock)
+    robot.carries = False
+    code, message, ud, states = run(robot, clock, lift_check=False)
+    assert code == gs.SUCCESS, message                # the fingers alone: the old behaviour
+    assert "observe_target" not in lift_looks(robot)
+
+
+@pytest.mark.parametrize("key, value", [("lift_check_frames", 0), ("lift_check_timeout", 0.0),
+                                        ("lift_check_radius", 0.5), ("lift_rise_fraction", 0.0),
+                                        ("lift_rise_fraction", 1.5)])
+def test_lift_check_parameters_are_validated(key, value):
+    with pytest.raises(ValueError, match=key):
+        GraspConfig(**{key: value}).validate()
 
 
 def test_clutter_the_object_nearest_to_the_robot_is_grasped(clock):
