@@ -166,8 +166,9 @@ class GraspConfig:
     lift_check_frames: int = 1            # fresh detections per look (each from a restarted
                                           # localizer: near the hand it locks after one)
     lift_check_timeout: float = 1.0       # s per look (before and after the lift) at most
-    lift_check_radius: float = 0.08       # m, horizontal: the look keeps detections this close
-                                          # to where the object was before the lift
+    lift_check_radius: float = 0.12       # m, horizontal: the look keeps detections this close
+                                          # to where the object was before the lift (a tall mug
+                                          # lying on its side puts g up to ~its height away)
     lift_rise_fraction: float = 0.5       # the object's g must rise this part of the hand's rise;
                                           # less: it stayed on the table (dropped or tipped)
     back_off: float = 0.08                # m, retreat along the approach before a retry
