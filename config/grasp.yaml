@@ -12,6 +12,8 @@ head_settle: 0.2                # s after the head reached a pan before images c
 observe_frames: 5               # detections averaged (median) for g after aiming at the object
 observe_timeout: 2.0            # s to collect them; fewer are used if that is all there is
 head_pan_offset: -0.15          # rad, head aimed this much right of the object so the wrist tags stay in view
+plan_during_turn: true          # the pregrasp request (planning, then the arm's move) starts with the sweep's g while the head turns to the object and measures g again (issue 18); false: planned after that look
+replan_distance: 0.02           # m, a re-measured g this far from the sweep's cancels that request and the pregrasp is planned again for the new g
 object_separation: 0.06         # m, horizontal: sweep detections this close are one object (the nearest object to the robot, horizontal distance from base_link's origin, is grasped); re-measurements keep only detections this close to it
 min_object_detections: 2        # a sweep object detected fewer times is a flicker, chosen only if no object was detected more often
 

@@ -137,6 +137,11 @@ class GraspConfig:
     observe_frames: int = 5               # detections averaged for g at the aimed pan
     observe_timeout: float = 2.0          # s to collect them
     head_pan_offset: float = -0.15        # rad, head aimed right of the object (wrist in view)
+    plan_during_turn: bool = True         # the pregrasp request (planning, then the arm's move)
+                                          # starts with the sweep's g while the head turns to
+                                          # the object and g is measured again there
+    replan_distance: float = 0.02         # m, a re-measured g this far from the sweep's cancels
+                                          # that request and the pregrasp is planned again
     visual_feedback: bool = True          # False: the reference's open-loop baseline
     use_rotation: bool = True             # servo the hand orientation too (6-DoF PBVS)
     target_tracking: bool = False         # servo on the localizer's live g (it masks the hand);
@@ -209,6 +214,7 @@ class GraspConfig:
         check("observe_frames", 1 <= int(self.observe_frames) <= 100, "in [1, 100]")
         check("observe_timeout", 0.0 < self.observe_timeout <= 30.0, "in (0, 30] s")
         check("head_pan_offset", abs(self.head_pan_offset) <= 1.0, "within +-1 rad")
+        check("replan_distance", 0.0 < self.replan_distance <= 0.1, "in (0, 0.1] m")
         check("stopping_distance", 0.0 < self.stopping_distance <= 0.05, "in (0, 0.05] m")
         check("servo_timeout", 0.0 < self.servo_timeout <= 300.0, "in (0, 300] s")
         check("align_distance", 0.0 <= self.align_distance <= 0.3, "in [0, 0.3] m")
@@ -310,6 +316,30 @@ class PregraspOutcome:
     head_pan: float = 0.0                      # rad, the pan the tags were checked with
 
 
+class PendingPregrasp:
+    """A move_to_pregrasp request under way (GraspRobot.start_move_to_pregrasp): wait(ctx) ->
+    its PregraspOutcome (preemption as in move_to_pregrasp: the request cancelled, the arm
+    stopped, Preempted raised); or cancel(): the request stopped, the arm too, without a reply
+    (wait is not called after it)."""
+
+    def wait(self, ctx): raise NotImplementedError
+    def cancel(self): raise NotImplementedError
+
+
+class DeferredPregrasp(PendingPregrasp):
+    """The default for a robot without a non-blocking pregrasp request: nothing starts until
+    wait(ctx), which makes the blocking call (request(ctx) -> PregraspOutcome)."""
+
+    def __init__(self, request):
+        self.request = request
+
+    def wait(self, ctx):
+        return self.request(ctx)
+
+    def cancel(self):
+        self.request = None
+
+
 @dataclass
 class ServoOutcome:
     """Reply of GraspRobot.visual_servo. code: ServoStatus value."""
@@ -383,6 +413,11 @@ class GraspRobot:
 
     def move_to_pregrasp(self, target, object_class, exclude, ctx, feedback):
         raise NotImplementedError                                # -> PregraspOutcome
+    def start_move_to_pregrasp(self, target, object_class, exclude, ctx, feedback):
+        """move_to_pregrasp's request started, returning at once: a PendingPregrasp. This
+        default starts it when waited for (no overlap)."""
+        return DeferredPregrasp(lambda wait_ctx: self.move_to_pregrasp(
+            target, object_class, exclude, wait_ctx, feedback))
     def wait_for_hand(self, ctx, timeout): raise NotImplementedError   # bool: tags seen
     def believed_hand_position(self): raise NotImplementedError   # base_link m, corrected
     def hand_model_error(self): raise NotImplementedError   # m, last seen h to the model's, NaN
@@ -432,7 +467,7 @@ def new_userdata(object_class, fixed_base=False):
             "final_error": float("nan"), "servo_time": 0.0, "code": ABORTED, "message": "",
             "servo_error": float("nan"), "substate": "", "hand_model_error": float("nan"),
             "arm_correction": None, "corrected": False, "tags_unseen": False,
-            "tags_shown": False}
+            "tags_shown": False, "pending_pregrasp": None}
 
 
 _COMMON = ("preempted", "aborted")
@@ -559,10 +594,39 @@ class Resweep(SweepHead):
 
 
 class TurnHeadToObject(GraspState):
-    """Aim the head at g (offset so the wrist tags stay in view) and re-measure g there."""
+    """Aim the head at g (offset so the wrist tags stay in view) and re-measure g there.
+
+    With `plan_during_turn`, on a first look at this g (not a retry after a failed grasp) the
+    pregrasp request for the sweep's g starts first and runs meanwhile (the planner thinks for
+    0.3-3 s of sim time before the arm moves, the turn and the look take ~0.8 s; the planner
+    aims the head at the same pan); MOVE_TO_PREGRASP waits for it (ud["pending_pregrasp"]).
+    Any other way out of this state cancels it."""
     name, outcomes = "TURN_HEAD_TO_OBJECT", ("aimed", "not_detected", "lost")
 
     def execute(self, ud, ctx):
+        early = None
+        if self.cfg.plan_during_turn and not ud["look_again"] and \
+                len(ud["excluded"]) < self.cfg.max_candidates:
+            planned_for = np.array(ud["target"], float)
+
+            def feedback(sub, message):
+                ud["substate"] = sub
+            early = self.robot.start_move_to_pregrasp(planned_for, ud["object_class"],
+                                                      list(ud["excluded"]), ctx, feedback)
+        try:
+            outcome = self.aim_and_measure(ud, ctx)
+        except BaseException:
+            if early is not None:
+                early.cancel()
+            raise
+        if early is not None:
+            if outcome == "aimed":
+                ud["pending_pregrasp"] = (early, planned_for)
+            else:
+                early.cancel()
+        return outcome
+
+    def aim_and_measure(self, ud, ctx):
         pan = self.robot.head_pan_towards(ud["target"], self.cfg.head_pan_offset)
         self.robot.turn_head(pan, ctx)
         ud["head_pan"] = pan
@@ -593,19 +657,20 @@ class TurnHeadToObject(GraspState):
 
 
 class MoveToPregrasp(GraspState):
-    """Choose a pregrasp (skipping tried approaches), plan and move there."""
+    """Choose a pregrasp (skipping tried approaches), plan and move there; the first request
+    may be under way already (TURN_HEAD_TO_OBJECT's, for the sweep's g)."""
     name = "MOVE_TO_PREGRASP"
     outcomes = ("reached", "no_pregrasp", "planning_failed", "exhausted", "reposition")
 
     def execute(self, ud, ctx):
+        # (request, the g it was started for); _request waits for it or cancels it
+        pending, ud["pending_pregrasp"] = ud["pending_pregrasp"], None
         while True:
             if len(ud["excluded"]) >= self.cfg.max_candidates:
+                if pending is not None:
+                    pending[0].cancel()
                 return self._exhausted(ud, "tried %d pregrasp candidates" % len(ud["excluded"]))
-
-            def feedback(sub, message):
-                ud["substate"] = sub
-            out = self.robot.move_to_pregrasp(ud["target"], ud["object_class"],
-                                              list(ud["excluded"]), ctx, feedback)
+            out, pending = self._request(ud, ctx, pending), None
             ud["substate"] = ""
             if out.code == PlanningStatus.PREEMPTED:
                 raise Preempted()
@@ -630,6 +695,29 @@ class MoveToPregrasp(GraspState):
                 continue
             self.fail(ud, PLANNING_FAILED, out.message)
             return "planning_failed"
+
+    def _request(self, ud, ctx, pending):
+        """The pregrasp request's PregraspOutcome: the pending one's (planned for the sweep's
+        g, its grasp pose moved with the re-measured g: the grasp stays where it was chosen on
+        the object) unless g moved more than replan_distance (then cancelled), else a new one."""
+        if pending is not None:
+            handle, planned_for = pending
+            moved = np.asarray(ud["target"], float) - planned_for
+            if np.linalg.norm(moved) <= self.cfg.replan_distance:
+                out = handle.wait(ctx)
+                if out.grasp_pose is not None:
+                    out.grasp_pose = np.array(out.grasp_pose, float)
+                    out.grasp_pose[:3, 3] += moved
+                return out
+            ctx.log.info("g re-measured %.0f mm from the sweep's g the pregrasp request was "
+                         "started for (replan_distance %.0f mm): planning again",
+                         1000 * np.linalg.norm(moved), 1000 * self.cfg.replan_distance)
+            handle.cancel()
+
+        def feedback(sub, message):
+            ud["substate"] = sub
+        return self.robot.move_to_pregrasp(ud["target"], ud["object_class"],
+                                           list(ud["excluded"]), ctx, feedback)
 
     def _may_reposition(self, ud):
         return self.cfg.base_motion and not ud["fixed_base"] and \

@@ -38,8 +38,8 @@ from std_srvs.srv import SetBool
 
 from vs_grasping.diagnostics import constant_names
 from vs_grasping.executive.grasp_robot_core import POLL, GraspRobotCore
-from vs_grasping.executive.grasp_states import (MotionOutcome, PregraspOutcome, ServoOutcome,
-                                                StandingPoseOutcome)
+from vs_grasping.executive.grasp_states import (MotionOutcome, PendingPregrasp, PregraspOutcome,
+                                                ServoOutcome, StandingPoseOutcome)
 from vs_grasping.executive.servo_target_sync import HeldStamps, TargetDelivery
 from vs_grasping.executive.state_machine import Preempted
 from vs_grasping.msg import (HandTracking, MoveToJointsAction, MoveToJointsGoal, ObjectDetection,
@@ -62,7 +62,38 @@ PLANNED_MOVE_SERVER_WAIT = 1.0   # s, wait for pregrasp_planner/move_to_joints b
 STRAIGHT_FALLBACK = (PlanningStatus.NO_MAP, PlanningStatus.PLANNING_FAILED,
                      PlanningStatus.INVALID_REQUEST)
 BASE_SERVER_WAIT = 1.0   # s, wait for move_base / choose_standing_pose before "not running"
+CANCEL_WAIT = 2.0        # s, a cancelled pregrasp goal's answer (the planner stops the arm)
 STANDING_CODES = constant_names(ChooseStandingPoseResponse)
+
+
+class PlannerGoal(PendingPregrasp):
+    """The pregrasp_planner/plan_and_execute goal just sent by RosGraspRobot."""
+
+    def __init__(self, robot):
+        self.robot = robot
+
+    def wait(self, ctx):
+        robot, client = self.robot, self.robot.planner
+        why = robot._wait(client, ctx, robot.action_timeout)
+        r = None if why else client.get_result()
+        if r is None:
+            robot.stop_arm()
+            return PregraspOutcome(PlanningStatus.EXECUTION_FAILED, "pregrasp_planner: %s; arm "
+                                   "stopped" % (why or robot._no_result(client)))
+        grasp = pose_to_matrix(r.grasp.pose) if r.status.code == PlanningStatus.SUCCESS or \
+            len(r.approach) else None
+        return PregraspOutcome(r.status.code, r.status.message, tuple(r.approach), grasp,
+                               r.head_pan)
+
+    def cancel(self):
+        """The goal cancelled (the planner stops its trajectory) and its answer awaited, so the
+        planner is free for the next request; a planner that does not answer in CANCEL_WAIT s
+        is dropped and the arm stopped from here."""
+        client = self.robot.planner
+        client.cancel_goal()
+        if not client.wait_for_result(rospy.Duration(CANCEL_WAIT)):
+            client.stop_tracking_goal()
+            self.robot.stop_arm()
 
 
 class RosGraspRobot(GraspRobotCore):
@@ -205,6 +236,10 @@ class RosGraspRobot(GraspRobotCore):
         self.map_enable(False)
 
     def move_to_pregrasp(self, target, object_class, exclude, ctx, feedback):
+        return self.start_move_to_pregrasp(target, object_class, exclude, ctx, feedback).wait(ctx)
+
+    def start_move_to_pregrasp(self, target, object_class, exclude, ctx, feedback):
+        """The plan_and_execute goal sent; a PlannerGoal to wait for or cancel."""
         goal = PlanAndExecutePregraspGoal(object_class=object_class, execute=True,
                                           exclude_approaches=[float(v) for a in exclude
                                                               for v in a])
@@ -213,16 +248,7 @@ class RosGraspRobot(GraspRobotCore):
         goal.target.point.x, goal.target.point.y, goal.target.point.z = map(float, target)
         self._carry_correction(goal)
         self.planner.send_goal(goal, feedback_cb=lambda f: feedback(f.state, f.message))
-        why = self._wait(self.planner, ctx, self.action_timeout)
-        r = None if why else self.planner.get_result()
-        if r is None:
-            self.stop_arm()
-            return PregraspOutcome(PlanningStatus.EXECUTION_FAILED, "pregrasp_planner: %s; arm "
-                                   "stopped" % (why or self._no_result(self.planner)))
-        grasp = pose_to_matrix(r.grasp.pose) if r.status.code == PlanningStatus.SUCCESS or \
-            len(r.approach) else None
-        return PregraspOutcome(r.status.code, r.status.message, tuple(r.approach), grasp,
-                               r.head_pan)
+        return PlannerGoal(self)
 
     def go_to_named_pose(self, name, ctx):
         """A planned move (pregrasp_planner/move_to_joints: collision-free against the map, for

@@ -946,7 +946,12 @@ class TiltedGraspRobot(FakeRobot):
         if out.grasp_pose is not None:
             c, s = np.cos(self.pitch), np.sin(self.pitch)
             out.grasp_pose[:3, :3] = [[0.0, s, c], [1.0, 0.0, 0.0], [0.0, c, -s]]  # z: approach
-            self.hand = out.grasp_pose[:3, 3].copy()           # the servo ends at the grasp
+        return out
+
+    def visual_servo(self, ctx, stopping_distance, timeout, desired_orientation, feedback):
+        out = super().visual_servo(ctx, stopping_distance, timeout, desired_orientation, feedback)
+        if out.code == ServoStatus.SUCCESS:     # the servo ends at its goal: held g + offset
+            self.hand = np.asarray(self.held, float) + self.offset
         return out
 
 
@@ -971,3 +976,85 @@ def test_the_raise_before_resting_counts_what_the_retreat_rose(clock, pitch, rai
     assert robot.calls[-1] == ("go_to_named_pose", "resting")
     hand_z = robot.believed_hand_position()[2]
     assert hand_z - ud["grasp_pose"][2, 3] >= GraspConfig().rest_clearance - 0.01
+
+
+class EarlyPlanRobot(FakeRobot):
+    """A robot with a non-blocking pregrasp request: start_move_to_pregrasp records the g it
+    was started for; the handle's wait/cancel are recorded in order with the other calls."""
+
+    def start_move_to_pregrasp(self, target, object_class, exclude, ctx, feedback):
+        self.calls.append(("start_move_to_pregrasp", tuple(np.round(target, 4))))
+        robot = self
+
+        class Handle(gs.PendingPregrasp):
+            def wait(self, wait_ctx):
+                robot.calls.append(("wait_pregrasp",))
+                return robot.move_to_pregrasp(target, object_class, exclude, wait_ctx, feedback)
+
+            def cancel(self):
+                robot.calls.append(("cancel_pregrasp",))
+        return Handle()
+
+
+def test_the_pregrasp_is_planned_while_the_head_turns_to_the_object(clock):
+    """The first request starts with the sweep's g before the head turns to the object (issue
+    18); its grasp pose moves with the re-measured g, so the servo's goal is where the grasp
+    was chosen on the object; nothing else is planned."""
+    robot = EarlyPlanRobot(clock)
+    code, message, ud, _ = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    names = robot.names()
+    start = names.index("start_move_to_pregrasp")
+    turn_to_object = len(GraspConfig().sweep_pans)       # the turns after the sweep's pans
+    assert start < [i for i, n in enumerate(names) if n == "turn_head"][turn_to_object]
+    assert start < names.index("observe_target") < names.index("wait_pregrasp")
+    assert names.count("move_to_pregrasp") == 1 and "cancel_pregrasp" not in names
+    np.testing.assert_allclose(robot.calls[start][1], G + 0.001, atol=1e-4)  # the sweep's g
+    np.testing.assert_allclose(ud["target"], G)                              # re-measured
+    np.testing.assert_allclose(ud["grasp_pose"][:3, 3], G + [0.03, 0.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(robot.servo_goals[-1][0], [0.03, 0.0, 0.0], atol=1e-9)
+
+
+def test_a_g_that_moved_more_than_replan_distance_is_planned_again(clock):
+    robot = EarlyPlanRobot(clock)
+    look = robot.observe_target
+
+    def look_aside(ctx, frames, timeout, near=None, radius=np.inf):
+        """The look at the object finds it 3 cm from the sweep's g."""
+        seen = look(ctx, frames, timeout, near=near, radius=radius)
+        return Observation(seen.point + [0.0, 0.03, 0.0], seen.count)
+    robot.observe_target = look_aside
+    code, message, ud, _ = run(robot, clock, replan_distance=0.02)
+    assert code == gs.SUCCESS, message
+    names = robot.names()
+    assert names.index("cancel_pregrasp") < names.index("move_to_pregrasp")
+    assert "wait_pregrasp" not in names and names.count("move_to_pregrasp") == 1
+    np.testing.assert_allclose(ud["grasp_pose"][:3, 3], G + [0.03, 0.03, 0.0], atol=1e-9)
+
+
+def test_the_early_request_is_cancelled_when_the_turn_is_preempted(clock):
+    robot = EarlyPlanRobot(clock)
+    cfg = GraspConfig().validate()
+    sm = build_grasp_machine(robot, cfg, clock=clock.now, sleep=clock.sleep)
+    turn = robot.turn_head
+
+    def turn_then_cancel(pan, ctx):
+        turn(pan, ctx)
+        if "start_move_to_pregrasp" in robot.names():
+            sm.request_preempt()
+            ctx.check_preempt()
+    robot.turn_head = turn_then_cancel
+    outcome = sm.execute(new_userdata("bottle"))
+    assert outcome == "preempted"
+    assert "cancel_pregrasp" in robot.names()
+    assert "wait_pregrasp" not in robot.names() and "move_to_pregrasp" not in robot.names()
+
+
+@pytest.mark.parametrize("how", ["off", "retry"])
+def test_no_early_request_when_off_or_on_a_retry_after_a_failed_grasp(clock, how):
+    robot = EarlyPlanRobot(clock, closures=((100.0, 100.0, 100.0), (60.0, 55.0, 55.0)))
+    code, message, ud, _ = run(robot, clock, plan_during_turn=(how != "off"))
+    assert code == gs.SUCCESS, message
+    starts = robot.names().count("start_move_to_pregrasp")
+    assert starts == (0 if how == "off" else 1)       # the retry's look is not a first look
+    assert robot.names().count("move_to_pregrasp") == 2
