@@ -42,8 +42,8 @@ lower_gap: 0.01                 # m, the object is put back this much above wher
 lift_hold: 0.15                 # s held up before the fingers are checked (0.3 -> 0.15)
 empty_closure: 95.0             # finger closure 0..100: every finger at or beyond this = closed on nothing
 lift_check: true                # the head camera checks that the object rose with the hand: g measured afresh before and after the lift (same camera, calibration cancels); rose less than lift_rise_fraction of the hand's rise = it stayed on the table (tipped over, the fingers on its rim short of empty_closure) -> retry / GRASP_FAILED; not seen after the lift = the fingers decide
-lift_check_frames: 1            # fresh detections per look (each from a restarted localizer: with the hand near it locks after one)
-lift_check_timeout: 1.0         # s per look at most (the look after the lift overlaps lift_hold)
+lift_check_frames: 1            # fresh detections per look (each after the class is announced again: with the hand near, the localizer locks after one)
+lift_check_timeout: 0.4         # s per look at most (the look after the lift overlaps lift_hold; an object the hand hides costs this twice: grasp_sim's bottle, 1.0 s: LIFT_AND_LOWER 3.2 s instead of ~1.1 s)
 lift_check_radius: 0.12         # m, horizontal: a look keeps detections this close to where the object was before the lift (a tall mug lying on its side puts g up to ~its height away)
 lift_rise_fraction: 0.5         # part of the hand's rise the object's g must rise to count as lifted
 retreat: 0.10                   # m, retreat along the approach after releasing, before going to rest

@@ -168,9 +168,10 @@ class GraspConfig:
     lift_check: bool = True               # the camera checks that the object rose with the hand
                                           # (fingers resting on a tipped mug's rim stop short of
                                           # empty_closure although nothing is lifted)
-    lift_check_frames: int = 1            # fresh detections per look (each from a restarted
-                                          # localizer: near the hand it locks after one)
-    lift_check_timeout: float = 1.0       # s per look (before and after the lift) at most
+    lift_check_frames: int = 1            # fresh detections per look (each after the class is
+                                          # announced again: near the hand it locks after one)
+    lift_check_timeout: float = 0.4       # s per look (before and after the lift) at most: an
+                                          # unseen object costs this twice
     lift_check_radius: float = 0.12       # m, horizontal: the look keeps detections this close
                                           # to where the object was before the lift (a tall mug
                                           # lying on its side puts g up to ~its height away)
@@ -392,17 +393,17 @@ class GraspRobot:
     def observe_target_afresh(self, ctx, object_class, frames, timeout, near=None,
                               radius=math.inf):
         """Observation | None: like observe_target, but each of up to `frames` detections
-        (within `timeout` s in all) comes from a localizer restarted for it: with the hand
+        (within `timeout` s in all) comes after the class is announced again: with the hand
         within its approach_distance the localizer repeats the point it locked (LOCKED, not a
-        detection) after one fresh measurement, and its kept choice is where the object stood
-        (a tipped object farther away is 'not the chosen one'). The restarted localizer chooses
-        the class's box nearest to the robot again; `near`/`radius` keep the object meant."""
+        detection), and an announcement of the same class makes it measure afresh once. Its
+        chosen object (base_link) stays: a box that the hand covers never replaces it (the
+        detector may call the closed hand itself a cup), so what it reports is the object near
+        where it stood, held or not."""
         points, end = [], ctx.now() + timeout
         for _ in range(int(frames)):
             left = end - ctx.now()
             if left <= 0.0:
                 break
-            self.stop_localizer()
             self.start_localizer(object_class)
             obs = self.observe_target(ctx, 1, left, near=near, radius=radius)
             if obs is not None:
@@ -988,8 +989,9 @@ class LiftAndLower(GraspState):
     difference. It rose less than `lift_rise_fraction` of the hand's rise: the object stayed on
     the table (tipped over while the fingers closed, the fingers resting on its rim short of
     `empty_closure`, or dropped) -> retry or GRASP_FAILED. Not seen after the lift (the hand
-    hides it, or it fell out of view): the fingers decide, as without the check. Fingers closed
-    on nothing: dropped, whatever the camera saw."""
+    hides it, or it fell out of view, or lies farther from where it stood than the localizer's
+    association_distance): the fingers decide, as without the check. Fingers closed on
+    nothing: dropped, whatever the camera saw."""
     name, outcomes = "LIFT_AND_LOWER", ("verified", "empty", "grasp_failed")
 
     def execute(self, ud, ctx):
@@ -1053,6 +1055,10 @@ class LiftAndLower(GraspState):
             reference = np.asarray(ud["target"], float)
         else:
             reference = before.point
+        if raised < self.cfg.lift_height / 4:
+            ctx.log.warning("lift check: the hand rose only %.0f mm: the fingers decide",
+                            1000 * raised)
+            return ""
         rise = float(after.point[2] - reference[2])
         need = self.cfg.lift_rise_fraction * raised
         text = "its g rose %.0f mm while the hand rose %.0f mm (%.0f mm needed)" % (

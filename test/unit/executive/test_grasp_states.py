@@ -535,11 +535,10 @@ def test_a_held_object_that_rose_with_the_hand_is_verified_by_the_camera(clock, 
     assert code == gs.SUCCESS and not ud["recoveries"], message
     assert states.count("LIFT_AND_LOWER") == 1
     # a look before the lift (hand still, fingers closed), the lift, a look up there, the
-    # re-squeeze: each look from a restarted localizer
-    assert lift_looks(robot)[:10] == [
-        "set_fingers", "stop_localizer", "start_localizer", "observe_target",
-        "move_hand_relative", "stop_localizer", "start_localizer", "observe_target",
-        "set_fingers", "move_hand_relative"]
+    # re-squeeze: each look after the class announced again (the localizer measures afresh)
+    assert lift_looks(robot)[:8] == [
+        "set_fingers", "start_localizer", "observe_target", "move_hand_relative",
+        "start_localizer", "observe_target", "set_fingers", "move_hand_relative"]
     assert "its g rose 60 mm while the hand rose 60 mm (30 mm needed): lifted" in caplog.text
 
 
