@@ -1066,6 +1066,7 @@ class LiftAndLower(GraspState):
         if rise >= need:
             ctx.log.info("lift check: %s: lifted", text)
             return ""
+        ctx.log.info("lift check: %s: stayed on the table", text)
         return text
 
 
