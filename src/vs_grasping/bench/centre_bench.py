@@ -124,6 +124,27 @@ class CentreBench:
 
     def measure(self, object_id, gx, gy, yaw):
         """One placement's record (dict of m values), or None when the object was not seen."""
+        spec = OBJECTS[object_id]
+        core, points, truth = self.perceive(object_id, gx, gy, yaw)
+        if not all(points.values()):
+            return None
+        out = {}
+        for name, pts in points.items():
+            out[name] = self._centre(core, np.median(pts, axis=0), spec, truth)
+        if self.dump_dir:
+            surface = core.support_surface(below=truth)
+            np.savez(os.path.join(self.dump_dir, "%s_%+.3f_%.2f_%.1f.npz" % (
+                object_id, gx, gy, yaw)), occupied=np.asarray(core.occupied_centres(), float),
+                resolution=core.config.resolution, truth=truth, true_radius=spec.width / 2,
+                prior=_half_depth(spec.class_name), pan_axis_xy=self.head.pan_axis_xy,
+                normal=surface.surface.normal if surface.ok else np.r_[0.0, 0.0, 1.0],
+                offset=surface.surface.offset if surface.ok else self.sim.config.table.height,
+                **{"g_" + name: np.median(pts, axis=0) for name, pts in points.items()})
+        return out
+
+    def perceive(self, object_id, gx, gy, yaw):
+        """(OctomapCore of the sweep's map, {variant: [g (3,) m base_link per frame]}, the true
+        centre (3,) m base_link) of the object spawned alone at grid (gx, gy) with yaw rad."""
         from vs_grasping.mapping.octomap_core import OctomapConfig, OctomapCore
         from vs_grasping.perception import localizer as loc
         spec = OBJECTS[object_id]
@@ -154,21 +175,7 @@ class CentreBench:
                                      base_from_camera=base_T_cam)
                 if res.point is not None:
                     points[name].append(base_T_cam[:3, :3] @ res.point + base_T_cam[:3, 3])
-        if not all(points.values()):
-            return None
-        out = {}
-        for name, pts in points.items():
-            out[name] = self._centre(core, np.median(pts, axis=0), spec, truth)
-        if self.dump_dir:
-            surface = core.support_surface(below=truth)
-            np.savez(os.path.join(self.dump_dir, "%s_%+.3f_%.2f_%.1f.npz" % (
-                object_id, gx, gy, yaw)), occupied=np.asarray(core.occupied_centres(), float),
-                resolution=core.config.resolution, truth=truth, true_radius=spec.width / 2,
-                prior=_half_depth(spec.class_name), pan_axis_xy=self.head.pan_axis_xy,
-                normal=surface.surface.normal if surface.ok else np.r_[0.0, 0.0, 1.0],
-                offset=surface.surface.offset if surface.ok else sim.config.table.height,
-                **{"g_" + name: np.median(pts, axis=0) for name, pts in points.items()})
-        return out
+        return core, points, truth
 
     def _centre(self, core, g, spec, truth):
         from vs_grasping.planning.object_shape import measure_object_shape

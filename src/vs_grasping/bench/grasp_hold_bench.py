@@ -4,14 +4,16 @@ object when the hand ends 5-10 mm off the planned grasp?
 For each object (the five benchmark objects and the three evaluation-only ones), each yaw and
 each hand offset (none, and `offset` m along +-x, +-y, +-z of base_link): the object's mapped
 voxels are synthesised from its collision shapes at that yaw (surface samples quantised to the
-map's voxels, as the sweep maps them), its shape measured from them (planning.object_shape),
+map's voxels, as the sweep maps them: OctoMap's grid, voxel faces at multiples of the
+resolution in base_link unless --map-offset moves the grid), its shape measured from them (planning.object_shape),
 the pregrasp chosen for the true object point on the true (flat) support plane, the arm placed
 at the pregrasp, moved straight to the grasp + offset, the fingers closed, the hand lifted
 `lift` m. Held: the object rose at least lift - 2 cm and the fingers did not close on nothing.
 
-Output: one JSON object on stdout: settings, per object {trials, held, rate, failures: [...]},
-and the overall rate. Usage: rosrun vs_grasping bench_grasp_hold [--objects a,b] [--yaws ...]
-[--offset 0.007] [--directions 6] [--table-height 0.74] [--out file.json]
+Output: one JSON object on stdout: settings, per object {trials, held, rate, by_offset:
+{"none" / "+x" / ... / "-z": [held, trials]}, failures: [...]}, and the overall rate.
+Usage: rosrun vs_grasping bench_grasp_hold [--objects a,b] [--yaws ...] [--offset 0.007]
+[--directions 6] [--table-height 0.74] [--map-offset x,y,z] [--out file.json]
 """
 import argparse
 import json
@@ -24,6 +26,9 @@ import numpy as np
 from vs_grasping.sim.objects import OBJECTS, visible_surface_point
 
 DIRECTIONS = ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1))
+# the map's voxel grid origin in base_link (m): OctoMap's keys put voxel faces at multiples of
+# the resolution in the map frame (planning.yaml frame_id: base_link), so 0 is what the stack maps
+MAP_OFFSET = (0.0, 0.0, 0.0)
 ALL_OBJECTS = ("water_bottle", "tall_mug", "coffee_cup", "espresso_cup", "orange",
                "small_bottle", "short_mug", "paper_cup")
 
@@ -91,7 +96,7 @@ def handle_box_points(object_id, centre_xy, yaw, table_height, step=0.002):
 
 
 def plan_on_synthetic_map(sim, selector, plane, table_height, object_id, grid, yaw,
-                          resolution=0.015):
+                          resolution=0.015, map_offset=MAP_OFFSET):
     """(pregrasp choice, measured ObjectShape, true centre xy) for the object at grid (gx, gy)
     and `yaw`: its voxels synthesised as a sweep maps them, its shape measured from them, the
     pregrasp chosen for the true object point as the pipeline chooses it (the map's centre
@@ -101,8 +106,7 @@ def plan_on_synthetic_map(sim, selector, plane, table_height, object_id, grid, y
     spec = OBJECTS[object_id]
     centre = sim.grid_to_base(*grid)[:2]
     g = visible_surface_point(object_id, centre, selector.head.pan_axis_xy, table_height)
-    vox = object_voxels(object_id, centre, yaw, table_height, resolution,
-                        offset=(0.004, 0.011, 0.002))
+    vox = object_voxels(object_id, centre, yaw, table_height, resolution, offset=map_offset)
     shape = measure_object_shape(vox, g, plane, centre - selector.head.pan_axis_xy,
                                  spec.width / 2, resolution)
     measured_z = float(g[2])
@@ -112,6 +116,39 @@ def plan_on_synthetic_map(sim, selector, plane, table_height, object_id, grid, y
     choice = selector.select(g, half_depth=spec.width / 2, surface=plane, shape=shape,
                              min_top=measured_z)
     return choice, shape, centre
+
+
+def plan_on_perceived_map(bench, selector, object_id, grid, yaw):
+    """(pregrasp choice or None when the object was not seen, measured ObjectShape, true centre
+    xy) as the stack plans it: the map of the simulated sweep and g from the localizer on the
+    aimed renders (centre_bench.CentreBench.perceive: the segmentation box as the detection,
+    config/object_localizer.yaml), the support surface fitted to the map; then as
+    PregraspPipeline.run: the class's half depth, g's own height as the top's lower bound, the
+    map's centre height where it differs from g's by more than 5 mm, the shape with
+    planning.yaml's object_shape."""
+    from vs_grasping.bench.centre_bench import _half_depth
+    from vs_grasping.planning.object_shape import measure_object_shape
+    from vs_grasping.planning.pregrasp import HorizontalPlane, centre_height_from_map
+    spec = OBJECTS[object_id]
+    core, points, truth = bench.perceive(object_id, *grid, yaw)
+    if not points["config"]:
+        return None, None, truth[:2]
+    g = np.median(points["config"], axis=0)
+    fit = core.support_surface(below=g)
+    surface = fit.surface if fit.ok else HorizontalPlane(bench.sim.config.table.height)
+    occ = np.asarray(core.occupied_centres(), float).reshape(-1, 3)
+    res = core.config.resolution
+    half_depth = _half_depth(spec.class_name)
+    measured_z = float(g[2])
+    height = centre_height_from_map(occ, selector.object_centre(g, half_depth), half_depth + 0.02,
+                                    surface, res)
+    if height is not None and abs(height - g[2]) > 0.005:
+        g = np.r_[g[:2], height]
+    sight = (selector.object_centre(g, half_depth) - g)[:2]
+    shape = measure_object_shape(occ, g, surface, sight, half_depth, res, bench.shape_config)
+    choice = selector.select(g, half_depth=half_depth, surface=surface, shape=shape,
+                             min_top=measured_z)
+    return choice, shape, truth[:2]
 
 
 def _move(sim, kin, q_goal, speed=0.3):
@@ -149,19 +186,41 @@ def hold_trial(sim, selector, choice, object_id, gx, gy, yaw, offset, lift):
     return rise >= lift - 0.02 and max(closures) < 90.0, rise, closures
 
 
+def offset_name(off, offset):
+    """'none', '+x', '-z', ...: the direction (base_link) of a hand offset (3,) m of size offset."""
+    if not np.any(off):
+        return "none"
+    i = int(np.argmax(np.abs(off)))
+    return ("+" if off[i] > 0 else "-") + "xyz"[i]
+
+
+def _tally(by_offset, off, offset, held):
+    """Count one trial in by_offset[direction] = [held, trials]."""
+    cell = by_offset.setdefault(offset_name(off, offset), [0, 0])
+    cell[0] += int(held)
+    cell[1] += 1
+
+
 def run(objects=ALL_OBJECTS, yaws=(0.0, 1.0, 2.1, 3.0), offset=0.007, directions=6,
         grid=(0.0, 0.10), lift=0.03, resolution=0.015, max_seconds=None, log=None,
-        table_height=None):
+        table_height=None, map_offset=MAP_OFFSET, perceived=False):
     """The benchmark's result dict (see the module docstring). directions < 6: each yaw takes
     `directions` of the six, rotating through them (a subsample). table_height: m (None: the
-    simulator's default table)."""
+    simulator's default table). perceived: the map, surface and g from the simulated sweep and
+    localizer (plan_on_perceived_map) instead of the synthetic map and true g."""
     from vs_grasping.planning.pregrasp import HorizontalPlane, PregraspConfig, PregraspSelector
     from vs_grasping.robot.camera import CameraIntrinsics
     from vs_grasping.robot.model import load_robot_urdf
     from vs_grasping.robot.poses import load_named_poses
     from vs_grasping.sim.simulator import SimConfig, Simulator
     urdf = load_robot_urdf()
-    sim = Simulator(SimConfig(), urdf_xml=urdf)
+    bench = None
+    if perceived:
+        from vs_grasping.bench.centre_bench import CentreBench
+        bench = CentreBench()
+        sim = bench.sim
+    else:
+        sim = Simulator(SimConfig(), urdf_xml=urdf)
     # IK restarts bounded by count, not time: the same choice however busy the machine is
     selector = PregraspSelector(urdf, CameraIntrinsics(), PregraspConfig(ik_time_budget=1.0),
                                 seeds=[load_named_poses()["ready"]])
@@ -175,18 +234,30 @@ def run(objects=ALL_OBJECTS, yaws=(0.0, 1.0, 2.1, 3.0), offset=0.007, directions
     try:
         for oid in objects:
             rec = per.setdefault(oid, {"trials": 0, "held": 0, "no_pregrasp": 0,
-                                       "failures": []})
+                                       "by_offset": {}, "failures": []})
             for k, yaw in enumerate(yaws):
                 if max_seconds and time.time() - t0 > max_seconds:
                     stopped = True
                     break
-                choice, shape, centre = plan_on_synthetic_map(sim, selector, plane, table, oid,
-                                                              grid, yaw, resolution)
+                if perceived:
+                    choice, shape, centre = plan_on_perceived_map(bench, selector, oid, grid,
+                                                                  yaw)
+                else:
+                    choice, shape, centre = plan_on_synthetic_map(
+                        sim, selector, plane, table, oid, grid, yaw, resolution, map_offset)
                 dirs = [DIRECTIONS[(k * directions + i) % 6] for i in range(directions)]
                 offsets = [np.zeros(3)] + [offset * np.asarray(d, float) for d in dirs]
+                if choice is None:
+                    rec["trials"] += len(offsets)
+                    rec["failures"].append("yaw %.2f: not seen" % yaw)
+                    for off in offsets:
+                        _tally(rec["by_offset"], off, offset, False)
+                    continue
                 if not choice.success:
                     rec["trials"] += len(offsets)
                     rec["no_pregrasp"] += len(offsets)
+                    for off in offsets:
+                        _tally(rec["by_offset"], off, offset, False)
                     rec["failures"].append("yaw %.2f: %s" % (yaw, choice.message))
                     continue
                 for off in offsets:
@@ -194,6 +265,7 @@ def run(objects=ALL_OBJECTS, yaws=(0.0, 1.0, 2.1, 3.0), offset=0.007, directions
                                                       off, lift)
                     rec["trials"] += 1
                     rec["held"] += int(held)
+                    _tally(rec["by_offset"], off, offset, held)
                     if not held:
                         rec["failures"].append(
                             "yaw %.2f offset %s mm: rose %.3f m, fingers %s (%s; %s)"
@@ -213,7 +285,9 @@ def run(objects=ALL_OBJECTS, yaws=(0.0, 1.0, 2.1, 3.0), offset=0.007, directions
     return {"settings": {"objects": list(objects), "yaws": list(yaws), "offset_m": offset,
                          "table_height_m": table,
                          "directions": directions, "grid": list(grid), "lift_m": lift,
-                         "map_resolution_m": resolution},
+                         "map_resolution_m": resolution,
+                         "map_offset_m": [float(v) for v in map_offset],
+                         "perceived": bool(perceived)},
             "objects": per, "trials": trials, "held": held,
             "rate": held / trials if trials else None, "stopped_early": stopped,
             "seconds": round(time.time() - t0, 1)}
@@ -228,15 +302,24 @@ def main(argv=None):
     ap.add_argument("--lift", type=float, default=0.03, help="m")
     ap.add_argument("--table-height", type=float, default=None,
                     help="m, the table top (default: the simulator's, 0.74)")
+    ap.add_argument("--map-offset", default="0,0,0",
+                    help="m, x,y,z of the synthetic map's voxel grid origin in base_link "
+                         "(0,0,0: OctoMap's keys, as the stack maps; others: the grid's phase)")
+    ap.add_argument("--perceived", action="store_true",
+                    help="plan on the simulated sweep's map and the localizer's g (as the stack "
+                         "sees the object) instead of the synthetic map and the true g")
     ap.add_argument("--max-seconds", type=float, default=None, help="stop after this long")
     ap.add_argument("--out", default="", help="also write the JSON here")
     ap.add_argument("-v", "--verbose", action="store_true", help="one line per trial on stderr")
     a = ap.parse_args(argv)
     if not 1 <= a.directions <= 6:
         ap.error("--directions must be in 1..6")
+    if len(a.map_offset.split(",")) != 3:
+        ap.error("--map-offset needs x,y,z")
     result = run([o for o in a.objects.split(",") if o],
                  [float(y) for y in a.yaws.split(",")], a.offset, a.directions, lift=a.lift,
                  max_seconds=a.max_seconds, table_height=a.table_height,
+                 map_offset=[float(v) for v in a.map_offset.split(",")], perceived=a.perceived,
                  log=(lambda m: print(m, file=sys.stderr, flush=True)) if a.verbose else None)
     text = json.dumps(result, indent=1)
     print(text)
