@@ -76,7 +76,8 @@ pregrasp:
     search_radius: 0.10        # m, xy around the prior centre
     handle_margin: 0.003       # m, a handle voxel's whole cell lies this far outside its layer's body circle
     handle_window: 1.0         # rad, angular width of the handle's window
-    min_handle_points: 2       # voxels a handle needs
+    min_handle_points: 4       # voxels a handle needs (an orange's sweep map put 2-3 beside it; mugs' handles 4-13)
+    min_handle_extent: 0.003   # m, the handle's outermost voxel's inner side this far beyond the body's radius (a sphere's pole voxels: none; mug handles 4-16 mm)
     handle_share: 0.6          # fraction of the voxels outside the body the window must hold
     radius_percentile: 75.0    # percentile over the layers of the per-layer body radius (a sphere's equator, a tapered cup's rim; not a handle's layer)
   half_depth:                  # m, object half depth along the approach per class: the prior when the map shows no body

@@ -23,7 +23,10 @@ SupportSurface), the horizontal line of sight to g and the class's prior radius.
 4. the handle: the cluster's points farther than radius + `handle_margin` from the body's axis,
    the angular window of `handle_window` rad holding most of them; a handle needs
    `min_handle_points` there and that window must hold `handle_share` of those far points
-   (scattered voxel noise around the rim is no handle). Its region is the box over those points
+   (scattered voxel noise around the rim is no handle), and it must stick out of the body as
+   a whole: its outermost cell's inner side `min_handle_extent` beyond the body's radius (the
+   radius measured without the handle's cells; a cell outside only its own layer's circle, as
+   on a sphere's pole layers, is no handle). Its region is the box over those points
    (grown by half a voxel: the voxel centres lie inside the surface's cells) from the body's
    radius outwards, in the frame (u = handle direction, v = u turned +90 deg about z, z).
 The result carries a status code and a message; `measured` is False when only the prior holds.
@@ -49,7 +52,10 @@ class ObjectShapeConfig:
     keeps the points within fit_trim (m) of it (voxel centres scatter by up to res/sqrt(2)).
     handle_margin: m beyond the body's radius where handle points start. handle_window: rad,
     angular width of the handle's window. min_handle_points: points a handle needs.
-    handle_share: fraction of the far points the handle's window must hold.
+    min_handle_extent: m, its outermost cell's inner side lies at least this far beyond the
+    body's radius (a sphere's pole layers put 2-3 cells outside their own layer's circle, none
+    outside the body; a mug's handle cells 4-16 mm; negative: no such test). handle_share: fraction of the far points
+    the handle's window must hold.
     radius_percentile: the body's radius is this percentile of the layers' radii (75: the wide
     sections, not a handle's layer)."""
     search_radius: float = 0.10
@@ -64,7 +70,8 @@ class ObjectShapeConfig:
     fit_trim: float = 0.009
     handle_margin: float = 0.003
     handle_window: float = 1.0
-    min_handle_points: int = 2
+    min_handle_points: int = 4
+    min_handle_extent: float = 0.003
     handle_share: float = 0.6
     radius_percentile: float = 75.0
 
@@ -84,6 +91,8 @@ class ObjectShapeConfig:
             raise ValueError("object_shape: min_points >= 3 and min_handle_points >= 1")
         if not 0.0 <= self.radius_percentile <= 100.0:
             raise ValueError("object_shape/radius_percentile must be in [0, 100]")
+        if not -0.05 <= self.min_handle_extent <= 0.05:
+            raise ValueError("object_shape/min_handle_extent must be in [-0.05, 0.05] m")
         if not 0.0 < self.handle_share <= 1.0:
             raise ValueError("object_shape/handle_share must be in (0, 1]")
         return self
@@ -94,11 +103,13 @@ class Handle:
     """A handle's region: a box from the body's radius outwards. direction (3,): unit,
     horizontal, from the body's axis to the handle (base_link). centre (3,), half (3,): the box's
     centre and half edges (m) along (direction, direction turned +90 deg about z, z).
-    points: how many mapped points it holds."""
+    points: how many mapped points it holds. extent: m, how far its outermost cell's inner
+    side lies beyond the body's radius (the protrusion the map proves)."""
     direction: np.ndarray
     centre: np.ndarray
     half: np.ndarray
     points: int
+    extent: float = 0.0
 
     @property
     def angle(self):
@@ -193,6 +204,18 @@ def _layer_radius(nearest, farthest, tolerance=0.0005):
     gaps = np.flatnonzero(np.diff(best) > 1)
     run = best[: gaps[0] + 1] if len(gaps) else best
     return float(rs[run[0]]), float(rs[run].mean())
+
+
+def _body_radius(layer, nearest, farthest, body, cfg):
+    """m, the body's radius from its cells (`body` (N,) bool), or None with no layer of 4: per
+    layer the middle of the radii crossing most of its cells, then the `radius_percentile` over
+    the layers, clipped to radius_range."""
+    mids = [_layer_radius(nearest[sel], farthest[sel])[1] for sel in
+            ((layer == k) & body for k in np.unique(layer)) if sel.sum() >= 4]
+    if not mids:
+        return None
+    lo, hi = cfg.radius_range
+    return float(np.clip(np.percentile(mids, cfg.radius_percentile), lo, hi))
 
 
 def _handle_cells(far, members):
@@ -322,6 +345,17 @@ def measure_object_shape(points, object_point, surface, sight_xy, prior_radius, 
         best = int(np.argmax(counts))
         members = diff[best] <= cfg.handle_window / 2
         if counts[best] >= cfg.min_handle_points and counts[best] >= cfg.handle_share * far.sum():
+            cells = _handle_cells(far, members)
+            # a real handle sticks out of the body as a whole, not only out of its own layer's
+            # circle: a sphere's pole layers (radius changing within the layer) put cells
+            # outside their layer's circle but never outside the body's radius
+            body_r_all = _body_radius(layer, nearest, farthest, shell & ~cells, cfg)
+            extent = float(np.max(nearest[cells])) - (r if body_r_all is None else body_r_all)
+            if extent < cfg.min_handle_extent:
+                members = None
+        else:
+            members = None
+        if members is not None:
             hp = pts[far][members]
             u = np.sum(rel[far][members] / dist[far][members, None], axis=0)
             u = np.r_[u / np.linalg.norm(u), 0.0]
@@ -332,19 +366,19 @@ def measure_object_shape(points, object_point, surface, sight_xy, prior_radius, 
             hi_b = np.array([local[:, 0].max() + grow, local[:, 1].max() + grow,
                              local[:, 2].max() + grow])
             handle = Handle(u, np.r_[c, 0.0] + 0.5 * (lo_b + hi_b) @ axes, 0.5 * (hi_b - lo_b),
-                            int(members.sum()))
+                            int(members.sum()), extent)
     # the body's radius: per layer the middle of the radii crossing most of its cells, the
     # handle's cells left out (the smallest such radius is the lower end: the bottle's 32.5 mm
     # came out 28-31 mm); the wide sections (a sphere's equator, a tapered cup's rim: the
     # near side that g measures, what the fingers open around), not the widest (noise)
     body = shell if handle is None else shell & ~_handle_cells(far, members)
-    mids = [_layer_radius(nearest[sel], farthest[sel])[1] for sel in
-            ((layer == k) & body for k in np.unique(layer)) if sel.sum() >= 4]
-    if mids:
-        r = float(np.clip(np.percentile(mids, cfg.radius_percentile), lo, hi))
+    body_r_all = _body_radius(layer, nearest, farthest, body, cfg)
+    if body_r_all is not None:
+        r = body_r_all
     msg = "%s: radius %.3f m, height %.3f m, %d points, %s" % (
         note, r, top - bottom, len(pts),
-        "handle at %+.2f rad (%d points)" % (handle.angle, handle.points) if handle
+        "handle at %+.2f rad (%d points, %.0f mm out)" % (handle.angle, handle.points,
+                                                           1000 * handle.extent) if handle
         else "no handle")
     return ObjectShape(SHAPE_OK, msg,
                        np.r_[c, 0.5 * (bottom + top)], r, bottom, top, handle, len(pts))

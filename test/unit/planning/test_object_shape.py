@@ -97,3 +97,97 @@ def test_heights_over_a_tilted_plane_and_the_prior_without_points():
     assert bad.code == SHAPE_INVALID
     with pytest.raises(ValueError, match="handle_margin"):
         ObjectShapeConfig(handle_margin=0.0).validate()
+
+
+def _recorded_sweeps():
+    """{name: case} of the recorded sweep maps (test/data/centre_bench_maps.npz: the map the
+    stack's sweep made and the localizer's g, 8 objects x 3 table places x yaws 0 and 2.1)."""
+    raw = np.load(os.path.join(PACKAGE_ROOT, "test", "data", "centre_bench_maps.npz"))
+    cases = {}
+    for key in raw.files:
+        name, field = key.split("/")
+        cases.setdefault(name, {})[field] = raw[key]
+    return cases
+
+
+def _measure_recorded(case, config=None):
+    from vs_grasping.planning.pregrasp import centre_height_from_map
+    plane = Plane(case["normal"], float(case["offset"]))
+    occ, res, prior = case["occupied"].astype(float), float(case["resolution"]), float(case["prior"])
+    g = case["g_near_side"].copy()
+    sight = g[:2] - case["pan_axis_xy"]
+    sight /= np.linalg.norm(sight)
+    height = centre_height_from_map(occ, g + prior * np.r_[sight, 0.0], prior + 0.02, plane, res)
+    if height is not None and abs(height - g[2]) > 0.005:
+        g[2] = height                              # as the pregrasp pipeline does
+    return measure_object_shape(occ, g, plane, sight, prior, res, config)
+
+
+def test_no_handle_on_a_sphere_at_any_grid_phase_or_place():
+    """A sphere's pole layers change radius within one voxel layer: cells there lie outside
+    their own layer's circle though never outside the body. With min_handle_points 2 and no
+    extent test, 33 of 240 orange maps (5 grid phases x 4 places x 12 yaws) had a 'handle'."""
+    phases = [(0, 0, 0), (0.004, 0.011, 0.002), (0.0075, 0.0075, 0.0075), (0.011, 0.003, 0.01)]
+    for phase in phases:
+        for centre in ((0.62, -0.12), (0.5, -0.225), (0.7, 0.025)):
+            for yaw in YAWS[::2]:
+                shape, _ = measure("orange", yaw, centre=centre, offset=phase)
+                assert shape.measured and shape.handle is None, (phase, centre, yaw,
+                                                                 shape.message)
+
+
+def test_the_old_handle_rule_finds_a_false_handle_on_a_sphere():
+    """The test above can fail: without the extent test and with 2 points, a sphere's map gets
+    a handle (the orange at grid phase 0 at (0.5, -0.225))."""
+    loose = ObjectShapeConfig(min_handle_points=2, min_handle_extent=-0.05)
+    hits = 0
+    for phase in [(0, 0, 0), (0.004, 0.011, 0.002), (0.0075, 0.0075, 0.0075),
+                  (0.011, 0.003, 0.01), (0.002, 0.007, 0.013)]:
+        for centre in ((0.62, -0.12), (0.5, -0.225), (0.7, 0.025), (0.6, -0.1)):
+            c = np.asarray(centre, float)
+            for yaw in YAWS:
+                pts = object_voxels("orange", c, yaw, 0.74, resolution=0.015, offset=phase)
+                g = visible_surface_point("orange", c, VIEW, 0.74)
+                s = measure_object_shape(pts, g, TABLE, c - VIEW, 0.0375, 0.015, loose)
+                hits += s.handle is not None
+    assert hits > 0
+
+
+@pytest.mark.parametrize("object_id", ["tall_mug", "short_mug"])
+def test_a_mugs_handle_is_found_at_its_bearing_at_every_grid_phase(object_id):
+    """The robust rule keeps the mugs' handles: at the map's 1.5 cm voxels, most yaws at every
+    grid phase, none at a wrong bearing, and each sticking out of the body."""
+    for phase in [(0, 0, 0), (0.004, 0.011, 0.002), (0.0075, 0.0075, 0.0075)]:
+        found = 0
+        for yaw in YAWS:
+            shape, _ = measure(object_id, yaw, offset=phase)
+            if shape.handle is None:
+                continue
+            err = (shape.handle.angle - yaw + math.pi) % (2 * math.pi) - math.pi
+            assert abs(err) < 0.4, (phase, yaw, shape.message)
+            assert shape.handle.points >= 4 and shape.handle.extent >= 0.003, shape.message
+            found += 1
+        assert found >= 9, (phase, found)
+
+
+def test_recorded_sweeps_a_handle_only_on_the_mugs_and_at_their_bearing():
+    """On the maps the stack's sweep made: no handle on the round objects (the orange at
+    (0.125, 0.20) had one of 2-3 voxels with min_handle_points 2), the mugs' handles where the
+    sweep saw them (yaw 2.1: the handle on the robot's side) at their true bearing."""
+    cases = _recorded_sweeps()
+    mugs = 0
+    for name, case in sorted(cases.items()):
+        object_id = name.split("_+")[0].split("_-")[0]
+        yaw = float(name.rsplit("_", 1)[1])
+        shape = _measure_recorded(case)
+        assert shape.measured, (name, shape.message)
+        if object_id not in ("tall_mug", "short_mug"):
+            assert shape.handle is None, (name, shape.message)
+            continue
+        if shape.handle is not None:
+            err = (shape.handle.angle - yaw + math.pi) % (2 * math.pi) - math.pi
+            assert abs(err) < 0.4, (name, shape.message)
+            mugs += 1
+    assert mugs >= 5, mugs
+    loose = ObjectShapeConfig(min_handle_points=2, min_handle_extent=-0.05)
+    assert _measure_recorded(cases["orange_+0.125_0.20_0.0"], loose).handle is not None
