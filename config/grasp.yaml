@@ -25,6 +25,7 @@ stopping_distance: 0.005        # m, servo success when |h - g| is below (the re
                                 # a sphere at the fingertips, where it squeezes out: 5 mm keeps every benchmark object centred)
 align_distance: 0.08            # m, first servo goal this far before the grasp point on the approach line, then along it (0 = one straight run: with a miscalibrated arm it cuts the corner into the object)
 align_tolerance: 0.01           # m, |h - g| that ends that first stage
+approach_overshoot: 0.004       # m, the last servo goal this far beyond the grasp point along the approach (the servo stops within stopping_distance of its goal on the way in: aimed at the grasp point itself it stopped 4-5 mm short); 0 = the grasp point, in [0, stopping_distance]
 servo_timeout: 20.0             # s per servo run, then SERVO_TIMEOUT (-> next candidate)
 
 # --- recoveries

@@ -150,6 +150,9 @@ class GraspConfig:
     align_distance: float = 0.08          # m, first servo goal this far before the grasp point
                                           # on the approach line (0 = one straight run)
     align_tolerance: float = 0.01         # m, |h - g| that ends that first stage
+    approach_overshoot: float = 0.004     # m, the last stage's goal lies this far beyond the
+                                          # grasp point along the approach: the servo stops on
+                                          # the way in, once within stopping_distance of its goal
     servo_timeout: float = 20.0           # s per servo run
     tag_timeout: float = 1.5              # s to see the wrist tags after a motion / re-aim
     reaim_offsets: Sequence[float] = (0.15, -0.15, 0.3)   # rad, pans tried around the hand
@@ -220,6 +223,8 @@ class GraspConfig:
         check("servo_timeout", 0.0 < self.servo_timeout <= 300.0, "in (0, 300] s")
         check("align_distance", 0.0 <= self.align_distance <= 0.3, "in [0, 0.3] m")
         check("align_tolerance", 0.0 < self.align_tolerance <= 0.05, "in (0, 0.05] m")
+        check("approach_overshoot", 0.0 <= self.approach_overshoot <= self.stopping_distance,
+              "in [0, stopping_distance] m")
         check("tag_timeout", 0.0 < self.tag_timeout <= 30.0, "in (0, 30] s")
         check("max_candidates", 1 <= int(self.max_candidates) <= 20, "in [1, 20]")
         check("max_reaims", 0 <= int(self.max_reaims) <= 10, "in [0, 10]")
@@ -902,6 +907,10 @@ class VisualServo(GraspState):
     to `align_distance` before it on the approach line (within `align_tolerance`), then along
     the line. With a miscalibrated arm the pregrasp is off to the side of where it was planned;
     a single straight servo run would cut the corner and sweep the open fingers into the object.
+    The second stage's goal lies `approach_overshoot` beyond the grasp point: coming in along
+    the line the servo stops as soon as it is within stopping_distance of its goal, which for
+    the grasp point itself was 4-5 mm short every time (the soak's bottle, pulled that much
+    towards the palm by each closing, crept 6 cm towards the robot in 15 grasps).
     """
     name = "VISUAL_SERVO"
     outcomes = ("reached", "marker_lost", "next_candidate", "servo_timeout", "kinematic_limit")
@@ -909,7 +918,8 @@ class VisualServo(GraspState):
     def execute(self, ud, ctx):
         grasp = np.asarray(ud["grasp_pose"])
         orientation = grasp[:3, :3] if self.cfg.use_rotation else None
-        stages = [(grasp[:3, 3], self.cfg.stopping_distance)]
+        stages = [(grasp[:3, 3] + self.cfg.approach_overshoot * grasp[:3, 2],
+                   self.cfg.stopping_distance)]
         if self.cfg.align_distance > 0.0:
             stages.insert(0, (grasp[:3, 3] - self.cfg.align_distance * grasp[:3, 2],
                               self.cfg.align_tolerance))

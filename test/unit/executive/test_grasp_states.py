@@ -281,7 +281,10 @@ def test_happy_path_follows_algorithm_1(clock):
     (first, tol1), (second, tol2) = robot.servo_goals
     cfg = GraspConfig()
     np.testing.assert_allclose(first, [0.03, 0.0, -cfg.align_distance], atol=1e-3)
-    np.testing.assert_allclose(second, [0.03, 0.0, 0.0], atol=1e-3)
+    # the last goal approach_overshoot beyond the grasp point along the approach: the servo
+    # stops within stopping_distance of it on the way in
+    assert cfg.approach_overshoot > 0.001
+    np.testing.assert_allclose(second, [0.03, 0.0, cfg.approach_overshoot], atol=1e-4)
     assert (tol1, tol2) == (cfg.align_tolerance, cfg.stopping_distance)
     np.testing.assert_allclose(robot.offset, [0.03, 0.0, 0.0], atol=1e-3)
     assert ("visual_servo", True) in robot.calls
@@ -615,7 +618,9 @@ def test_the_lift_check_can_be_turned_off(clock):
 
 @pytest.mark.parametrize("key, value", [("lift_check_frames", 0), ("lift_check_timeout", 0.0),
                                         ("lift_check_radius", 0.5), ("lift_rise_fraction", 0.0),
-                                        ("lift_rise_fraction", 1.5)])
+                                        ("lift_rise_fraction", 1.5),
+                                        ("approach_overshoot", -0.001),
+                                        ("approach_overshoot", 0.006)])
 def test_lift_check_parameters_are_validated(key, value):
     with pytest.raises(ValueError, match=key):
         GraspConfig(**{key: value}).validate()
@@ -962,7 +967,8 @@ def test_the_raise_before_resting_counts_what_the_retreat_rose(clock, pitch, rai
     angled one the retreat (back along the approach) rose part of it; after a top-down one
     all of it, and no raise is made (issue 18)."""
     robot = TiltedGraspRobot(clock, pitch)
-    code, message, ud, states = run(robot, clock)
+    # the fake hand ends at the servo goal: at the grasp point itself, not beyond it
+    code, message, ud, states = run(robot, clock, approach_overshoot=0.0)
     assert code == gs.SUCCESS, message
     moves = [c[1] for c in robot.calls if c[0] == "move_hand_relative"]
     retreat = moves[2]                                   # lift, lower, retreat, (raise)
@@ -1011,7 +1017,8 @@ def test_the_pregrasp_is_planned_while_the_head_turns_to_the_object(clock):
     np.testing.assert_allclose(robot.calls[start][1], G + 0.001, atol=1e-4)  # the sweep's g
     np.testing.assert_allclose(ud["target"], G)                              # re-measured
     np.testing.assert_allclose(ud["grasp_pose"][:3, 3], G + [0.03, 0.0, 0.0], atol=1e-9)
-    np.testing.assert_allclose(robot.servo_goals[-1][0], [0.03, 0.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(robot.servo_goals[-1][0],
+                               [0.03, 0.0, GraspConfig().approach_overshoot], atol=1e-9)
 
 
 def test_a_g_that_moved_more_than_replan_distance_is_planned_again(clock):
