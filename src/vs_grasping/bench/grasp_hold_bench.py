@@ -9,6 +9,8 @@ resolution in base_link unless --map-offset moves the grid), its shape measured 
 the pregrasp chosen for the true object point on the true (flat) support plane, the arm placed
 at the pregrasp, moved straight to the grasp + offset, the fingers closed, the hand lifted
 `lift` m. Held: the object rose at least lift - 2 cm and the fingers did not close on nothing.
+With --perceived the choice is made as the stack makes it instead: on the simulated sweep's
+OctoMap and the localizer's g from the rendered images (plan_on_perceived_map; slower).
 
 Output: one JSON object on stdout: settings, per object {trials, held, rate, by_offset:
 {"none" / "+x" / ... / "-z": [held, trials]}, failures: [...]}, and the overall rate.
