@@ -392,6 +392,10 @@ class PregraspPipeline:
                                       shape=shape, min_top=measured_z)
         if not choice.success:
             return fail(PlanningStatus.NO_PREGRASP, choice.message)
+        # which candidate and where: what an episode's failure is read from (wide_table's tall
+        # mugs closed 3 cm above the map's centre height, and no log said on which approach)
+        self.log.info("pregrasp chosen: %s; grasp at (%.3f, %.3f, %.3f) m for g (%.3f, %.3f, "
+                      "%.3f)", choice.message, *choice.grasp_pose[:3, 3], *g)
         out.rule, out.pregrasp, out.grasp = choice.rule, choice.pregrasp_pose, choice.grasp_pose
         out.approach, out.q_pregrasp = list(choice.candidate.approach), list(choice.q_pregrasp)
         out.head_pan, out.tag = choice.head_pan, choice.tag
