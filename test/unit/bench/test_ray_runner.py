@@ -117,8 +117,19 @@ def _start_head(temp):
 
 @pytest.fixture(scope="module")
 def ray_head():
-    """A Ray head on 127.0.0.1:16479 with 2 CPUs (up to 3 tries); yields its address."""
+    """A Ray head on 127.0.0.1:16479 with 2 CPUs (up to 3 tries); yields its address.
+    Token authentication stays on (Ray 2.61's `ray start` refuses to start without a token):
+    the head and every client here (the runner, its subprocesses) read the same token file
+    through RAY_AUTH_TOKEN_PATH, as a cluster's nodes share one (README, Campaigns)."""
+    import secrets
     temp = tempfile.mkdtemp(prefix="vsray_", dir="/tmp")    # short: Ray's socket paths
+    token_path = os.path.join(temp, "auth_token")
+    with open(token_path, "w") as f:
+        f.write(secrets.token_hex(32))
+    os.chmod(token_path, 0o600)
+    saved = {k: os.environ.get(k) for k in ("RAY_AUTH_TOKEN_PATH", "RAY_AUTH_TOKEN")}
+    os.environ["RAY_AUTH_TOKEN_PATH"] = token_path
+    os.environ.pop("RAY_AUTH_TOKEN", None)
     head = None
     try:
         for _ in range(3):
@@ -132,6 +143,11 @@ def ray_head():
         if head is not None:
             _stop_group(head[0])
         shutil.rmtree(temp, ignore_errors=True)
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
 
 
 def _run(out, extra=(), env=None, scenario="smoke", fake=()):
