@@ -61,6 +61,8 @@ pregrasp:
   table_clearance: 0.005       # m, lowest finger point (open to half closed) above the table top; low objects' grasps are raised to keep it
   top_margin: 0.01             # m, such a raised grasp stays this far below the object's top
   lift_step: 0.004             # m of that raise per deviation unit: a grasp closing above a round object's centre squeezes it out (0 = raising is free)
+  max_side_raise: 0.4          # a raise's part across the approach (raise x cos pitch) over the object's radius, beyond which the candidate comes after all others: a near-horizontal hand raised high on a tall object closes on its upper part, which slips out
+  side_raise_deviation: 50     # deviation units added for that (0 = no such rule)
   lift_check: 0.06            # m, the verification lift straight up from the grasp must be reachable (grasp.yaml lift_height)
   handle_clearance: 0.012      # m, closing finger points (closures 0-50 at the grasp, open along the approach) this far from a measured handle's box
   handle_root_clearance: 0.0   # m, the finger roots' points (moving at most handle_root_motion while closing) this far from it: a handle in front of the palm, between the roots, is only pushed by the palm

@@ -15,7 +15,7 @@ OctoMap and the localizer's g from the rendered images (plan_on_perceived_map; s
 Output: one JSON object on stdout: settings, per object {trials, held, rate, by_offset:
 {"none" / "+x" / ... / "-z": [held, trials]}, failures: [...]}, and the overall rate.
 Usage: rosrun vs_grasping bench_grasp_hold [--objects a,b] [--yaws ...] [--offset 0.007]
-[--directions 6] [--table-height 0.74] [--map-offset x,y,z] [--out file.json]
+[--directions 6] [--grid x,y] [--table-height 0.74] [--map-offset x,y,z] [--out file.json]
 """
 import argparse
 import json
@@ -310,6 +310,9 @@ def main(argv=None):
     ap.add_argument("--perceived", action="store_true",
                     help="plan on the simulated sweep's map and the localizer's g (as the stack "
                          "sees the object) instead of the synthetic map and the true g")
+    ap.add_argument("--grid", default="0,0.10",
+                    help="m, x,y of the object in the table's grid frame (x to the robot's left, "
+                         "y away from it; the benchmark scenarios' positions)")
     ap.add_argument("--max-seconds", type=float, default=None, help="stop after this long")
     ap.add_argument("--out", default="", help="also write the JSON here")
     ap.add_argument("-v", "--verbose", action="store_true", help="one line per trial on stderr")
@@ -318,8 +321,11 @@ def main(argv=None):
         ap.error("--directions must be in 1..6")
     if len(a.map_offset.split(",")) != 3:
         ap.error("--map-offset needs x,y,z")
+    if len(a.grid.split(",")) != 2:
+        ap.error("--grid needs x,y")
     result = run([o for o in a.objects.split(",") if o],
-                 [float(y) for y in a.yaws.split(",")], a.offset, a.directions, lift=a.lift,
+                 [float(y) for y in a.yaws.split(",")], a.offset, a.directions,
+                 grid=tuple(float(v) for v in a.grid.split(",")), lift=a.lift,
                  max_seconds=a.max_seconds, table_height=a.table_height,
                  map_offset=[float(v) for v in a.map_offset.split(",")], perceived=a.perceived,
                  log=(lambda m: print(m, file=sys.stderr, flush=True)) if a.verbose else None)

@@ -48,7 +48,12 @@ cosine + 0.5 x normalised joint-limit clearance). A candidate qualifies when
       Such a raise adds round(raise / lift_step) to the candidate's deviation: fingers closing
       above the centre squeeze a round object out of the hand (in the contact physics an orange
       grasped 12 mm high slipped out under 5 mm of hand error, one raised 0-3 mm did not), so a
-      hand turned to clear the table without raising wins over a raised one.
+      hand turned to clear the table without raising wins over a raised one; and a raise
+      whose part across the approach (raise x cos pitch) exceeds `max_side_raise` times the
+      object's radius adds `side_raise_deviation` (tried after the others, the handle's
+      fallbacks too): the fingers then close on the side well above the centre (bench_grasp_hold:
+      a 12 cm mug raised 0.44-1.0 radii lifted in 0 of 8, its unraised grasps with the handle
+      in front of the palm 4 of 8; espresso cups raised 0.33 radii 40 of 42).
 Support surface: the table clearance (d), the reference rule's height and the object's top are
 measured from a support plane (an object with height_at(xy) and signed_distance(points), e.g.
 mapping.support_surface.SupportSurface fitted to the same depth data as the object point, so a
@@ -136,6 +141,12 @@ class PregraspConfig:
     top_margin: float = 0.01            # m, a grasp raised for table clearance stays this far
                                         # below the object's top
     lift_step: float = 0.004            # m of that raise per deviation unit (0: raising is free)
+    max_side_raise: float = 0.4         # a raise's part across the approach (raise x cos
+                                        # pitch: how far above the centre the fingers close on
+                                        # the object's side) over the object's radius, beyond
+                                        # which the candidate is tried only after the others
+                                        # (+ side_raise_deviation)
+    side_raise_deviation: int = 50      # deviation units for it (0: no such rule)
     lift_check: float = 0.06            # m, straight lift above the grasp that must be reachable
                                         # (grasp.yaml's lift_height)
     handle_clearance: float = 0.012     # m, finger points this far from a measured handle's box
@@ -179,6 +190,11 @@ class PregraspConfig:
             raise ValueError("lift_check must be in [0, 0.3] m")
         if not 0.0 <= self.lift_step <= 0.1:
             raise ValueError("lift_step must be in [0, 0.1] m (0: no cost)")
+        if not 0.0 < self.max_side_raise <= 10.0:
+            raise ValueError("max_side_raise must be in (0, 10] (a ratio to the radius)")
+        if not (isinstance(self.side_raise_deviation, int) and
+                0 <= self.side_raise_deviation <= 10000):
+            raise ValueError("side_raise_deviation must be an integer in [0, 10000]")
         if not 0.0 <= self.handle_clearance <= 0.05:
             raise ValueError("handle_clearance must be in [0, 0.05] m")
         if not 0.0 <= self.handle_root_clearance <= self.handle_clearance:
@@ -664,6 +680,14 @@ class PregraspSelector:
             if cfg.lift_step > 0.0:
                 # a raised grasp closes above the centre: a round object is squeezed out of it
                 cand = replace(cand, deviation=cand.deviation + round(lift / cfg.lift_step))
+            if cfg.side_raise_deviation > 0 and \
+                    lift * math.sqrt(max(0.0, 1.0 - a[2] ** 2)) > \
+                    cfg.max_side_raise * half_depth:
+                # a near-horizontal hand raised far above a tall object's centre closes on its
+                # upper part, which slips out or tips (a top-down one only moves back): after
+                # every other candidate, the handle's fallbacks included
+                rejections["raised_off_centre"] = rejections.get("raised_off_centre", 0) + 1
+                cand = replace(cand, deviation=cand.deviation + cfg.side_raise_deviation)
             if shape is not None and self.fingers_in_body(pre, grasp, shape):
                 rejections["fingers_on_object"] = rejections.get("fingers_on_object", 0) + 1
                 continue

@@ -325,4 +325,6 @@ def test_no_finger_comes_within_1_cm_of_the_handle_for_yaws_all_around(selector,
             close.append("yaw %.2f: closing %.3f m, roots %.3f m (%s)" % (yaw, d[0], d[1],
                                                                          choice.message))
     assert not close, "; ".join(close)
-    assert len(fallback) <= 3, fallback
+    # 3 of 12 before the side-raise rule; a fourth yaw's only handle-clear grasps tilt the
+    # hand and raise it high on the mug's side, which holds less often than the fallback
+    assert len(fallback) <= 4, fallback

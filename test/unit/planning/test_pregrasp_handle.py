@@ -26,15 +26,16 @@ def selector(urdf):
                             seeds=[load_named_poses()["ready"]])
 
 
-def scene(selector, object_id, yaw):
+def scene(selector, object_id, yaw, grid=(0.0, 0.10), offset=GRID_OFFSET):
     """(g at the map's centre height, measured top bound, shape, centre xy) of the object at
-    the grid's (0, 0.10) with yaw rad, as bench_grasp_hold and the pipeline measure them."""
+    the table grid's (x, y) (m; default (0, 0.10)) with yaw rad, as bench_grasp_hold and the
+    pipeline measure them; offset: m, the voxel grid's origin (0: OctoMap's keys)."""
     spec = OBJECTS[object_id]
     go = SimConfig().grid_origin
-    centre = np.array([go[0] + 0.10, go[1] + 0.0])
+    centre = np.array([go[0] + grid[1], go[1] + grid[0]])
     plane = HorizontalPlane(TABLE)
     g = visible_surface_point(object_id, centre, selector.head.pan_axis_xy, TABLE)
-    vox = object_voxels(object_id, centre, yaw, TABLE, RESOLUTION, offset=GRID_OFFSET)
+    vox = object_voxels(object_id, centre, yaw, TABLE, RESOLUTION, offset=offset)
     shape = measure_object_shape(vox, g, plane, centre - selector.head.pan_axis_xy,
                                  spec.width / 2, RESOLUTION)
     min_top = float(g[2])
@@ -184,3 +185,36 @@ def test_mugs_all_around_fingers_close_off_the_handle_and_round_the_body(selecto
     assert len(unmeasured) <= 6, unmeasured
     # the handle to the robot's right and side, where no approach the arm reaches clears it
     assert len(fallbacks) <= 4, fallbacks
+
+
+def side_raise(choice, g):
+    """m the chosen grasp was raised above the unraised placement's height, across the approach
+    (raise x cos pitch): how far above the centre the fingers close on the object's side."""
+    a = choice.grasp_pose[:3, 2]
+    unraised = g[2] + (choice.grasp_pose[:3, 3] - g)[:2] @ a[:2] * a[2] / max(
+        1e-9, 1.0 - a[2] ** 2)
+    return (choice.grasp_pose[2, 3] - unraised) * math.sqrt(max(0.0, 1.0 - a[2] ** 2))
+
+
+@pytest.mark.parametrize("grid", [(0.0, 0.0), (0.0, 0.20), (0.125, 0.0), (0.125, 0.20)])
+def test_a_tall_mug_is_not_grasped_by_a_tilted_hand_raised_high_on_its_side(selector, grid):
+    """Handle towards the robot (yaw 3.0): the candidates that clear it tilt the hand and raise
+    it 27-35 mm for the table, closing 2 cm below the rim (bench_grasp_hold: such grasps held
+    0 of 8, the unraised ones with the handle in front of the palm 4 of 8). With the side-raise
+    rule the choice closes within max_side_raise radii of the centre height; without it
+    (side_raise_deviation 0) the raised one is chosen."""
+    from dataclasses import replace
+    g, min_top, shape, _ = scene(selector, "tall_mug", 3.0, grid, offset=(0.0, 0.0, 0.0))
+    assert shape.handle is not None, shape.message
+    limit = selector.config.max_side_raise * shape.radius
+    choice = selector.select(g, shape=shape, min_top=min_top)
+    assert choice.success, choice.message
+    assert side_raise(choice, g) <= limit + 1e-6, choice.message
+    keep = selector.config
+    try:
+        selector.config = replace(keep, side_raise_deviation=0)
+        old = selector.select(g, shape=shape, min_top=min_top)
+    finally:
+        selector.config = keep
+    assert old.success, old.message
+    assert side_raise(old, g) > limit, old.message       # the rule, not luck, keeps it low
