@@ -1020,15 +1020,16 @@ class LiftAndLower(GraspState):
             self.fail(ud, ABORTED, "lift: %s" % up.message)
             return "aborted"
         t_up = ctx.now()
-        after = None
-        if cfg.lift_check:
-            reference = ud["target"] if before is None else before.point
-            after = self._look(ud, ctx, reference)
+        # the fresh g before the lift, else the one measured before the approach
+        reference = None if before is None else before.point
+        if reference is None and ud["target"] is not None:
+            reference = np.asarray(ud["target"], float)
+        after = self._look(ud, ctx, reference) if cfg.lift_check else None
         ctx.sleep(max(0.0, cfg.lift_hold - (ctx.now() - t_up)))
         check = self.robot.set_fingers(100.0, ctx)            # re-squeeze: reports the closure
         held = check.success and not _empty(check.positions, cfg.empty_closure)
-        stayed = self._stayed_on_table(ud, ctx, before, after, raised) if cfg.lift_check \
-            else ""
+        stayed = self._stayed_on_table(ud, ctx, before is not None, reference, after,
+                                       raised) if cfg.lift_check else ""
         # put it back down, stopping lower_gap above where it stood: an object that slipped a
         # little in the fingers touches the table first, and pushing on would only jam the arm
         raised = self.robot.believed_hand_position()[2] - start_z
@@ -1053,18 +1054,17 @@ class LiftAndLower(GraspState):
             ctx, ud["object_class"], self.cfg.lift_check_frames, self.cfg.lift_check_timeout,
             near=np.asarray(near, float), radius=self.cfg.lift_check_radius)
 
-    def _stayed_on_table(self, ud, ctx, before, after, raised):
-        """Why the object did not rise with the hand ("" when it did or was not seen)."""
-        if after is None:
+    def _stayed_on_table(self, ud, ctx, fresh, reference, after, raised):
+        """Why the object did not rise with the hand ("" when it did or was not seen): its g
+        after the lift (`after`) against `reference` (base_link; fresh: seen just before the
+        lift, else g measured before the approach)."""
+        if after is None or reference is None:
             ctx.log.warning("lift check: the %s not seen after the lift (the hand may hide it): "
                             "the fingers decide", ud["object_class"])
             return ""
-        if before is None:
+        if not fresh:
             ctx.log.info("lift check: no fresh view before the lift; comparing with g measured "
                          "before the approach")
-            reference = np.asarray(ud["target"], float)
-        else:
-            reference = before.point
         if raised < self.cfg.lift_height / 4:
             ctx.log.warning("lift check: the hand rose only %.0f mm: the fingers decide",
                             1000 * raised)

@@ -66,20 +66,51 @@ CANCEL_WAIT = 2.0        # s, a cancelled pregrasp goal's answer (the planner st
 STANDING_CODES = constant_names(ChooseStandingPoseResponse)
 
 
-class PlannerGoal(PendingPregrasp):
-    """The pregrasp_planner/plan_and_execute goal just sent by RosGraspRobot."""
+def wait_for_result(client, ctx, limit):
+    """Wait for an action's result: "" when it came, else why it will not (no status of the
+    goal from its server: ros_io.GoalWatch; or no result within `limit` s; the goal is then
+    cancelled and dropped). On preemption cancel the goal and raise Preempted."""
+    watch, t0 = GoalWatch(client), rospy.get_time()
+    while not client.wait_for_result(rospy.Duration(POLL)):
+        if ctx.preempt_requested() or rospy.is_shutdown():
+            client.cancel_goal()
+            client.wait_for_result(rospy.Duration(2.0))
+            raise Preempted()
+        why = watch.gone()
+        if not why and rospy.get_time() - t0 > limit:
+            why = "no result within %.0f s" % limit
+        if why:
+            client.cancel_goal()
+            client.stop_tracking_goal()
+            return why
+    return ""
 
-    def __init__(self, robot):
-        self.robot = robot
+
+def no_result_reason(client):
+    """Why a finished wait brought no result (a restarted server forgets the goal: LOST)."""
+    state = client.get_state()
+    if state == GoalStatus.LOST:
+        return "the action server lost the goal (it restarted)"
+    return "no result (goal state %s)" % constant_names(GoalStatus).get(state, state)
+
+
+class PlannerGoal(PendingPregrasp):
+    """The pregrasp_planner/plan_and_execute goal just sent on `client`; wait(client, ctx,
+    limit) -> "" or why no result came (wait_for_result's contract); stop_arm() stops the arm
+    when it brings no answer; timeout: s, the longest wait for it."""
+
+    def __init__(self, client, wait, stop_arm, timeout):
+        self.client, self.wait_for, self.stop_arm = client, wait, stop_arm
+        self.timeout = float(timeout)
 
     def wait(self, ctx):
-        robot, client = self.robot, self.robot.planner
-        why = robot._wait(client, ctx, robot.action_timeout)
+        client = self.client
+        why = self.wait_for(client, ctx, self.timeout)
         r = None if why else client.get_result()
         if r is None:
-            robot.stop_arm()
+            self.stop_arm()
             return PregraspOutcome(PlanningStatus.EXECUTION_FAILED, "pregrasp_planner: %s; arm "
-                                   "stopped" % (why or robot._no_result(client)))
+                                   "stopped" % (why or no_result_reason(client)))
         grasp = pose_to_matrix(r.grasp.pose) if r.status.code == PlanningStatus.SUCCESS or \
             len(r.approach) else None
         return PregraspOutcome(r.status.code, r.status.message, tuple(r.approach), grasp,
@@ -89,14 +120,15 @@ class PlannerGoal(PendingPregrasp):
         """The goal cancelled (the planner stops its trajectory) and its answer awaited, so the
         planner is free for the next request; a planner that does not answer in CANCEL_WAIT s
         is dropped and the arm stopped from here."""
-        client = self.robot.planner
-        client.cancel_goal()
-        if not client.wait_for_result(rospy.Duration(CANCEL_WAIT)):
-            client.stop_tracking_goal()
-            self.robot.stop_arm()
+        self.client.cancel_goal()
+        if not self.client.wait_for_result(rospy.Duration(CANCEL_WAIT)):
+            self.client.stop_tracking_goal()
+            self.stop_arm()
 
 
 class RosGraspRobot(GraspRobotCore):
+    _wait = staticmethod(wait_for_result)      # how an action's result is awaited (tests fake it)
+
     def __init__(self, arm_speed_fraction=0.8, head_tolerance=0.02, action_timeout=60.0,
                  camera_frame=CAMERA_OPTICAL_FRAME):
         self.tf = tf2_ros.Buffer(cache_time=rospy.Duration(30.0))
@@ -248,7 +280,7 @@ class RosGraspRobot(GraspRobotCore):
         goal.target.point.x, goal.target.point.y, goal.target.point.z = map(float, target)
         self._carry_correction(goal)
         self.planner.send_goal(goal, feedback_cb=lambda f: feedback(f.state, f.message))
-        return PlannerGoal(self)
+        return PlannerGoal(self.planner, self._wait, self.stop_arm, self.action_timeout)
 
     def go_to_named_pose(self, name, ctx):
         """A planned move (pregrasp_planner/move_to_joints: collision-free against the map, for
@@ -279,7 +311,7 @@ class RosGraspRobot(GraspRobotCore):
         r = None if why else self.joint_mover.get_result()
         if r is None:
             self.stop_arm()
-            return None, "%s; arm stopped" % (why or self._no_result(self.joint_mover))
+            return None, "%s; arm stopped" % (why or no_result_reason(self.joint_mover))
         if ctx.preempt_requested():
             raise Preempted()
         if r.status.code in STRAIGHT_FALLBACK:
@@ -371,7 +403,7 @@ class RosGraspRobot(GraspRobotCore):
         if r is None:        # the server died or restarted: the arm must not wait for it
             self.stop_arm()
             return ServoOutcome(SERVER_LOST, "SERVER_LOST", "visual_servo: %s; arm stopped"
-                                % (why or self._no_result(self.servo)), math.nan,
+                                % (why or no_result_reason(self.servo)), math.nan,
                                 rospy.get_time() - t0)
         return ServoOutcome(r.code, r.code_name, r.message, r.final_error, r.duration)
 
@@ -382,30 +414,3 @@ class RosGraspRobot(GraspRobotCore):
         zero = JointState(name=list(ARM_JOINTS), velocity=[0.0] * len(ARM_JOINTS))
         zero.header.stamp = rospy.Time.now()
         self.velocity_pub.publish(zero)
-
-    def _wait(self, client, ctx, limit):
-        """Wait for an action's result: "" when it came, else why it will not (no status of the
-        goal from its server: ros_io.GoalWatch; or no result within `limit` s; the goal is
-        then cancelled and dropped). On preemption cancel the goal and raise Preempted."""
-        watch, t0 = GoalWatch(client), rospy.get_time()
-        while not client.wait_for_result(rospy.Duration(POLL)):
-            if ctx.preempt_requested() or rospy.is_shutdown():
-                client.cancel_goal()
-                client.wait_for_result(rospy.Duration(2.0))
-                raise Preempted()
-            why = watch.gone()
-            if not why and rospy.get_time() - t0 > limit:
-                why = "no result within %.0f s" % limit
-            if why:
-                client.cancel_goal()
-                client.stop_tracking_goal()
-                return why
-        return ""
-
-    @staticmethod
-    def _no_result(client):
-        """Why a finished wait brought no result (a restarted server forgets the goal: LOST)."""
-        state = client.get_state()
-        if state == GoalStatus.LOST:
-            return "the action server lost the goal (it restarted)"
-        return "no result (goal state %s)" % constant_names(GoalStatus).get(state, state)

@@ -337,6 +337,7 @@ def measure_object_shape(points, object_point, surface, sight_xy, prior_radius, 
     bottom = float(surface.height_at(c))
     top = float(np.max(pts[:, 2])) - 0.5 * resolution   # the top voxel's lower face: low side
     handle = None
+    body_r_without_handle = None      # the body's radius with the handle's cells left out
     if np.sum(far) >= cfg.min_handle_points:
         ang = np.arctan2(rel[far, 1], rel[far, 0])
         # the window (centred on one of the far points) holding most far points
@@ -349,8 +350,9 @@ def measure_object_shape(points, object_point, surface, sight_xy, prior_radius, 
             # a real handle sticks out of the body as a whole, not only out of its own layer's
             # circle: a sphere's pole layers (radius changing within the layer) put cells
             # outside their layer's circle but never outside the body's radius
-            body_r_all = _body_radius(layer, nearest, farthest, shell & ~cells, cfg)
-            extent = float(np.max(nearest[cells])) - (r if body_r_all is None else body_r_all)
+            body_r_without_handle = _body_radius(layer, nearest, farthest, shell & ~cells, cfg)
+            extent = float(np.max(nearest[cells])) - (
+                r if body_r_without_handle is None else body_r_without_handle)
             if extent < cfg.min_handle_extent:
                 members = None
         else:
@@ -371,8 +373,8 @@ def measure_object_shape(points, object_point, surface, sight_xy, prior_radius, 
     # handle's cells left out (the smallest such radius is the lower end: the bottle's 32.5 mm
     # came out 28-31 mm); the wide sections (a sphere's equator, a tapered cup's rim: the
     # near side that g measures, what the fingers open around), not the widest (noise)
-    body = shell if handle is None else shell & ~_handle_cells(far, members)
-    body_r_all = _body_radius(layer, nearest, farthest, body, cfg)
+    body_r_all = body_r_without_handle if handle is not None else \
+        _body_radius(layer, nearest, farthest, shell, cfg)
     if body_r_all is not None:
         r = body_r_all
     msg = "%s: radius %.3f m, height %.3f m, %d points, %s" % (

@@ -86,9 +86,9 @@ def test_a_wait_without_a_result_stops_the_arm():
 def test_cancel_awaits_the_planner_and_stops_the_arm_itself_when_it_does_not_answer():
     planner = FakePlanner()
     r = robot(planner)
-    PlannerGoal(r).cancel()
+    PlannerGoal(planner, r._wait, r.stop_arm, r.action_timeout).cancel()
     assert planner.events == ["cancel", "wait_for_result"] and r.stopped == 0
     planner = FakePlanner(answers_cancel=False)
     r = robot(planner)
-    PlannerGoal(r).cancel()
+    PlannerGoal(planner, r._wait, r.stop_arm, r.action_timeout).cancel()
     assert planner.events == ["cancel", "wait_for_result", "stop_tracking"] and r.stopped == 1
