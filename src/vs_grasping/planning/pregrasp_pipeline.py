@@ -374,12 +374,15 @@ class PregraspPipeline:
         shape = self._measure_shape(self.selector, occ, g, surface, half_depth, resolution)
         if shape is not None:
             self.log.info("object shape: %s", shape.message)
+        target = occ[:0]
         if len(occ):
-            # the target's own voxels are no obstacle (the hand goes there); a neighbour is
+            # the target's own voxels are no obstacle to the choice (the hand goes there); a
+            # neighbour is. The path to the pregrasp goes round them (_plan_round_target)
             if shape is not None and shape.measured and req.exclusion_radius <= 0:
-                occ = occ[~shape.contains(occ, self.params.pregrasp.exclusion_margin)]
+                own = shape.contains(occ, self.params.pregrasp.exclusion_margin)
             else:
-                occ = occ[np.linalg.norm(occ - centre, axis=1) >= radius]
+                own = np.linalg.norm(occ - centre, axis=1) < radius
+            occ, target = occ[~own], occ[own]
         self.checker.set_obstacles(occ, resolution)
 
         say("choosing", "choosing a pregrasp among the candidates")
@@ -419,7 +422,7 @@ class PregraspPipeline:
             else:
                 self.log.warning("no free configuration %.2f m behind the pregrasp; planning "
                                  "straight to it", retract)
-        plan = self.planner.plan(q0, q_goal)
+        plan = self._plan_round_target(q0, q_goal, choice.q_pregrasp, occ, target, resolution)
         out.planning_time = plan.planning_time
         if not plan.success:
             return fail(PlanningStatus.PLANNING_FAILED, plan.message)
@@ -571,6 +574,31 @@ class PregraspPipeline:
         if settle > 0.0:
             self.sleep(settle)
         return outcome
+
+    def _plan_round_target(self, q0, q_goal, q_pregrasp, occ, target, resolution):
+        """RRT-Connect from q0 to q_goal with the target's own voxels (left out of `occ` for
+        the choice) as obstacles too: the path has no reason to pass through the object, and
+        one that did knocked a bottle off the table on the way to a pregrasp planned straight
+        (wide_table, no free configuration behind it). Through them as before when the start,
+        the goal or the pregrasp touches them, or no path goes round them."""
+        if len(target):
+            self.checker.set_obstacles(np.concatenate([occ, target]), resolution)
+            if all(self.checker.is_valid(q) for q in (q0, q_goal, q_pregrasp)):
+                plan = self.planner.plan(q0, q_goal)
+                if plan.success:
+                    return plan
+                self.log.info("no path round the target's own voxels (%s); planning through "
+                              "them", plan.message)
+                spent = plan.planning_time
+            else:
+                self.log.info("the start, goal or pregrasp touches the target's own voxels; "
+                              "planning through them")
+                spent = 0.0
+            self.checker.set_obstacles(occ, resolution)
+            plan = self.planner.plan(q0, q_goal)
+            plan.planning_time += spent
+            return plan
+        return self.planner.plan(q0, q_goal)
 
     def _free_start(self, occ, resolution):
         """(q0, occ): the arm's joints now, and the map without the voxels next to the arm when

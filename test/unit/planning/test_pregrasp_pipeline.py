@@ -549,3 +549,67 @@ def test_a_joint_goal_is_preempted_before_the_arm_moves_and_busy_is_refused():
     with pipe._busy:                        # a pregrasp request in progress
         r = pipe.serve_joint_goal(JointGoalRequest(pose_name="resting"))
     assert r.code == PlanningStatus.INVALID_REQUEST and "busy" in r.message and arm.calls == []
+
+
+class CountingPlanner(FakePlanner):
+    """Records how many voxels the checker held when each path was planned."""
+    def __init__(self, checker, fail_first=False, **kw):
+        super().__init__(**kw)
+        self.checker, self.fail_first, self.held = checker, fail_first, []
+
+    def plan(self, q0, q_goal):
+        self.held.append(self.checker.obstacles[-1])
+        if self.fail_first and len(self.held) == 1:
+            return PlanResult(PLANNING_FAILED, "RRT-Connect found no path in 2.0 s",
+                              planning_time=2.0)
+        return super().plan(q0, q_goal)
+
+
+class TargetTouchingChecker(FakeChecker):
+    """Every configuration collides once the map holds more than `limit` voxels."""
+    def __init__(self, limit):
+        super().__init__()
+        self.limit = limit
+
+    def is_valid(self, q):
+        return self.obstacles[-1] <= self.limit
+
+
+def bottle_scene():
+    from vs_grasping.bench.grasp_hold_bench import object_voxels
+    axis = G[:2] + [0.0325, 0.0]                  # FakeSelector's centre: g + half depth along x
+    target = object_voxels("water_bottle", axis, 0.0, 0.74)
+    far = np.array([G + [0.0, 0.5, 0.0]])
+    return target, far
+
+
+@pytest.mark.parametrize("fail_first", [False, True])
+def test_the_path_to_the_pregrasp_goes_round_the_target_itself(fail_first):
+    """The choice ignores the target's voxels (the hand goes there), the path does not: it has
+    no reason to pass through the object (a bottle was knocked off the table by a path planned
+    through it). When no path goes round them, one through them is planned as before."""
+    target, far = bottle_scene()
+    pipe = pipeline(scene=FakeMap(np.concatenate([target, far])))
+    pipe.planner = CountingPlanner(pipe.checker, fail_first=fail_first)
+    pipe.models = (pipe.selector, pipe.checker, pipe.planner)
+    r = pipe.run(request())
+    assert r.code == PlanningStatus.SUCCESS, r.message
+    assert pipe.checker.obstacles[0] == len(far)            # the choice: without the target
+    if fail_first:
+        assert pipe.planner.held == [len(far) + len(target), len(far)]
+        assert r.planning_time == pytest.approx(2.4)        # both attempts counted
+        assert any("no path round the target" in line for line in pipe.log.lines)
+    else:
+        assert pipe.planner.held == [len(far) + len(target)]
+
+
+def test_a_pregrasp_touching_the_target_is_planned_through_its_voxels():
+    target, far = bottle_scene()
+    pipe = pipeline(scene=FakeMap(np.concatenate([target, far])))
+    pipe.checker = TargetTouchingChecker(limit=len(far))
+    pipe.planner = CountingPlanner(pipe.checker)
+    pipe.models = (pipe.selector, pipe.checker, pipe.planner)
+    r = pipe.run(request())
+    assert r.code == PlanningStatus.SUCCESS, r.message
+    assert pipe.planner.held == [len(far)]
+    assert any("touches the target's own voxels" in line for line in pipe.log.lines)
