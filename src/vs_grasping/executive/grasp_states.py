@@ -8,8 +8,10 @@ Recoveries (each logged in userdata 'recoveries' and counted in the result):
   - wrist tags not seen at the pregrasp, or lost while servoing: re-aim the head (CHECK_TAGS
     tries the pans in `reaim_offsets` around the believed hand), then the next pregrasp
     candidate (BACK_OFF -> MOVE_TO_PREGRASP with the tried approaches excluded);
-  - tags not in view at any pan and no online correction yet: SHOW_TAGS moves the hand to
-    `tag_view_pose` to measure one, then the candidates are planned for the corrected arm;
+  - tags not in view at any pan and no online correction yet, or a pregrasp trajectory that
+    stopped short of its goal before any correction (the real arm, far from its model, ran into
+    the scene): SHOW_TAGS moves the hand to `tag_view_pose` to measure one, then the candidates
+    are planned for the corrected arm;
   - the servo stuck at a joint limit / singularity, or out of time: the next candidate;
   - a path or its execution failing: the next candidate;
   - no pregrasp candidate qualifies from where the robot stands (out of reach, or so close that
@@ -473,7 +475,7 @@ def new_userdata(object_class, fixed_base=False):
             "final_error": float("nan"), "servo_time": 0.0, "code": ABORTED, "message": "",
             "servo_error": float("nan"), "substate": "", "hand_model_error": float("nan"),
             "arm_correction": None, "corrected": False, "tags_unseen": False,
-            "tags_shown": False, "pending_pregrasp": None}
+            "trajectory_missed": False, "tags_shown": False, "pending_pregrasp": None}
 
 
 _COMMON = ("preempted", "aborted")
@@ -666,7 +668,8 @@ class MoveToPregrasp(GraspState):
     """Choose a pregrasp (skipping tried approaches), plan and move there; the first request
     may be under way already (TURN_HEAD_TO_OBJECT's, for the sweep's g)."""
     name = "MOVE_TO_PREGRASP"
-    outcomes = ("reached", "no_pregrasp", "planning_failed", "exhausted", "reposition")
+    outcomes = ("reached", "no_pregrasp", "planning_failed", "exhausted", "reposition",
+                "show_tags")
 
     def execute(self, ud, ctx):
         # (request, the g it was started for); _request waits for it or cancels it
@@ -697,6 +700,13 @@ class MoveToPregrasp(GraspState):
                     and out.approach:
                 # this approach is unusable from here: the next candidate
                 ud["excluded"] = list(ud["excluded"]) + [tuple(out.approach)]
+                if out.code == PlanningStatus.EXECUTION_FAILED and self._may_show_tags(ud):
+                    # a collision-free path that stopped short: the arm may be far from its
+                    # model (camera_error's 8 cm arm error ran four paths into the scene)
+                    ud["trajectory_missed"] = True
+                    self.recover(ud, ctx, out.message, "show the tags to measure the arm",
+                                 PLANNING_FAILED)
+                    return "show_tags"
                 self.recover(ud, ctx, out.message, "next pregrasp candidate", PLANNING_FAILED)
                 continue
             self.fail(ud, PLANNING_FAILED, out.message)
@@ -724,6 +734,11 @@ class MoveToPregrasp(GraspState):
             ud["substate"] = sub
         return self.robot.move_to_pregrasp(ud["target"], ud["object_class"],
                                            list(ud["excluded"]), ctx, feedback)
+
+    def _may_show_tags(self, ud):
+        c = self.cfg
+        return not ud["corrected"] and not ud["tags_shown"] and c.visual_feedback and \
+            c.online_correction and bool(c.tag_view_pose)
 
     def _may_reposition(self, ud):
         return self.cfg.base_motion and not ud["fixed_base"] and \
@@ -865,8 +880,10 @@ def correct_arm(robot, cfg, ud, ctx, still_since):
 
 
 class ShowTags(GraspState):
-    """The wrist tags were not in view at a pregrasp and no correction is known yet (a large
-    mount error put the real hand outside the planned view): raise the hand, move it to
+    """The wrist tags were not in view at a pregrasp, or a pregrasp trajectory stopped short of
+    its goal, and no correction is known yet (a large mount error put the real hand outside the
+    planned view, or the real arm into the scene on a path planned for its model): raise the
+    hand, move it to
     `tag_view_pose` (a named pose whose tags stay in view for arm errors up to about 10 cm),
     look at it (the head's pan towards it, then the re-aim offsets) and measure the online
     correction; the candidates tried for the uncorrected arm are then open again, planned for
@@ -876,8 +893,9 @@ class ShowTags(GraspState):
 
     def execute(self, ud, ctx):
         c = self.cfg
-        if not (ud["tags_unseen"] and not ud["corrected"] and not ud["tags_shown"] and
-                c.visual_feedback and c.online_correction and c.tag_view_pose):
+        if not ((ud["tags_unseen"] or ud["trajectory_missed"]) and not ud["corrected"] and
+                not ud["tags_shown"] and c.visual_feedback and c.online_correction and
+                c.tag_view_pose):
             return "skipped"
         ud["tags_shown"], ud["arm_correction"] = True, None
         up = self.robot.move_hand_relative(np.array([0.0, 0.0, c.rest_clearance]), ctx)
@@ -892,7 +910,8 @@ class ShowTags(GraspState):
             still_since = ctx.now()              # arm and head stand: their poses count
             if self.robot.wait_for_hand(ctx, c.tag_timeout):
                 if correct_arm(self.robot, c, ud, ctx, still_since):
-                    self.recover(ud, ctx, "wrist tags not in view at the pregrasp",
+                    self.recover(ud, ctx, "wrist tags not in view at the pregrasp"
+                                 if ud["tags_unseen"] else "a pregrasp trajectory stopped short",
                                  "shown at %s: arm corrected, candidates open again"
                                  % c.tag_view_pose)
                     ud["excluded"] = []
@@ -1208,7 +1227,7 @@ def build_grasp_machine(robot: GraspRobot, config: GraspConfig, clock, sleep, lo
     sm.add("MOVE_TO_PREGRASP", MoveToPregrasp(robot, c),
            dict(common, reached="CHECK_TAGS", no_pregrasp="no_pregrasp",
                 planning_failed="planning_failed", exhausted="recovery_exhausted",
-                reposition="REPOSITION_BASE"))
+                reposition="REPOSITION_BASE", show_tags="SHOW_TAGS"))
     sm.add("REPOSITION_BASE", RepositionBase(robot, c),
            dict(common, moved="SWEEP_HEAD", stay="no_pregrasp"))
     sm.add("CHECK_TAGS", CheckTags(robot, c),

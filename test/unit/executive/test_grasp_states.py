@@ -134,6 +134,9 @@ class FakeRobot(GraspRobot):
             return PregraspOutcome(PlanningStatus.NO_PREGRASP, "no pregrasp qualifies")
         if kind == "plan_fail":
             return PregraspOutcome(PlanningStatus.PLANNING_FAILED, "RRT-Connect timed out", approach)
+        if kind == "exec_fail":
+            return PregraspOutcome(PlanningStatus.EXECUTION_FAILED,
+                                   "arm stopped 0.412 rad from the pregrasp", approach)
         grasp = np.eye(4)
         grasp[:3, 3] = target + [0.03, 0.0, 0.0]
         return PregraspOutcome(PlanningStatus.SUCCESS, "reached", approach, grasp, -0.2)
@@ -378,6 +381,38 @@ def test_tags_out_of_view_are_shown_at_the_tag_view_pose_and_the_arm_corrected(c
         robot = FakeRobot(clock, servo=("KINEMATIC_LIMIT", "SUCCESS"))
         code, message, ud, states = run(robot, clock, **config)
         assert "go_to_named_pose" not in robot.names()[:-1], config   # only the rest at the end
+
+
+def test_a_pregrasp_trajectory_stopping_short_shows_the_tags_before_the_next_candidate(clock):
+    """camera_error's 8 cm arm error: the path planned for the model ran the real arm into the
+    scene before any tag view. The hand is shown at tag_view; the correction measured there
+    opens the candidates again, planned for the corrected arm; once per request."""
+    c = np.eye(4)
+    c[:3, 3] = [-0.08, 0.0, 0.0]
+    robot = FakeRobot(clock, plan=("exec_fail", "ok"))
+    robot.measured_correction, robot.model_error = c, 0.08
+    code, message, ud, states = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    assert states[states.index("MOVE_TO_PREGRASP") + 1] == "SHOW_TAGS"
+    assert ("go_to_named_pose", "tag_view") in robot.calls and robot.correction is c
+    excludes = [x[1] for x in robot.calls if x[0] == "move_to_pregrasp"]
+    assert [len(e) for e in excludes] == [0, 0]                 # open again after the correction
+    assert "stopped short" in ud["recoveries"][-1] and "arm corrected" in ud["recoveries"][-1]
+    # a model that agrees with the tags: shown once, the failed approach stays excluded
+    robot = FakeRobot(clock, plan=("exec_fail", "exec_fail", "ok"))
+    code, message, ud, states = run(robot, clock)
+    assert code == gs.SUCCESS, message
+    assert states.count("SHOW_TAGS") == 1
+    excludes = [x[1] for x in robot.calls if x[0] == "move_to_pregrasp"]
+    assert [len(e) for e in excludes] == [0, 1, 2]
+    # no online correction (or a planning failure, not a stopped trajectory): straight on
+    for plan, config in ((("exec_fail", "ok"), {"online_correction": False}),
+                         (("plan_fail", "ok"), {})):
+        robot = FakeRobot(clock, plan=plan)
+        code, message, ud, states = run(robot, clock, **config)
+        assert code == gs.SUCCESS, message
+        assert "SHOW_TAGS" not in states[:states.index("CHECK_TAGS")], (plan, config)
+        assert ("go_to_named_pose", "tag_view") not in robot.calls
 
 
 def test_servo_at_a_kinematic_limit_backs_off_and_takes_the_next_candidate(clock):
