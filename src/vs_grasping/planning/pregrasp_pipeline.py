@@ -53,7 +53,7 @@ import logging
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Optional, Sequence
 
 import numpy as np
@@ -285,6 +285,16 @@ class PregraspPipeline:
                                              shape=pose_shape)[0]
         choice = standing_pose.choose_standing_pose(g, surface, edge[0], edge[1], count, params,
                                                     shape=shape, here_failed=req.here_failed)
+        if req.here_failed and shape is not None and shape.handle is not None and \
+                choice.code in (standing_pose.STAY, standing_pose.NO_POSE):
+            # nothing here, and no pose clears the handle (a tall mug out of reach with its
+            # handle towards the robot): a pose the grasp reaches with the handle's fallbacks
+            # beats staying where nothing qualifies
+            self.log.info("standing pose: %s; counting the candidates near the handle too",
+                          choice.message)
+            choice = standing_pose.choose_standing_pose(
+                g, surface, edge[0], edge[1], count, params,
+                shape=replace(shape, handle=None), here_failed=True)
         choice.planning_time = time.monotonic() - t0
         self.log.info("standing pose: %s", choice.message)
         return choice

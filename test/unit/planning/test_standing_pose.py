@@ -25,6 +25,7 @@ from vs_grasping.planning.standing_pose import (NEAR_HERE, NO_POSE, NO_SURFACE, 
 from vs_grasping.robot.camera import CameraIntrinsics
 from vs_grasping.robot.poses import load_named_poses
 from vs_grasping.sim.objects import TableSpec, visible_surface_point
+from vs_grasping.sim.simulator import SimConfig
 
 TABLE = TableSpec()
 EDGE = ([TABLE.near_edge_x, -0.7, TABLE.height], [TABLE.near_edge_x, 0.5, TABLE.height])
@@ -337,3 +338,68 @@ def test_the_pipeline_refuses_without_a_table_edge_or_while_busy(selector):
     c[:3, 3] = (0.0, 0.01, 0.0)
     r = pipe.serve_standing_pose(StandingPoseRequest(target=g, arm_correction=c))
     assert r.code == sp.INVALID_REQUEST and "cannot apply arm corrections" in r.message
+
+
+class LogLines:
+    def __init__(self):
+        self.lines = []
+
+    def _log(self, msg, *args):
+        self.lines.append(msg % args if args else msg)
+
+    debug = info = warning = error = _log
+
+
+class MugMap(SceneMap):
+    """The tall mug's voxels as the sweep maps them (bench_grasp_hold's synthetic map)."""
+
+    def __init__(self, centre, yaw):
+        from vs_grasping.bench.grasp_hold_bench import object_voxels
+        self.voxels = object_voxels("tall_mug", centre, yaw, TABLE.height, 0.015)
+
+    def get(self):
+        from vs_grasping.planning.pregrasp_pipeline import MapSnapshot
+        return MapSnapshot(self.voxels, 0.015)
+
+
+class HandleShyCount:
+    """The real selector, but its count finds nothing that clears a measured handle (a tall mug
+    out of reach, its handle towards the robot) and 3 candidates when the handle is ignored."""
+
+    def __init__(self, selector):
+        self.selector, self.shapes = selector, []
+
+    def __getattr__(self, name):
+        return getattr(self.selector, name)
+
+    def count_qualifying(self, point, half_depth, plane, cap=None, max_evaluated=None,
+                         shape=None):
+        self.shapes.append(shape)
+        found = 0 if shape is not None and shape.handle is not None else 3
+        return found, 3, {}
+
+
+@pytest.mark.parametrize("here_failed", [True, False])
+def test_no_pose_clearing_the_handle_then_one_reaching_its_fallbacks(selector, here_failed):
+    """Nothing qualifies here with the map and no pose clears the mug's handle: staying would
+    end the request NO_PREGRASP, so the poses are counted again with the handle's fallbacks
+    (wide_table #010: a tall mug 0.89 m away, its handle towards the robot). Without
+    here_failed the first answer stands."""
+    go = SimConfig().grid_origin
+    centre = np.array([go[0] + 0.20, go[1] + 0.0])
+    g = visible_surface_point("tall_mug", centre, selector.head.pan_axis_xy, TABLE.height)
+    counter = HandleShyCount(selector)
+    pipe = PregraspPipeline(standing_pipeline(selector).params, counter, None, None, None,
+                            MugMap(centre, 3.0), sleep=lambda s: None,
+                            surface_source=lambda p: TableTop(), logger=LogLines())
+    choice = pipe.serve_standing_pose(StandingPoseRequest(target=g, object_class="cup",
+                                                          here_failed=here_failed))
+    assert counter.shapes[0] is not None and counter.shapes[0].handle is not None, \
+        "the sweep's mug must show its handle for this test"
+    if here_failed:
+        assert choice.code == SUCCESS and choice.count_there == 3, choice.message
+        assert any(s is not None and s.handle is None for s in counter.shapes)
+        assert any("near the handle too" in line for line in pipe.log.lines)
+    else:
+        assert choice.code == NO_POSE, choice.message
+        assert all(s.handle is not None for s in counter.shapes)
