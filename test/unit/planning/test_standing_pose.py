@@ -340,16 +340,6 @@ def test_the_pipeline_refuses_without_a_table_edge_or_while_busy(selector):
     assert r.code == sp.INVALID_REQUEST and "cannot apply arm corrections" in r.message
 
 
-class LogLines:
-    def __init__(self):
-        self.lines = []
-
-    def _log(self, msg, *args):
-        self.lines.append(msg % args if args else msg)
-
-    debug = info = warning = error = _log
-
-
 class MugMap(SceneMap):
     """The tall mug's voxels as the sweep maps them (bench_grasp_hold's synthetic map)."""
 
@@ -380,7 +370,8 @@ class HandleShyCount:
 
 
 @pytest.mark.parametrize("here_failed", [True, False])
-def test_no_pose_clearing_the_handle_then_one_reaching_its_fallbacks(selector, here_failed):
+def test_no_pose_clearing_the_handle_then_one_reaching_its_fallbacks(selector, here_failed,
+                                                                     caplog):
     """Nothing qualifies here with the map and no pose clears the mug's handle: staying would
     end the request NO_PREGRASP, so the poses are counted again with the handle's fallbacks
     (wide_table #010: a tall mug 0.89 m away, its handle towards the robot). Without
@@ -391,15 +382,16 @@ def test_no_pose_clearing_the_handle_then_one_reaching_its_fallbacks(selector, h
     counter = HandleShyCount(selector)
     pipe = PregraspPipeline(standing_pipeline(selector).params, counter, None, None, None,
                             MugMap(centre, 3.0), sleep=lambda s: None,
-                            surface_source=lambda p: TableTop(), logger=LogLines())
-    choice = pipe.serve_standing_pose(StandingPoseRequest(target=g, object_class="cup",
-                                                          here_failed=here_failed))
+                            surface_source=lambda p: TableTop())
+    with caplog.at_level("INFO"):
+        choice = pipe.serve_standing_pose(StandingPoseRequest(target=g, object_class="cup",
+                                                              here_failed=here_failed))
     assert counter.shapes[0] is not None and counter.shapes[0].handle is not None, \
         "the sweep's mug must show its handle for this test"
     if here_failed:
         assert choice.code == SUCCESS and choice.count_there == 3, choice.message
         assert any(s is not None and s.handle is None for s in counter.shapes)
-        assert any("near the handle too" in line for line in pipe.log.lines)
+        assert "near the handle too" in caplog.text
     else:
         assert choice.code == NO_POSE, choice.message
         assert all(s.handle is not None for s in counter.shapes)
