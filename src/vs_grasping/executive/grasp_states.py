@@ -700,7 +700,7 @@ class MoveToPregrasp(GraspState):
                     and out.approach:
                 # this approach is unusable from here: the next candidate
                 ud["excluded"] = list(ud["excluded"]) + [tuple(out.approach)]
-                if out.code == PlanningStatus.EXECUTION_FAILED and self._may_show_tags(ud):
+                if out.code == PlanningStatus.EXECUTION_FAILED and may_show_tags(ud, self.cfg):
                     # a collision-free path that stopped short: the arm may be far from its
                     # model (camera_error's 8 cm arm error ran four paths into the scene)
                     ud["trajectory_missed"] = True
@@ -734,11 +734,6 @@ class MoveToPregrasp(GraspState):
             ud["substate"] = sub
         return self.robot.move_to_pregrasp(ud["target"], ud["object_class"],
                                            list(ud["excluded"]), ctx, feedback)
-
-    def _may_show_tags(self, ud):
-        c = self.cfg
-        return not ud["corrected"] and not ud["tags_shown"] and c.visual_feedback and \
-            c.online_correction and bool(c.tag_view_pose)
 
     def _may_reposition(self, ud):
         return self.cfg.base_motion and not ud["fixed_base"] and \
@@ -879,6 +874,13 @@ def correct_arm(robot, cfg, ud, ctx, still_since):
     return True
 
 
+def may_show_tags(ud, cfg):
+    """SHOW_TAGS may measure an online correction: none known yet, not shown yet this request,
+    visual servoing with online_correction and a tag_view_pose."""
+    return not ud["corrected"] and not ud["tags_shown"] and cfg.visual_feedback and \
+        cfg.online_correction and bool(cfg.tag_view_pose)
+
+
 class ShowTags(GraspState):
     """The wrist tags were not in view at a pregrasp, or a pregrasp trajectory stopped short of
     its goal, and no correction is known yet (a large mount error put the real hand outside the
@@ -893,9 +895,7 @@ class ShowTags(GraspState):
 
     def execute(self, ud, ctx):
         c = self.cfg
-        if not ((ud["tags_unseen"] or ud["trajectory_missed"]) and not ud["corrected"] and
-                not ud["tags_shown"] and c.visual_feedback and c.online_correction and
-                c.tag_view_pose):
+        if not ((ud["tags_unseen"] or ud["trajectory_missed"]) and may_show_tags(ud, c)):
             return "skipped"
         ud["tags_shown"], ud["arm_correction"] = True, None
         up = self.robot.move_hand_relative(np.array([0.0, 0.0, c.rest_clearance]), ctx)
